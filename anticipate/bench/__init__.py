@@ -1,0 +1,1 @@
+"""Benchmarks behind `anticipate bench`: one module per experiment (nav, carry, perception, perf)."""

@@ -1,0 +1,62 @@
+"""The ``anticipate`` console script (SPEC section 10).
+
+Each subcommand lives in :mod:`anticipate.commands` as a module with ``add_parser(subparsers)``
+and ``run(args) -> int``; they are imported only when used so that ``anticipate tree show`` does
+not pay for PyBullet or rclpy. Errors the user can fix (:class:`anticipate.errors.UserError`) print
+one line and exit with status 2, without a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from anticipate.errors import UserError
+
+__all__ = ["main", "COMMANDS"]
+
+#: Subcommand name -> module under ``anticipate.commands``.
+COMMANDS: dict[str, str] = {
+    "demo": "demo",
+    "bench": "bench",
+    "tree": "tree",
+    "run": "run",
+    "sim-bridge": "sim_bridge",
+    "snapshot": "snapshot",
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="anticipate",
+        description="Behavior-tree furniture arrangement with a person, anticipating human behavior.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for name, module in COMMANDS.items():
+        try:
+            mod = importlib.import_module(f"anticipate.commands.{module}")
+        except ModuleNotFoundError as exc:
+            if exc.name == f"anticipate.commands.{module}":
+                continue
+            raise
+        mod.add_parser(sub, name)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except UserError as err:
+        print(f"anticipate {args.command}: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

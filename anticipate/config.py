@@ -1,0 +1,354 @@
+"""One typed parameter config for every algorithm, with the paper's defaults.
+
+The paper (``shared/seeds/000_5d8841be7ddadb00.txt``) fixes t_pred = 2 s and tau_direct = 1 m and
+names the other parameters of Algorithms 1-3 without values; the defaults below for those are
+ours, chosen for a TIAGo++-class robot and a 1.6 x 0.8 m table, and documented per field.
+
+Load and override from YAML::
+
+    cfg = load_config("my.yaml")            # defaults, then the file's values
+    cfg = apply_overrides(cfg, {"alg1": {"t_pred": 3.0}})
+
+A YAML file mirrors the dataclass tree; an unknown section or key, or a value of the wrong type,
+raises :class:`ConfigError` with the file, the dotted key and what is wrong.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, get_type_hints
+
+import yaml
+
+from anticipate.errors import UserError
+
+__all__ = [
+    "ConfigError",
+    "Alg1Config",
+    "PickupConfig",
+    "CarryConfig",
+    "GraspConfig",
+    "ChairConfig",
+    "RobotLimits",
+    "NavConfig",
+    "PerceptionConfig",
+    "BaselineConfig",
+    "SafetyConfig",
+    "TreeConfig",
+    "Config",
+    "load_config",
+    "apply_overrides",
+    "config_to_dict",
+]
+
+
+class ConfigError(UserError, ValueError):
+    """A bad config file or override; the message names the file, the key and what is wrong."""
+
+
+@dataclass
+class Alg1Config:
+    """Algorithm 1, anticipatory navigation cost map (paper Sec. III-C)."""
+
+    t_pred: float = 2.0
+    """Prediction horizon, s (paper: 2 s)."""
+    t_step: float = 0.25
+    """Prediction step, s."""
+    max_range: float = 6.0
+    """filter_outlier: tracks whose root is farther than this from the robot are dropped, m."""
+    min_keypoint_fraction: float = 0.5
+    """filter_outlier: tracks with fewer than this fraction of valid keypoints are dropped."""
+    safety_margin: float = 0.3
+    """Inflation radius around every predicted keypoint, m."""
+    inflation_samples: int = 8
+    """Points on the inflation circle around each predicted keypoint (0: centre only)."""
+    ground_z: float = 0.1
+    """Height of the projected points in ``base_link``, m (inside a Nav2 obstacle layer's band)."""
+    covariance_inflation: bool = False
+    """Beyond the paper: grow the margin with the predicted position std, r = r0 + z * sigma(dt)."""
+    covariance_z: float = 2.0
+    """The z of r(dt) = r0 + z * sigma(dt)."""
+    max_inflation: float = 1.0
+    """Upper bound of the grown margin, m."""
+    stale_after: float = 1.0
+    """Tracks older than this (s) relative to the scene model stamp are ignored."""
+    publish_rate: float = 10.0
+    """Rate of the virtual point cloud, Hz."""
+
+
+@dataclass
+class PickupConfig:
+    """Algorithm 2, pickup pose anticipation (paper Sec. III-C)."""
+
+    delta_grasp: float = 1.25
+    """Distance from table centre to the robot base centre along the table's x-axis, m."""
+    tau_p: float = 3.0
+    """A person counts when within this distance of the pickup area's centre, m."""
+    tau_goal: float = 0.08
+    """Done when the robot is this close to the goal position, m."""
+    tau_vel: float = 0.05
+    """... and slower than this, m/s."""
+    tau_yaw: float = math.radians(5.0)
+    """... and within this yaw of the goal, rad (beyond the paper's position test)."""
+
+
+@dataclass
+class CarryConfig:
+    """Algorithm 3, compliant carrying with goal anticipation (paper Sec. III-D)."""
+
+    tau_ee: float = 0.03
+    """End-effector displacement that counts as the person guiding, m."""
+    tau_goal: float = 0.02
+    """Goal reached: stop, leave compliance, place, m."""
+    tau_goal_yaw: float = math.radians(1.0)
+    """Yaw tolerance at the goal, rad (beyond the paper)."""
+    tau_direct: float = 1.0
+    """Within this distance (and hands at rest) the robot approaches directly, m (paper: 1 m)."""
+    k_e_lin: float = 4.0
+    """Base linear velocity per metre of end-effector displacement, 1/s."""
+    k_e_rot: float = 6.0
+    """Base angular velocity per metre of lateral end-effector displacement, rad/(m s)."""
+    k_a_lin: float = 0.15
+    """Linear velocity toward the anticipated goal per metre of distance, 1/s."""
+    k_a_rot: float = 0.15
+    """Angular velocity toward the goal per radian of yaw error, 1/s."""
+    k_direct: float = 4.0
+    """Gain of the direct approach (scales v_a up for small differences)."""
+    max_lin: float = 0.5
+    """Velocity limit while carrying, m/s."""
+    max_rot: float = 0.5
+    """Angular velocity limit while carrying, rad/s."""
+    table_mass: float = 15.0
+    """Payload held by gravity compensation, kg (the robot holds half: the person the rest)."""
+    release_timeout: float = 3.0
+    """A co-carrier that lets go: hands without load for this long stop the carry, s."""
+
+
+@dataclass
+class GraspConfig:
+    """Grasp and place: pre-grasp motion (ruckig), two-step Cartesian path (pinocchio IK)."""
+
+    pregrasp_offset: float = 0.10
+    """First Cartesian step ends this far before the grasp along the approach direction, m."""
+    ik_tolerance: float = 0.005
+    """IK position tolerance, m."""
+    ik_max_iters: int = 200
+    ik_damping: float = 1e-3
+    max_joint_vel: float = 1.0
+    max_joint_acc: float = 2.0
+    max_joint_jerk: float = 10.0
+    cartesian_speed: float = 0.10
+    """Cartesian path speed, m/s."""
+    grasp_retries: int = 2
+    """A slipped or failed grasp is retried this many times with re-perception."""
+    align_distance: float = 0.55
+    """Base-to-object-edge distance the base re-aligns to before grasping, m."""
+    align_tolerance: float = 0.02
+    align_yaw_tolerance: float = math.radians(2.0)
+    lift_height: float = 0.05
+    """Lift after grasping a table, m."""
+
+
+@dataclass
+class ChairConfig:
+    """Chair handling: the robot alone pushes or pulls the chair by its backrest."""
+
+    standoff: float = 0.55
+    """Robot base centre to chair centre while holding the backrest, m."""
+    tau_goal: float = 0.02
+    tau_goal_yaw: float = math.radians(1.5)
+    k_lin: float = 1.2
+    k_rot: float = 1.5
+    max_lin: float = 0.3
+    max_rot: float = 0.5
+
+
+@dataclass
+class RobotLimits:
+    """Base limits of the TIAGo++-class robot (SPEC section 7)."""
+
+    radius: float = 0.27
+    max_lin: float = 1.0
+    max_rot: float = 1.0
+    max_lin_acc: float = 1.0
+    max_rot_acc: float = 1.5
+    max_lin_jerk: float = 5.0
+    max_rot_jerk: float = 8.0
+
+
+@dataclass
+class NavConfig:
+    """The robot's navigation: local cost map, global planner, local controller."""
+
+    costmap_size: float = 6.0
+    costmap_resolution: float = 0.05
+    mark_expiry: float = 0.5
+    """Marks from a sensor source expire after this long unless re-observed, s."""
+    inflation_radius: float = 0.55
+    """Cost inflation beyond the footprint, m."""
+    cost_scaling: float = 6.0
+    """Exponential decay of inflated cost with distance, 1/m."""
+    global_resolution: float = 0.1
+    replan_rate: float = 10.0
+    """Local replanning rate, Hz (>= 10)."""
+    goal_tolerance: float = 0.05
+    goal_yaw_tolerance: float = math.radians(3.0)
+    cruise_speed: float = 0.6
+    """Nominal speed along the path, m/s."""
+    lookahead: float = 0.8
+    """Carrot distance along the path, m."""
+    laser_range: float = 10.0
+    laser_fov: float = math.radians(220.0)
+    laser_beams: int = 440
+    progress_timeout: float = 8.0
+    """No progress for this long: recovery, s."""
+    max_recoveries: int = 3
+
+
+@dataclass
+class PerceptionConfig:
+    """Sensor network and onboard perception rates and filters (paper Sec. III-B)."""
+
+    person_rate: float = 15.0
+    """Person keypoint rate of the sensor network, Hz."""
+    object_rate: float = 2.0
+    """Object pose rate while something moves, Hz (static objects are not re-rendered)."""
+    robot_rate: float = 5.0
+    """External robot pose estimate rate, Hz."""
+    keypoint_pixel_noise: float = 2.0
+    """Std of simulated detector pixel noise, px."""
+    occlusion_tolerance: float = 0.08
+    """A keypoint is occluded when the depth image is this much nearer than it, m."""
+    dp_epsilon_frac: float = 0.02
+    """Douglas-Peucker epsilon as a fraction of the contour perimeter."""
+    outlier_trans: float = 0.15
+    """Per-view estimates this far from the fused median are rejected, m."""
+    outlier_yaw: float = math.radians(8.0)
+    icp_iters: int = 15
+    track_confirm_hits: int = 3
+    track_lost_after: float = 2.0
+    """A track not updated for this long is dropped, s."""
+    person_max_gate: float = 1.0
+    """Association gate for person tracks, m."""
+    odom_drift_lin: float = 0.01
+    """Simulated odometry drift: std of scale error per metre travelled."""
+    odom_drift_rot: float = 0.005
+    """Simulated odometry yaw drift per radian turned."""
+
+
+@dataclass
+class BaselineConfig:
+    """The baseline without anticipation (SPEC section 5)."""
+
+    touchscreen_delay: float = 8.0
+    """Time for the person to walk to the robot and enter table and side on the touchscreen, s."""
+
+
+@dataclass
+class SafetyConfig:
+    """Faults: stale state, stalled ticks (SPEC section 12)."""
+
+    stale_state_timeout: float = 0.5
+    """No fresh pose for this long: zero velocity, s."""
+    tick_stall_timeout: float = 0.5
+    """No tick for this long: the base stops, s."""
+    min_person_clearance: float = 0.5
+    """Clearance the navigation keeps to people, m."""
+
+
+@dataclass
+class TreeConfig:
+    """Behavior-tree runner."""
+
+    tick_rate: float = 20.0
+    """Ticks per second of the mission tree."""
+    person_wait_timeout: float = 60.0
+    """Waiting for a person who left: give up after this long, s."""
+
+
+@dataclass
+class Config:
+    """Every parameter of the system, by section."""
+
+    alg1: Alg1Config = field(default_factory=Alg1Config)
+    pickup: PickupConfig = field(default_factory=PickupConfig)
+    carry: CarryConfig = field(default_factory=CarryConfig)
+    grasp: GraspConfig = field(default_factory=GraspConfig)
+    chair: ChairConfig = field(default_factory=ChairConfig)
+    robot: RobotLimits = field(default_factory=RobotLimits)
+    nav: NavConfig = field(default_factory=NavConfig)
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
+    baseline: BaselineConfig = field(default_factory=BaselineConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    tree: TreeConfig = field(default_factory=TreeConfig)
+
+
+def _coerce(value: Any, hint: Any, where: str, source: str) -> Any:
+    if hint is bool:
+        if isinstance(value, bool):
+            return value
+        raise ConfigError(f"{source}: {where}: expected true or false, got {value!r}")
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{source}: {where}: expected an integer, got {value!r}")
+        return value
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{source}: {where}: expected a number, got {value!r}")
+        if not math.isfinite(float(value)):
+            raise ConfigError(f"{source}: {where}: must be finite, got {value!r}")
+        return float(value)
+    if hint is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{source}: {where}: expected a string, got {value!r}")
+        return value
+    return value
+
+
+def _apply(obj: Any, data: dict, prefix: str, source: str) -> Any:
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: {prefix or 'top level'}: expected a mapping, got {type(data).__name__}")
+    hints = get_type_hints(type(obj))
+    names = {f.name for f in dataclasses.fields(obj)}
+    changes = {}
+    for key, value in data.items():
+        where = f"{prefix}.{key}" if prefix else str(key)
+        if key not in names:
+            known = ", ".join(sorted(names))
+            raise ConfigError(f"{source}: {where}: unknown key (known: {known})")
+        current = getattr(obj, key)
+        if dataclasses.is_dataclass(current):
+            changes[key] = _apply(current, value, where, source)
+        else:
+            changes[key] = _coerce(value, hints[key], where, source)
+    return dataclasses.replace(obj, **changes)
+
+
+def apply_overrides(config: Config, overrides: dict, source: str = "overrides") -> Config:
+    """A new config with ``overrides`` (a nested mapping like the YAML file) applied."""
+    return _apply(config, overrides, "", source)
+
+
+def load_config(path: str | Path | None = None, base: Config | None = None) -> Config:
+    """Defaults, overridden by the YAML file at ``path`` (if given)."""
+    config = base or Config()
+    if path is None:
+        return config
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
+    try:
+        data = yaml.safe_load(text) or {}
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+    return apply_overrides(config, data, str(path))
+
+
+def config_to_dict(config: Config) -> dict:
+    """The config as a nested plain dict (for reports and for writing a YAML template)."""
+    return dataclasses.asdict(config)

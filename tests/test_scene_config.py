@@ -1,0 +1,114 @@
+"""Scene model types and the typed config with YAML overrides."""
+
+import math
+
+import numpy as np
+import pytest
+
+from anticipate.config import Config, ConfigError, apply_overrides, config_to_dict, load_config
+from anticipate.scene import (
+    NUM_KEYPOINTS, Area, Layout, ObjectClass, Person, SceneModel, SceneObject, Slot, StaticMap,
+)
+
+
+def test_table_yaw_folded_chair_not():
+    t = SceneObject("table_1", "table", [1.0, 2.0, math.pi + 0.2], (1.6, 0.8, 0.75))
+    c = SceneObject("chair_1", ObjectClass.CHAIR, [1.0, 2.0, math.pi + 0.2], (0.5, 0.5, 0.9))
+    assert t.pose[2] == pytest.approx(0.2)
+    assert c.pose[2] == pytest.approx(math.pi + 0.2)
+    assert ObjectClass.TABLE.yaw_symmetry == 2 and ObjectClass.CHAIR.yaw_symmetry == 1
+
+
+def test_person_root_and_valid_count():
+    kp = np.zeros((NUM_KEYPOINTS, 3))
+    kp[11] = [1.0, 0.0, 1.0]
+    kp[12] = [1.0, 0.4, 1.0]
+    kp[0] = np.nan
+    p = Person(3, kp, np.zeros(3), 0.0)
+    assert np.allclose(p.root, [1.0, 0.2, 1.0])
+    assert p.num_valid_keypoints == NUM_KEYPOINTS - 1
+    kp[11] = np.nan
+    assert np.all(np.isfinite(Person(3, kp, np.zeros(3), 0.0).root))
+
+
+def test_layout_remove_and_class_filter():
+    layout = Layout([Slot("T1", ObjectClass.TABLE, 0, 0, 0), Slot("C1", ObjectClass.CHAIR, 1, 0, 0)])
+    assert [s.slot_id for s in layout.of_class("table")] == ["T1"]
+    copy = layout.copy()
+    assert layout.remove("T1").slot_id == "T1"
+    assert len(layout) == 1 and len(copy) == 2
+    with pytest.raises(KeyError):
+        layout.remove("T1")
+
+
+def test_area_contains_and_centre():
+    a = Area("table_pickup", ((0, 0), (4, 0), (4, 2), (0, 2)))
+    assert a.contains((1, 1)) and not a.contains((5, 1))
+    assert np.allclose(a.centre, [2, 1])
+
+
+def test_static_map_cells():
+    occ = np.zeros((20, 40), dtype=bool)
+    occ[5, 10] = True
+    m = StaticMap(occ, 0.1, (-1.0, -1.0))
+    assert m.is_occupied(m.cell_to_world((5, 10)))
+    assert not m.is_occupied((0.5, 0.5))
+    assert m.is_occupied((100.0, 0.0))
+    assert m.extent == pytest.approx((-1.0, 3.0, -1.0, 1.0))
+
+
+def test_scene_model_queries():
+    objs = [SceneObject("table_1", "table", [0, 0, 0], (1.6, 0.8, 0.75)),
+            SceneObject("chair_1", "chair", [1, 0, 0], (0.5, 0.5, 0.9))]
+    m = SceneModel(stamp=1.0, objects=objs)
+    assert m.object("chair_1").cls is ObjectClass.CHAIR
+    assert m.object("nope") is None
+    assert len(m.objects_of_class("table")) == 1
+
+
+def test_config_paper_defaults():
+    cfg = Config()
+    assert cfg.alg1.t_pred == 2.0 and cfg.alg1.t_step == 0.25
+    assert cfg.alg1.max_range == 6.0 and cfg.alg1.safety_margin == 0.3
+    assert cfg.carry.tau_direct == 1.0
+    assert cfg.robot.radius == 0.27 and cfg.robot.max_lin == 1.0 and cfg.robot.max_rot == 1.0
+    assert cfg.safety.stale_state_timeout == 0.5
+
+
+def test_config_yaml_override(tmp_path):
+    f = tmp_path / "c.yaml"
+    f.write_text("alg1:\n  t_pred: 3\n  covariance_inflation: true\ncarry:\n  k_a_lin: 0.5\n")
+    cfg = load_config(f)
+    assert cfg.alg1.t_pred == 3.0 and isinstance(cfg.alg1.t_pred, float)
+    assert cfg.alg1.covariance_inflation is True
+    assert cfg.carry.k_a_lin == 0.5
+    assert Config().alg1.t_pred == 2.0
+    assert config_to_dict(cfg)["alg1"]["t_pred"] == 3.0
+
+
+@pytest.mark.parametrize("text, fragment", [
+    ("alg1:\n  t_prd: 3\n", "alg1.t_prd: unknown key"),
+    ("nav2:\n  x: 1\n", "nav2: unknown key"),
+    ("alg1:\n  t_pred: fast\n", "alg1.t_pred: expected a number"),
+    ("alg1:\n  t_pred: .nan\n", "alg1.t_pred: must be finite"),
+    ("alg1:\n  inflation_samples: 2.5\n", "alg1.inflation_samples: expected an integer"),
+    ("alg1:\n  covariance_inflation: 1\n", "alg1.covariance_inflation: expected true or false"),
+    ("alg1: 3\n", "alg1: expected a mapping"),
+    ("alg1: [\n", "not valid YAML"),
+])
+def test_config_errors_name_file_and_key(tmp_path, text, fragment):
+    f = tmp_path / "bad.yaml"
+    f.write_text(text)
+    with pytest.raises(ConfigError) as err:
+        load_config(f)
+    assert str(f) in str(err.value) and fragment in str(err.value)
+
+
+def test_config_missing_file(tmp_path):
+    with pytest.raises(ConfigError, match="cannot read"):
+        load_config(tmp_path / "missing.yaml")
+
+
+def test_apply_overrides_rejects_unknown():
+    with pytest.raises(ConfigError, match="overrides: pickup.delta: unknown key"):
+        apply_overrides(Config(), {"pickup": {"delta": 1}})
