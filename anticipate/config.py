@@ -125,6 +125,14 @@ class CarryConfig:
     """Payload held by gravity compensation, kg (the robot holds half: the person the rest)."""
     release_timeout: float = 3.0
     """A co-carrier that lets go: hands without load for this long stop the carry, s."""
+    release_drop: float = 0.06
+    """Mean downward end-effector displacement that means the partner no longer holds its end, m."""
+    max_lin_acc: float = 0.6
+    """Smoothing of the carry command: linear acceleration limit, m/s^2."""
+    max_rot_acc: float = 1.0
+    """Smoothing of the carry command: angular acceleration limit, rad/s^2."""
+    look_at_height: float = 0.75
+    """Height of the head's look-at point above the goal (table top), m."""
 
 
 @dataclass
@@ -164,6 +172,12 @@ class ChairConfig:
     k_rot: float = 1.5
     max_lin: float = 0.3
     max_rot: float = 0.5
+    fine_radius: float = 0.15
+    """Final precise approach: within this distance of the goal the speed limit drops, m."""
+    fine_max_lin: float = 0.08
+    """Linear speed limit of the final approach, m/s."""
+    min_lin: float = 0.01
+    """Speed floor outside tau_goal so friction cannot stall the last millimetres, m/s."""
 
 
 @dataclass
@@ -177,6 +191,43 @@ class RobotLimits:
     max_rot_acc: float = 1.5
     max_lin_jerk: float = 5.0
     max_rot_jerk: float = 8.0
+    base_max_force: float = 300.0
+    """Force limit of the base's planar x/y motors, N: a harder push moves the base."""
+    base_max_torque: float = 100.0
+    """Torque limit of the base's yaw motor, N m."""
+    control_rate: float = 50.0
+    """Rate of the backend's base controllers (navigator, watchdogs), Hz."""
+    torso_height: float = 0.0
+    """Torso lift held by default, m (0: shoulders at 0.85 m, head camera at 1.31 m)."""
+    arm_position_gain: float = 0.3
+    """PyBullet POSITION_CONTROL position gain of the arm joints (position mode)."""
+    arm_velocity_gain: float = 1.0
+    """PyBullet POSITION_CONTROL velocity gain of the arm joints (position mode)."""
+    compliance_stiffness: float = 15.0
+    """Compliance: joint stiffness of shoulder and elbow joints (1-4) about the held configuration, N m/rad."""
+    compliance_wrist_stiffness: float = 6.0
+    """Compliance: joint stiffness of the wrist joints (5-7), N m/rad."""
+    compliance_damping: float = 2.0
+    """Compliance: joint damping of shoulder and elbow joints, N m s/rad (wrist joints: a third)."""
+    gripper_force: float = 60.0
+    """Force limit of each finger motor, N."""
+    gripper_speed: float = 0.08
+    """Finger speed, m/s."""
+    grasp_min_opening: float = 0.002
+    """A closed finger farther than this from fully closed (with contact) holds something, m."""
+    grasp_max_force: float = 400.0
+    """Force limit of the grasp constraint between gripper and object, N: beyond it the object slips."""
+    grasp_slip_distance: float = 0.02
+    """The held object moved this far from where it was grasped: a slip, m."""
+    head_camera_width: int = 640
+    head_camera_height: int = 480
+    head_camera_vfov_deg: float = 45.0
+    """Vertical field of view of the head camera, degrees."""
+    head_camera_near: float = 0.1
+    head_camera_far: float = 10.0
+    """Depth range of the head camera, m (beyond: invalid depth 0)."""
+    head_tolerance: float = 0.02
+    """Head look-at done when both joints are within this of their targets, rad."""
 
 
 @dataclass
@@ -206,6 +257,32 @@ class NavConfig:
     progress_timeout: float = 8.0
     """No progress for this long: recovery, s."""
     max_recoveries: int = 3
+    recovery_wait: float = 3.0
+    """The "wait" recovery stands still this long before trying again, s."""
+    progress_epsilon: float = 0.1
+    """Distance to go must shrink by this much to count as progress, m."""
+    sim_time: float = 1.6
+    """Local planner rollout horizon, s."""
+    sim_dt: float = 0.1
+    """Local planner rollout step, s."""
+    lin_samples: int = 7
+    """Velocity samples per linear axis (v_x, v_y) in the dynamic window."""
+    rot_samples: int = 7
+    """Angular velocity samples in the dynamic window."""
+    window_time: float = 0.3
+    """Dynamic window: velocities reachable within this time at the acceleration limits, s."""
+    approach_distance: float = 0.4
+    """Within this distance of the goal the controller drives straight to it, m."""
+    w_progress: float = 2.0
+    """Local planner weight of progress along the path, per m."""
+    w_path: float = 1.5
+    """Weight of the distance of the rollout's end from the path, per m."""
+    w_obstacle: float = 1.5
+    """Weight of the largest inflated cost along the rollout (0..1)."""
+    w_heading: float = 0.3
+    """Weight of the heading error at the rollout's end, per rad."""
+    global_replan_period: float = 1.0
+    """A moved goal (or a robot off its path) re-plans the global path at most this often, s."""
 
 
 @dataclass
@@ -237,6 +314,42 @@ class PerceptionConfig:
     """Simulated odometry drift: std of scale error per metre travelled."""
     odom_drift_rot: float = 0.005
     """Simulated odometry yaw drift per radian turned."""
+    table_length: float = 1.6
+    """Known tabletop length (model prior for PnP, outlier test and ICP) when the scene gives none, m."""
+    table_width: float = 0.8
+    """Known tabletop width, m."""
+    table_height: float = 0.75
+    """Known height of the tabletop's top surface above the floor, m."""
+    table_top_thickness: float = 0.04
+    """Tabletop slab thickness: its side faces are part of the tabletop mask, m (0: a flat top)."""
+    table_min_iou: float = 0.85
+    """A table mask whose best 4-point quadrilateral has a lower IoU is rejected (merged blobs)."""
+    table_max_reproj_px: float = 6.0
+    """Per-view table estimates with a larger RMS corner reprojection error are rejected, px."""
+    table_side_tolerance: float = 0.12
+    """Relative tolerance of the measured tabletop side lengths against the known size."""
+    mask_edge_offset_px: float = 0.0
+    """Outward shift of an edge line fitted to a mask contour, px: 0.5 for a pixel-centre
+    rasteriser (boundary pixel centres lie half a pixel inside the edge), 0 for a conservative one."""
+    table_border_margin_px: int = 3
+    """Mask corners this close to the image border are unreliable (the table is cut), px."""
+    chair_seat_height: float = 0.45
+    """Seat height of the chair model; points above it (plus a margin) are the backrest, m."""
+    chair_depth: float = 0.45
+    """Chair seat depth: distance from the backrest plane to the seat's front edge, m."""
+    grasp_half_spacing: float = 0.2
+    """The two grasp poses sit this far on either side of the edge/backrest centre, m."""
+    grasp_inset: float = 0.03
+    """Table grasp points lie this far inside the front edge, m."""
+    grasp_below_top: float = 0.015
+    """Table grasp points lie this far below the tabletop's top surface, m."""
+    object_gate: float = 0.5
+    """Association gate of object observations (across views and to tracks), m."""
+    render_near_distance: float = 2.0
+    """A camera's object view is re-rendered only while a person or the robot is this close to a
+    tracked object it sees, m."""
+    occlusion_depth_scale: float = 0.5
+    """Resolution scale of the depth image rendered for the keypoint occlusion test."""
 
 
 @dataclass
@@ -267,6 +380,24 @@ class TreeConfig:
     """Ticks per second of the mission tree."""
     person_wait_timeout: float = 60.0
     """Waiting for a person who left: give up after this long, s."""
+    goal_update_distance: float = 0.05
+    """A running navigation gets the new goal when the goal key moved more than this, m."""
+    goal_update_yaw: float = math.radians(3.0)
+    """... or turned more than this, rad."""
+    nav_recovery_wait: float = 2.0
+    """Navigation recovery: stand still this long (cost map marks expire) before retrying, s."""
+    stale_state_abort: float = 10.0
+    """The safety guard holds the mission while the state is stale; after this long it fails, s."""
+    perception_timeout: float = 3.0
+    """Onboard perception that finds nothing for this long fails with ``object_not_perceived``, s."""
+    align_max_time: float = 10.0
+    """Re-aligning the base to the perceived object gives up after this long, s."""
+    baseline_rest_time: float = 2.0
+    """Baseline carry: the person's hands at rest this long near a slot ends the carry, s."""
+    baseline_slot_radius: float = 0.5
+    """Baseline carry: ... with the carried object within this distance of a slot, m."""
+    look_at_period: float = 1.0
+    """Head look-at commands are re-sent at most this often unless the target moved 0.2 m, s."""
 
 
 @dataclass

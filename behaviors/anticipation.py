@@ -1,0 +1,150 @@
+"""Anticipation leaves: Alg. 1 (predicted persons into the cost map) and Alg. 2 (pickup pose)."""
+
+from __future__ import annotations
+
+import numpy as np
+from py_trees.common import Access, Status
+
+from anticipate.config import Config
+from anticipate.scene import ObjectClass
+
+from anticipate.behaviors.common import Keys, RobotBehaviour
+
+__all__ = ["ProjectPredictedPersons", "AnticipatePickupPose", "TouchscreenInput"]
+
+
+class ProjectPredictedPersons(RobotBehaviour):
+    """Algorithm 1 on every tick: predicted person keypoints -> the robot's local cost map.
+
+    Calls :func:`anticipate.control.anticipation.anticipatory_cost_points` on the scene model's
+    persons and hands the ``base_link`` cloud to ``robot.publish_virtual_obstacles`` at most at
+    ``alg1.publish_rate``. Always RUNNING: it belongs in a Parallel beside the mission.
+    """
+
+    def __init__(self, name: str = "Project predicted persons", config: Config | None = None):
+        super().__init__(name, config)
+        self._last_publish = -np.inf
+
+    def initialise(self) -> None:
+        super().initialise()
+        self._last_publish = -np.inf
+
+    def update(self) -> Status:
+        from anticipate.control.anticipation import anticipatory_cost_points
+
+        now = self.now()
+        period = 1.0 / self.config.alg1.publish_rate if self.config.alg1.publish_rate > 0 else 0.0
+        if now - self._last_publish + 1e-9 < period:
+            return Status.RUNNING
+        scene = self.robot.scene_model()
+        pose = self.robot.state().pose
+        points = anticipatory_cost_points(scene.persons, pose, self.config.alg1, now)
+        self.robot.publish_virtual_obstacles(points, now)
+        self._last_publish = now
+        self.feedback_message = f"{len(points)} predicted points from {len(scene.persons)} persons"
+        return Status.RUNNING
+
+    def terminate(self, new_status: Status) -> None:
+        if self.robot is not None and new_status is Status.INVALID:
+            self.robot.publish_virtual_obstacles(np.zeros((0, 3)), self.robot.now())
+
+
+class AnticipatePickupPose(RobotBehaviour):
+    """Algorithm 2 on every tick: which table the person lifts, from which side; the robot's goal.
+
+    Writes ``/task/pickup_goal``, ``/task/object_id``, ``/task/side`` and ``/task/person_id`` on
+    every tick (the goal follows the person who switches side or table); SUCCESS when the decision
+    says done (the robot is at the goal and still). While no person is near the area it keeps the
+    last goal; after ``tree.person_wait_timeout`` without one it fails with ``person_lost``.
+    """
+
+    def __init__(self, name: str = "Anticipate pickup pose", config: Config | None = None):
+        super().__init__(name, config)
+        self._bb = self.bb((Keys.TABLE_AREA, Access.READ), (Keys.PICKUP_GOAL, Access.WRITE),
+                           (Keys.OBJECT_ID, Access.WRITE), (Keys.SIDE, Access.WRITE),
+                           (Keys.PERSON_ID, Access.WRITE))
+        self._lost_since: float | None = None
+
+    def initialise(self) -> None:
+        super().initialise()
+        self._lost_since = None
+
+    def update(self) -> Status:
+        from anticipate.control.pickup import anticipate_pickup_pose
+
+        area = self.get(self._bb, Keys.TABLE_AREA)
+        if area is None:
+            return self.fail("no_pickup_area", f"{Keys.TABLE_AREA} is not set")
+        scene = self.robot.scene_model()
+        state = self.robot.state()
+        tables = scene.objects_of_class(ObjectClass.TABLE)
+        decision = anticipate_pickup_pose(scene.persons, tables, area, state.pose, state.velocity,
+                                          self.config.pickup)
+        if decision is None:
+            now = self.now()
+            if self._lost_since is None:
+                self._lost_since = now
+            if now - self._lost_since > self.config.tree.person_wait_timeout:
+                return self.fail("person_lost",
+                                 f"no person near {area.name} for {now - self._lost_since:.0f} s")
+            self.feedback_message = f"no person near {area.name}: holding the last goal"
+            return Status.RUNNING
+        self._lost_since = None
+        self._bb.set(Keys.PICKUP_GOAL, np.asarray(decision.goal, dtype=float).copy())
+        self._bb.set(Keys.OBJECT_ID, decision.table_id)
+        self._bb.set(Keys.SIDE, int(decision.side))
+        self._bb.set(Keys.PERSON_ID, int(decision.person_id))
+        side = "+x" if decision.side > 0 else "-x"
+        if decision.done:
+            self.feedback_message = f"at the {side} end of {decision.table_id}"
+            self.emit(f"at the pickup pose: {decision.table_id}, {side} end, with person {decision.person_id}")
+            return Status.SUCCESS
+        self.feedback_message = (f"{decision.table_id}, {side} end: {decision.pos_error:.2f} m, "
+                                 f"{np.degrees(decision.yaw_error):.0f} deg to go")
+        return Status.RUNNING
+
+
+class TouchscreenInput(RobotBehaviour):
+    """Baseline (no anticipation): waits for the person's touchscreen entry of table and side.
+
+    On an entry whose table is in the table pickup area, writes the same keys as
+    :class:`AnticipatePickupPose` (goal from :func:`anticipate.control.pickup.baseline_pickup_pose`)
+    and succeeds. Fails with ``no_touchscreen_input`` after ``tree.person_wait_timeout``.
+    """
+
+    def __init__(self, name: str = "Touchscreen input", config: Config | None = None):
+        super().__init__(name, config)
+        self._bb = self.bb((Keys.TABLE_AREA, Access.READ), (Keys.PICKUP_GOAL, Access.WRITE),
+                           (Keys.OBJECT_ID, Access.WRITE), (Keys.SIDE, Access.WRITE),
+                           (Keys.PERSON_ID, Access.WRITE))
+        self._start = 0.0
+
+    def initialise(self) -> None:
+        super().initialise()
+        self._start = self.now()
+
+    def update(self) -> Status:
+        from anticipate.control.pickup import baseline_pickup_pose
+
+        waited = self.now() - self._start
+        entry = self.robot.touchscreen_input()
+        area = self.get(self._bb, Keys.TABLE_AREA)
+        if entry is not None:
+            scene = self.robot.scene_model()
+            table = scene.object(str(entry.get("table")))
+            side = entry.get("side")
+            usable = (table is not None and table.cls is ObjectClass.TABLE and side in (1, -1)
+                      and (area is None or area.contains(table.pose[:2])))
+            if usable:
+                self._bb.set(Keys.PICKUP_GOAL, baseline_pickup_pose(table, int(side), self.config.pickup))
+                self._bb.set(Keys.OBJECT_ID, table.object_id)
+                self._bb.set(Keys.SIDE, int(side))
+                self._bb.set(Keys.PERSON_ID, None)
+                self.feedback_message = f"entered: {table.object_id}, side {int(side):+d}"
+                self.emit(f"touchscreen: {table.object_id}, side {int(side):+d} after {waited:.1f} s")
+                return Status.SUCCESS
+        if waited > self.config.tree.person_wait_timeout:
+            return self.fail("no_touchscreen_input",
+                             f"nobody entered a table on the touchscreen for {waited:.0f} s")
+        self.feedback_message = f"waiting for the touchscreen entry ({waited:.0f} s)"
+        return Status.RUNNING

@@ -1,0 +1,147 @@
+"""Collaborative carrying: Algorithm 3 on every tick while the arms are compliant."""
+
+from __future__ import annotations
+
+import numpy as np
+from py_trees.common import Access, Status
+
+from anticipate.config import Config
+from anticipate.geometry import se2_compose
+from anticipate.scene import ObjectClass
+
+from anticipate.behaviors.common import Keys, RobotBehaviour
+
+__all__ = ["CarryCompliant", "ee_positions"]
+
+
+def ee_positions(robot) -> dict[str, np.ndarray]:
+    """End-effector positions ``(3,)`` in ``base_link`` by arm."""
+    state = robot.state()
+    return {arm: state.ee_position(arm) for arm in robot.arms}
+
+
+class CarryCompliant(RobotBehaviour):
+    """Carries the table with the person (Algorithm 3 through ``CarryController``).
+
+    Each tick: the goal = the robot pose that puts the table on the layout slot nearest to the
+    robot (``update_goal``, line 2; written to ``/task/slot`` and ``/task/place_goal``); the head
+    looks at it (line 3); the controller turns the hands' displacement from where they were at
+    the start (``x_ee,init``) plus the pull toward the goal into a base velocity. SUCCESS when the
+    controller says ``reached``; FAILURE ``co_carrier_released`` when the person let go (the
+    grasp was lost for ``carry.release_timeout``); FAILURE ``no_slot`` without a slot of the
+    class. The base is stopped on every exit.
+
+    Baseline (``anticipation=False``): no goal term and no direct approach; the slot is the one
+    nearest to the carried object, and the carry ends when the person's hands have been at rest
+    for ``tree.baseline_rest_time`` with the object within ``tree.baseline_slot_radius`` of it.
+    """
+
+    LOOK_MOVE = 0.2
+
+    def __init__(self, name: str = "Carry compliant", config: Config | None = None,
+                 anticipation: bool = True, cls: ObjectClass | str = ObjectClass.TABLE):
+        super().__init__(name, config)
+        self.anticipation = anticipation
+        self.cls = ObjectClass(cls)
+        self._bb = self.bb((Keys.LAYOUT, Access.READ), (Keys.PERCEIVED, Access.READ),
+                           (Keys.OBJECT_ID, Access.READ), (Keys.SLOT, Access.WRITE),
+                           (Keys.PLACE_GOAL, Access.WRITE))
+        self.controller = None
+        self._offset: np.ndarray | None = None
+        self._look: tuple[float, np.ndarray] | None = None
+        self._rest_since: float | None = None
+
+    def initialise(self) -> None:
+        super().initialise()
+        from anticipate.control.carry import CarryController
+        from anticipate.control.placement import object_in_base
+
+        self.controller = CarryController(self.config.carry, use_goal=self.anticipation)
+        self.controller.start(ee_positions(self.robot), self.now())
+        perceived = self.get(self._bb, Keys.PERCEIVED)
+        obj = self.robot.scene_model().object(self.get(self._bb, Keys.OBJECT_ID) or "")
+        if perceived is not None:
+            self._offset = np.asarray(perceived.pose_in_base, dtype=float).copy()
+        elif obj is not None:
+            self._offset = object_in_base(self.robot.state().pose, obj.pose)
+        else:
+            self._offset = None
+        self._look = None
+        self._rest_since = None
+
+    def _look_at(self, point) -> None:
+        if point is None:
+            return
+        point = np.asarray(point, dtype=float)
+        now = self.now()
+        if (self._look is None or now - self._look[0] > self.config.tree.look_at_period
+                or np.hypot(*(point[:2] - self._look[1][:2])) > self.LOOK_MOVE):
+            self.robot.look_at(point, "map")
+            self._look = (now, point)
+
+    def _slot_nearest_to_object(self, layout, robot_pose):
+        """Baseline: the slot nearest to where the person has brought the object, and its goal."""
+        from anticipate.control.placement import robot_goal_for_slot
+
+        if layout is None or not np.all(np.isfinite(robot_pose)):
+            return None
+        slots = layout.of_class(self.cls)
+        if not slots:
+            return None
+        obj = se2_compose(robot_pose, self._offset)
+        slot = min(slots, key=lambda s: float(np.hypot(s.x - obj[0], s.y - obj[1])))
+        return slot, robot_goal_for_slot(slot, self._offset, robot_pose)
+
+    def update(self) -> Status:
+        from anticipate.control.placement import update_goal
+
+        if self._offset is None:
+            self.robot.stop_base()
+            return self.fail("object_unknown", "no perception of the carried object")
+        layout = self.get(self._bb, Keys.LAYOUT)
+        state = self.robot.state()
+        if self.anticipation:
+            found = update_goal(layout, state.pose, self._offset, self.cls) if layout is not None else None
+        else:
+            found = self._slot_nearest_to_object(layout, state.pose)
+        if found is None:
+            self.robot.stop_base()
+            return self.fail("no_slot", f"no {self.cls.value} slot left in the layout")
+        slot, goal = found
+        self._bb.set(Keys.SLOT, slot)
+        self._bb.set(Keys.PLACE_GOAL, np.asarray(goal, dtype=float).copy())
+        grasp_ok = all(self.robot.grasp_detected(arm) for arm in self.robot.arms)
+        step = self.controller.step(self.now(), ee_positions(self.robot), state.pose,
+                                    goal if self.anticipation else None, grasp_ok)
+        self.robot.set_base_velocity(*(float(v) for v in step.velocity))
+        self._look_at(step.look_at if self.anticipation else None)
+        dist = float(np.hypot(*(np.asarray(goal)[:2] - state.pose[:2])))
+        if step.state == "reached":
+            self.robot.stop_base()
+            self.feedback_message = f"at the goal of slot {slot.slot_id}"
+            self.emit(f"carried to slot {slot.slot_id}: placing")
+            return Status.SUCCESS
+        if step.state == "released":
+            self.robot.stop_base()
+            return self.fail("co_carrier_released",
+                             f"the person let go {dist:.1f} m from slot {slot.slot_id}")
+        if not self.anticipation:
+            hands_at_rest = step.command is not None and step.command.branch == "idle"
+            obj = se2_compose(state.pose, self._offset)
+            near = float(np.hypot(obj[0] - slot.x, obj[1] - slot.y)) < self.config.tree.baseline_slot_radius
+            if hands_at_rest and near:
+                if self._rest_since is None:
+                    self._rest_since = self.now()
+                if self.now() - self._rest_since >= self.config.tree.baseline_rest_time:
+                    self.robot.stop_base()
+                    self.feedback_message = f"set down at slot {slot.slot_id}"
+                    return Status.SUCCESS
+            else:
+                self._rest_since = None
+        branch = step.command.branch if step.command is not None else step.state
+        self.feedback_message = f"{branch}: {dist:.2f} m to slot {slot.slot_id}"
+        return Status.RUNNING
+
+    def terminate(self, new_status: Status) -> None:
+        if self.robot is not None and new_status is Status.INVALID:
+            self.robot.stop_base()

@@ -1,0 +1,106 @@
+"""Layout leaves: conditions on the layout L, and removing a filled slot."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from py_trees.common import Access, Status
+
+from anticipate.config import Config
+from anticipate.geometry import yaw_error_symmetric
+from anticipate.scene import Area, ObjectClass
+
+from anticipate.behaviors.common import Keys, RobotBehaviour
+
+__all__ = ["LayoutEmpty", "SlotAndObjectAvailable", "UpdateLayout", "placement_errors"]
+
+
+class LayoutEmpty(RobotBehaviour):
+    """SUCCESS when no slot is left in ``/mission/layout`` (or there is no layout), else FAILURE."""
+
+    def __init__(self, name: str = "Layout empty?", config: Config | None = None):
+        super().__init__(name, config)
+        self._bb = self.bb((Keys.LAYOUT, Access.READ))
+
+    def initialise(self) -> None:
+        pass
+
+    def update(self) -> Status:
+        layout = self.get(self._bb, Keys.LAYOUT)
+        left = 0 if layout is None else len(layout)
+        self.feedback_message = f"{left} slots left"
+        return Status.SUCCESS if left == 0 else Status.FAILURE
+
+
+class SlotAndObjectAvailable(RobotBehaviour):
+    """SUCCESS when a slot of ``cls`` is left and an object of ``cls`` is in the pickup area."""
+
+    def __init__(self, name: str, cls: ObjectClass | str, area_key: str, config: Config | None = None):
+        super().__init__(name, config)
+        self.cls = ObjectClass(cls)
+        self.area_key = area_key
+        self._bb = self.bb((Keys.LAYOUT, Access.READ), (area_key, Access.READ))
+
+    def update(self) -> Status:
+        layout = self.get(self._bb, Keys.LAYOUT)
+        if layout is None or not layout.of_class(self.cls):
+            self.feedback_message = f"no {self.cls.value} slot left"
+            return Status.FAILURE
+        area: Area | None = self.get(self._bb, self.area_key)
+        objects = [o for o in self.robot.scene_model().objects_of_class(self.cls)
+                   if np.all(np.isfinite(o.pose)) and (area is None or area.contains(o.pose[:2]))]
+        if not objects:
+            self.feedback_message = f"no {self.cls.value} in the pickup area"
+            return Status.FAILURE
+        self.feedback_message = f"{len(objects)} {self.cls.value}(s) for {len(layout.of_class(self.cls))} slot(s)"
+        return Status.SUCCESS
+
+
+def placement_errors(object_pose, slot, cls: ObjectClass) -> tuple[float, float]:
+    """Translation error (m) and yaw error (deg, honouring the class's symmetry) of a placement."""
+    pose = np.asarray(object_pose, dtype=float)
+    trans = float(np.hypot(pose[0] - slot.x, pose[1] - slot.y))
+    yaw = abs(float(yaw_error_symmetric(pose[2], slot.theta, ObjectClass(cls).yaw_symmetry)))
+    return trans, math.degrees(yaw)
+
+
+class UpdateLayout(RobotBehaviour):
+    """Removes the filled slot ``/task/slot`` from the layout and records the placement.
+
+    Appends to ``/mission/placements`` a dict ``{id, object, class, trans_error_m,
+    yaw_error_deg, time}`` (errors of the object's pose, from the scene model, against the slot)
+    and emits a progress event. Fails with ``no_slot`` when there is no slot to remove.
+    """
+
+    def __init__(self, name: str = "Update layout", config: Config | None = None):
+        super().__init__(name, config)
+        self._bb = self.bb((Keys.LAYOUT, Access.WRITE), (Keys.SLOT, Access.WRITE),
+                           (Keys.OBJECT_ID, Access.READ), (Keys.PLACEMENTS, Access.WRITE))
+
+    def update(self) -> Status:
+        layout = self.get(self._bb, Keys.LAYOUT)
+        slot = self.get(self._bb, Keys.SLOT)
+        if layout is None or slot is None:
+            return self.fail("no_slot", "no slot to remove from the layout")
+        try:
+            layout.remove(slot.slot_id)
+        except KeyError:
+            return self.fail("no_slot", f"slot {slot.slot_id} is not in the layout")
+        object_id = self.get(self._bb, Keys.OBJECT_ID)
+        obj = self.robot.scene_model().object(object_id) if object_id else None
+        record = {"id": slot.slot_id, "object": object_id, "class": ObjectClass(slot.cls).value,
+                  "trans_error_m": float("nan"), "yaw_error_deg": float("nan"), "time": self.now()}
+        if obj is not None and np.all(np.isfinite(obj.pose)):
+            trans, yaw = placement_errors(obj.pose, slot, ObjectClass(slot.cls))
+            record["trans_error_m"], record["yaw_error_deg"] = trans, yaw
+        placements = list(self.get(self._bb, Keys.PLACEMENTS) or [])
+        placements.append(record)
+        self._bb.set(Keys.PLACEMENTS, placements)
+        self._bb.set(Keys.LAYOUT, layout)
+        self._bb.set(Keys.SLOT, None)
+        text = (f"placed {object_id} in slot {slot.slot_id} (error {record['trans_error_m']:.3f} m, "
+                f"{record['yaw_error_deg']:.1f} deg); {len(layout)} slots left")
+        self.emit(text)
+        self.feedback_message = text
+        return Status.SUCCESS

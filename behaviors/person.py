@@ -1,0 +1,60 @@
+"""Person leaves: wait for the co-worker to come to the pickup area."""
+
+from __future__ import annotations
+
+import numpy as np
+from py_trees.common import Access, Status
+
+from anticipate.config import Config
+
+from anticipate.behaviors.common import Keys, RobotBehaviour
+
+__all__ = ["WaitForPerson"]
+
+
+class WaitForPerson(RobotBehaviour):
+    """RUNNING until a tracked person stands within ``pickup.tau_p`` of the area's centre.
+
+    The same selection as Algorithm 2, line 3 (the person closest to the area's centre). Writes
+    ``/task/person_id``. Fails with ``person_never_came`` after ``timeout`` seconds
+    (default ``tree.person_wait_timeout``).
+
+    Args:
+        name: Node name.
+        area_key: Blackboard key of the pickup :class:`~anticipate.scene.Area`.
+        config: Config.
+        timeout: Seconds to wait.
+    """
+
+    def __init__(self, name: str = "Wait for person", area_key: str = Keys.TABLE_AREA,
+                 config: Config | None = None, timeout: float | None = None):
+        super().__init__(name, config)
+        self.area_key = area_key
+        self.timeout = timeout
+        self._bb = self.bb((area_key, Access.READ), (Keys.PERSON_ID, Access.WRITE))
+        self._start = 0.0
+
+    def initialise(self) -> None:
+        super().initialise()
+        self._start = self.now()
+
+    def update(self) -> Status:
+        from anticipate.control.pickup import select_person
+
+        area = self.get(self._bb, self.area_key)
+        if area is None:
+            return self.fail("no_pickup_area", f"{self.area_key} is not set")
+        timeout = self.config.tree.person_wait_timeout if self.timeout is None else self.timeout
+        waited = self.now() - self._start
+        person = select_person(self.robot.scene_model().persons, area, self.config.pickup.tau_p)
+        if person is not None:
+            self._bb.set(Keys.PERSON_ID, int(person.track_id))
+            d = float(np.hypot(*(np.asarray(person.root)[:2] - area.centre[:2])))
+            self.feedback_message = f"person {person.track_id} at {area.name} ({d:.1f} m from its centre)"
+            self.emit(f"table task: person {person.track_id} is at the {area.name}")
+            return Status.SUCCESS
+        if waited > timeout:
+            return self.fail("person_never_came",
+                             f"nobody came to {area.name} within {timeout:.0f} s")
+        self.feedback_message = f"waiting for the person at {area.name} ({waited:.0f} s)"
+        return Status.RUNNING

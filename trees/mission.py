@@ -1,0 +1,101 @@
+"""The mission tree: fill the layout, tables first, then chairs; Alg. 1 beside it; a safety guard."""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import py_trees
+from py_trees.common import ParallelPolicy
+from py_trees.composites import Parallel, Selector, Sequence
+
+from anticipate.behaviors.anticipation import ProjectPredictedPersons
+from anticipate.behaviors.common import Fail, Keys
+from anticipate.behaviors.layout import LayoutEmpty, SlotAndObjectAvailable
+from anticipate.behaviors.perception import Perceiver
+from anticipate.behaviors.safety import SafetyGuard
+from anticipate.config import Config
+from anticipate.scene import ObjectClass
+
+from anticipate.trees.chair_task import create_chair_task
+from anticipate.trees.navigation import create_navigation_subtree
+from anticipate.trees.table_task import create_table_task
+
+__all__ = ["create_mission", "mission_blackboard", "TREES"]
+
+
+def create_mission(config: Config | None = None, anticipation: bool = True,
+                   perceive: Perceiver | None = None) -> py_trees.behaviour.Behaviour:
+    """The whole furniture arrangement.
+
+    Structure::
+
+        Parallel Mission (succeeds with the guarded arrangement)
+          ProjectPredictedPersons            Alg. 1, every tick (anticipation only)
+          SafetyGuard                        holds on stale state, fails with stale_state
+            Selector Arrange layout          (no memory: re-checks the layout every tick)
+              LayoutEmpty?                   SUCCESS ends the mission
+              SuccessIsRunning
+                Selector (memory) Next slot
+                  Sequence: table slot and a table in A_pick^table? -> table task
+                  Sequence: chair slot and a chair in A_pick^chair? -> chair task
+                  Fail no_object_for_slot
+
+    Blackboard inputs: :func:`mission_blackboard`.
+    """
+    cfg = config or Config()
+    tables = Sequence("Tables first", memory=True, children=[
+        SlotAndObjectAvailable("Table slot and table?", ObjectClass.TABLE, Keys.TABLE_AREA, cfg),
+        create_table_task(cfg, anticipation, perceive),
+    ])
+    chairs = Sequence("Then chairs", memory=True, children=[
+        SlotAndObjectAvailable("Chair slot and chair?", ObjectClass.CHAIR, Keys.CHAIR_AREA, cfg),
+        create_chair_task(cfg, perceive),
+    ])
+    next_slot = Selector("Next slot", memory=True, children=[
+        tables, chairs,
+        Fail("Nothing to place", "no_object_for_slot",
+             "slots are left but no matching object is in a pickup area", cfg),
+    ])
+    arrange = Selector("Arrange layout", memory=False, children=[
+        LayoutEmpty("Layout empty?", cfg),
+        py_trees.decorators.SuccessIsRunning("Until the layout is empty", next_slot),
+    ])
+    guarded = SafetyGuard("Safety guard", arrange, cfg)
+    children: list[py_trees.behaviour.Behaviour] = []
+    if anticipation:
+        children.append(ProjectPredictedPersons("Project predicted persons", cfg))
+    children.append(guarded)
+    return Parallel("Mission" if anticipation else "Mission (baseline)",
+                    policy=ParallelPolicy.SuccessOnSelected([guarded], synchronise=False),
+                    children=children)
+
+
+def mission_blackboard(layout, table_area=None, chair_area=None) -> dict:
+    """The blackboard a mission starts from (``MissionRunner(blackboard_init=...)``).
+
+    Args:
+        layout: :class:`~anticipate.scene.Layout` (copied: the mission removes filled slots).
+        table_area: :class:`~anticipate.scene.Area` A_pick^table.
+        chair_area: :class:`~anticipate.scene.Area` A_pick^chair.
+    """
+    return {Keys.LAYOUT: layout.copy(), Keys.TABLE_AREA: table_area, Keys.CHAIR_AREA: chair_area,
+            Keys.PLACEMENTS: [], Keys.FAILURE: None, Keys.FAILURE_MESSAGE: None, Keys.EVENTS: []}
+
+
+def _navigation(config: Config | None = None, anticipation: bool = True,
+                perceive: Perceiver | None = None) -> py_trees.behaviour.Behaviour:
+    return create_navigation_subtree("Navigate", Keys.NAV_GOAL, config)
+
+
+def _chair(config: Config | None = None, anticipation: bool = True,
+           perceive: Perceiver | None = None) -> py_trees.behaviour.Behaviour:
+    return create_chair_task(config, perceive)
+
+
+TREES: dict[str, Callable[..., py_trees.behaviour.Behaviour]] = {
+    "mission": create_mission,
+    "table_task": create_table_task,
+    "chair_task": _chair,
+    "navigation": _navigation,
+}
+"""Tree builders by name, each ``(config=None, anticipation=True, perceive=None) -> root``."""

@@ -1,0 +1,71 @@
+"""Tick cost of the mission tree itself (SPEC section 11: <= 0.5 ms median without leaf work)."""
+
+from __future__ import annotations
+
+import statistics
+import time
+
+import py_trees
+from py_trees.common import Status
+
+from anticipate.config import Config
+
+__all__ = ["bench_tick"]
+
+
+def _hollow_leaves(root: py_trees.behaviour.Behaviour, running: tuple[str, ...]) -> int:
+    """Replaces every leaf's lifecycle by a no-op that returns a fixed status at once.
+
+    Leaves named in ``running`` stay RUNNING, ``Layout empty?`` answers FAILURE (slots are left),
+    every other leaf SUCCESS, so the steady state is the mission mid-carry: the longest active path.
+    """
+    count = 0
+    for node in root.iterate():
+        if node.children:
+            continue
+        if node.name in running:
+            status = Status.RUNNING
+        elif node.name == "Layout empty?":
+            status = Status.FAILURE
+        else:
+            status = Status.SUCCESS
+        node.initialise = lambda: None
+        node.update = lambda status=status: status
+        node.terminate = lambda new_status: None
+        count += 1
+    return count
+
+
+def bench_tick(ticks: int = 2000, config: Config | None = None, anticipation: bool = True) -> float:
+    """Median wall time of one tick of the mission tree without leaf work, ms.
+
+    The mission tree is built as :func:`anticipate.trees.create_mission` builds it, its leaves
+    hollowed (each returns its status at once, see :func:`_hollow_leaves`) and held mid-carry, so a
+    tick is the framework's traversal of the active path: the Parallel with Alg. 1's leaf, the
+    guard, the layout selector, the next-slot selector, the table task's sequence down to the
+    carry leaf, plus py_trees' tick bookkeeping (visitors, handlers).
+
+    Args:
+        ticks: Ticks to time (after 20 warm-up ticks).
+        config: Config for the builders.
+        anticipation: Which mission variant.
+    """
+    from anticipate.trees.mission import create_mission
+
+    root = create_mission(config or Config(), anticipation=anticipation)
+    _hollow_leaves(root, ("Project predicted persons", "Carry compliantly"))
+    guard = next(n for n in root.iterate() if n.name == "Safety guard")
+    guard._stale_for = lambda: 0.0  # the guard's own check reads the robot: not leaf work, but no robot here
+    tree = py_trees.trees.BehaviourTree(root)
+    for _ in range(20):
+        tree.tick()
+    times = []
+    for _ in range(max(1, int(ticks))):
+        t0 = time.perf_counter()
+        tree.tick()
+        times.append(time.perf_counter() - t0)
+    return 1000.0 * statistics.median(times)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    print(f"mission tick without leaf work: {bench_tick():.3f} ms median")
