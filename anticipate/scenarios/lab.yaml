@@ -1,0 +1,78 @@
+# The simulated lab of the full demo (paper Fig. 7): a ~20 x 12 m room (240 m^2) with a table
+# pickup area (4 tables), a chair pickup area (2 chairs), a layout area (4 table slots, 2 chair
+# slots at the tables), an occluding interior wall, 8 external cameras at 2.5 m, a co-carrier and
+# two people walking scripted loops. Units: m, rad (camera fov: degrees). Schema: docs/scenarios.md
+name: lab
+seed: 0
+limits:
+  time_s: 900
+room:
+  thickness: 0.2
+  height: 2.2
+  walls:
+    - [[0.0, 0.0], [20.0, 0.0]]
+    - [[20.0, 0.0], [20.0, 12.0]]
+    - [[20.0, 12.0], [0.0, 12.0]]
+    - [[0.0, 12.0], [0.0, 0.0]]
+  occluders:
+    # A 4 m wall stub from the north wall: the robot drives past its end (8.5, 8.0) on the way
+    # between the layout area and the table pickup area; people come round it.
+    - [[8.5, 12.0], [8.5, 8.0]]
+cameras:
+  - {name: cam_1, position: [0.3, 11.7, 2.5], look_at: [3.8, 8.2, 0.3], fov: 60}
+  - {name: cam_2, position: [0.3, 4.2, 2.5], look_at: [3.8, 8.8, 0.3], fov: 60}
+  - {name: cam_3, position: [8.3, 11.7, 2.5], look_at: [4.0, 8.3, 0.3], fov: 60}
+  - {name: cam_4, position: [8.7, 11.7, 2.5], look_at: [10.5, 7.5, 0.3], fov: 60}
+  - {name: cam_5, position: [8.0, 0.3, 2.5], look_at: [11.5, 3.8, 0.3], fov: 60}
+  - {name: cam_6, position: [15.0, 7.8, 2.5], look_at: [11.5, 3.8, 0.3], fov: 60}
+  - {name: cam_7, position: [19.7, 0.3, 2.5], look_at: [16.5, 3.8, 0.3], fov: 60}
+  - {name: cam_8, position: [19.7, 11.7, 2.5], look_at: [15.5, 5.5, 0.3], fov: 60}
+robot:
+  model: tiago
+  start: [8.0, 4.0, 3.14159265]
+furniture:
+  # Tables stand with their long axis along y (theta = pi/2); table_1 and table_2 side by side,
+  # 5 cm apart; table_3 slightly rotated.
+  - {id: table_1, class: table, pose: [1.8, 8.8, 1.57079633]}
+  - {id: table_2, class: table, pose: [2.65, 8.8, 1.57079633]}
+  - {id: table_3, class: table, pose: [4.3, 8.7, 1.52]}
+  - {id: table_4, class: table, pose: [5.8, 9.0, 1.57079633]}
+  # Chairs face +x (backrest on their -x side, towards the layout area).
+  - {id: chair_1, class: chair, pose: [17.5, 5.5, 0.0]}
+  - {id: chair_2, class: chair, pose: [17.5, 2.8, 0.0]}
+areas:
+  table_pickup: [[0.8, 6.0], [6.8, 6.0], [6.8, 11.3], [0.8, 11.3]]
+  chair_pickup: [[16.2, 1.0], [19.2, 1.0], [19.2, 7.0], [16.2, 7.0]]
+  layout: [[9.5, 1.0], [15.0, 1.0], [15.0, 7.0], [9.5, 7.0]]
+slots:
+  # Two rows of two tables (25 cm apart), a chair at the outer table of each row facing it.
+  - {id: slot_t1, class: table, pose: [10.8, 5.4, 1.57079633]}
+  - {id: slot_t2, class: table, pose: [11.85, 5.4, 1.57079633]}
+  - {id: slot_t3, class: table, pose: [10.8, 2.2, 1.57079633]}
+  - {id: slot_t4, class: table, pose: [11.85, 2.2, 1.57079633]}
+  - {id: slot_c1, class: chair, pose: [12.6, 5.4, 3.14159265]}
+  - {id: slot_c2, class: chair, pose: [12.6, 2.2, 3.14159265]}
+people:
+  - id: operator
+    role: co-carrier
+    start: [3.8, 6.4, 1.57079633]
+  - id: walker_1
+    # Comes round the occluding wall and crosses the robot's way between the areas.
+    start: [11.0, 10.5, 3.14159265]
+    start_time: 5.0
+    loop: true
+    waypoints:
+      - {xy: [9.6, 7.4], speed: 1.2}
+      - {xy: [6.8, 5.2], speed: 1.2}
+      - {xy: [7.0, 2.5], speed: 1.0, wait_s: 2.0}
+      - {xy: [9.2, 3.6], speed: 1.0}
+      - {xy: [11.0, 10.5], speed: 1.3, wait_s: 4.0}
+  - id: walker_2
+    start: [14.5, 8.8, 0.0]
+    start_time: 2.0
+    loop: true
+    waypoints:
+      - {xy: [18.5, 8.8], speed: 0.9}
+      - {xy: [18.5, 10.8], speed: 0.9, wait_s: 1.5}
+      - {xy: [14.5, 10.8], speed: 1.1}
+      - {xy: [14.5, 8.8], speed: 1.1, wait_s: 3.0}

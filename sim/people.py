@@ -1,0 +1,472 @@
+"""Simulated people: a physical body that walks, turns, stops, grips and pulls furniture.
+
+A person is one dynamic body (a 70 kg capsule, 1.75 m tall, radius 0.25 m) kept upright and moved
+by a fixed constraint to the world whose pivot follows a reference pose; the constraint's
+``maxForce`` limits how hard the person pushes furniture and the robot, so contact is physical
+and bounded. The body's weight is carried by a counter-gravity force (the capsule does not touch
+the floor), so the force limit applies to the horizontal push only.
+
+The reference pose moves with a commanded velocity that comes from one of four modes:
+
+- idle (standing, optionally turning to a yaw),
+- goal-directed walking (:meth:`SimPerson.walk_to`): turn toward the goal, walk at a speed with
+  a bounded acceleration, slow down and stop at the goal,
+- scripted waypoints (:meth:`SimPerson.follow_waypoints`): walk the list from a start time,
+  waiting at each waypoint as long as asked, optionally in a loop,
+- a map-frame velocity command (:meth:`SimPerson.set_velocity_command`), used while carrying.
+
+A leash keeps the reference within a few centimetres of the body, so a person blocked by a wall
+does not accumulate a pull that would make them jump once free.
+
+The 17 COCO keypoints (:meth:`SimPerson.keypoints`) come from the body's pose and a walking gait
+whose phase advances with the distance walked (legs and arms swing in opposition); while
+gripping, the wrists sit on the gripped points.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+import pybullet as p
+
+from anticipate.scenario import WaypointSpec
+
+__all__ = ["PersonBody", "SimPerson"]
+
+
+@dataclass(frozen=True)
+class PersonBody:
+    """Physical and gait parameters of a simulated person.
+
+    Attributes:
+        radius: Collision capsule radius, m.
+        height: Body height, m.
+        mass: Mass, kg.
+        max_force: Force limit of the constraint that moves the body, N (a firm human push).
+        max_yaw_rate: Turning rate limit, rad/s.
+        accel: Walking acceleration limit, m/s^2.
+        arrive_tolerance: Distance at which a goal counts as reached, m.
+        yaw_tolerance: Yaw error at which a turn counts as done, rad.
+        hip_height: Height of the root joint (hip centre), m.
+        stride: Distance per full gait cycle (two steps), m.
+        leash: Largest distance between the reference and the body, m.
+        clearance: Gap between the capsule's bottom and the floor, m.
+    """
+
+    radius: float = 0.25
+    height: float = 1.75
+    mass: float = 70.0
+    max_force: float = 400.0
+    max_yaw_rate: float = 2.5
+    accel: float = 1.5
+    arrive_tolerance: float = 0.05
+    yaw_tolerance: float = 0.05
+    hip_height: float = 0.95
+    stride: float = 1.4
+    leash: float = 0.15
+    clearance: float = 0.02
+
+
+_GRAVITY = 9.81
+
+
+def wrap_angle(a: float) -> float:
+    """Scalar wrap to [-pi, pi) (the per-step controller avoids numpy's per-call overhead)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _norm(v) -> float:
+    return math.hypot(float(v[0]), float(v[1]))
+
+
+class SimPerson:
+    """A person in the simulated lab (see the module docstring).
+
+    Args:
+        client: PyBullet client id.
+        person_id: Id of the person.
+        start: ``(x, y, theta)`` initial pose.
+        body: Physical parameters.
+        no_collision_with: Bodies the capsule never collides with (the floor).
+        color: Shirt colour RGBA.
+    """
+
+    def __init__(self, client: int, person_id: str, start: Sequence[float], *,
+                 body: PersonBody | None = None, no_collision_with: Sequence[int] = (),
+                 color: Sequence[float] = (0.15, 0.35, 0.75, 1.0)) -> None:
+        self.client = client
+        self.person_id = person_id
+        self.params = body or PersonBody()
+        bp = self.params
+        self._z = bp.clearance + 0.5 * bp.height  # capsule centre height (the body frame)
+        col = p.createCollisionShape(p.GEOM_CAPSULE, radius=bp.radius,
+                                     height=bp.height - 2.0 * bp.radius, physicsClientId=client)
+        vis = self._visual_shape(color)
+        x, y, th = (float(v) for v in start)
+        self.body_id = p.createMultiBody(
+            baseMass=bp.mass, baseCollisionShapeIndex=col, baseVisualShapeIndex=vis,
+            basePosition=[x, y, self._z], baseOrientation=p.getQuaternionFromEuler([0, 0, th]),
+            physicsClientId=client)
+        izz = 0.5 * bp.mass * bp.radius ** 2
+        # Huge roll/pitch inertia: the constraint's torque limit then cannot be beaten by pushes.
+        p.changeDynamics(self.body_id, -1, localInertiaDiagonal=[1e4, 1e4, izz], lateralFriction=0.6,
+                         linearDamping=0.0, angularDamping=0.0, physicsClientId=client)
+        for other in no_collision_with:
+            p.setCollisionFilterPair(self.body_id, other, -1, -1, 0, physicsClientId=client)
+        self._cid = p.createConstraint(self.body_id, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0],
+                                       [0, 0, 0], [x, y, self._z],
+                                       childFrameOrientation=p.getQuaternionFromEuler([0, 0, th]),
+                                       physicsClientId=client)
+        p.changeConstraint(self._cid, maxForce=bp.max_force, physicsClientId=client)
+        self._ref = np.array([x, y], dtype=float)
+        self._ref_yaw = th
+        self._v_cmd = np.zeros(2)
+        self._omega_cmd = 0.0
+        self._mode = "idle"
+        self._goal: np.ndarray | None = None
+        self._goal_speed = 0.0
+        self._face_yaw: float | None = None
+        self._turn_yaw: float | None = None
+        self._waypoints: list[WaypointSpec] = []
+        self._wp_index = 0
+        self._wp_start = 0.0
+        self._wp_loop = False
+        self._wait_until: float | None = None
+        self._vel_cmd = np.zeros(3)
+        self._time = 0.0
+        self._phase = 0.0
+        self._arrived = True
+        self._grips: list[tuple[int, np.ndarray]] = []  # (constraint id, local point on body)
+        self._grip_body: int | None = None
+        self._grip_hand_local: list[np.ndarray] = []   # hand pivots in the person frame
+        self._grip_hands: list[int] = []               # 0 = left, 1 = right
+
+    # ---- construction ------------------------------------------------------------------------
+    def _visual_shape(self, color) -> int:
+        bp = self.params
+        z0 = -self._z  # floor, in the body frame
+        skin = [0.85, 0.68, 0.55, 1.0]
+        pants = [0.18, 0.18, 0.22, 1.0]
+        shapes = [p.GEOM_CAPSULE, p.GEOM_SPHERE, p.GEOM_CYLINDER, p.GEOM_CYLINDER,
+                  p.GEOM_CYLINDER, p.GEOM_CYLINDER]
+        radii = [0.17, 0.11, 0.075, 0.075, 0.045, 0.045]
+        lengths = [0.45, 0.0, 0.88, 0.88, 0.55, 0.55]
+        positions = [[0, 0, z0 + 1.22], [0.01, 0, z0 + bp.height - 0.12],
+                     [0, 0.1, z0 + 0.46], [0, -0.1, z0 + 0.46],
+                     [0, 0.23, z0 + 1.17], [0, -0.23, z0 + 1.17]]
+        colors = [list(color), skin, pants, pants, list(color), list(color)]
+        return p.createVisualShapeArray(shapeTypes=shapes, radii=radii, lengths=lengths,
+                                        visualFramePositions=positions, rgbaColors=colors,
+                                        physicsClientId=self.client)
+
+    # ---- state ---------------------------------------------------------------------------------
+    def _body_pose(self) -> tuple[np.ndarray, float]:
+        pos, orn = p.getBasePositionAndOrientation(self.body_id, physicsClientId=self.client)
+        yaw = p.getEulerFromQuaternion(orn)[2]
+        return np.asarray(pos, dtype=float), float(yaw)
+
+    def pose(self) -> np.ndarray:
+        """``(x, y, theta)`` of the body on the ground."""
+        pos, yaw = self._body_pose()
+        return np.array([pos[0], pos[1], yaw])
+
+    def root(self) -> np.ndarray:
+        """Hip centre ``(3,)`` in ``map``."""
+        pos, _ = self._body_pose()
+        return np.array([pos[0], pos[1], self.params.hip_height])
+
+    def velocity(self) -> np.ndarray:
+        """Root velocity ``(3,)`` in ``map``."""
+        lin, _ = p.getBaseVelocity(self.body_id, physicsClientId=self.client)
+        return np.asarray(lin, dtype=float)
+
+    @property
+    def arrived(self) -> bool:
+        """True when the last walk (goal or scripted path) is finished and the person stands."""
+        return self._arrived
+
+    @property
+    def walking(self) -> bool:
+        """True while moving under a walking mode (goal or waypoints) or a velocity command."""
+        return (self._mode in ("goal", "waypoints") and not self._arrived) or (
+            self._mode == "velocity" and bool(np.any(self._vel_cmd != 0.0)))
+
+    @property
+    def gripping(self) -> bool:
+        return bool(self._grips)
+
+    @property
+    def gripped_body(self) -> int | None:
+        """Body unique id held by :meth:`grip`, or None."""
+        return self._grip_body
+
+    @property
+    def mode(self) -> str:
+        """``idle``, ``goal``, ``waypoints`` or ``velocity``."""
+        return self._mode
+
+    # ---- commands ------------------------------------------------------------------------------
+    def walk_to(self, xy: Sequence[float], speed: float, face_yaw: float | None = None) -> None:
+        """Walks to ``xy`` at ``speed`` m/s, turning toward it; then turns to ``face_yaw`` if given."""
+        self._mode = "goal"
+        self._goal = np.asarray(xy, dtype=float)[:2].copy()
+        self._goal_speed = max(0.0, float(speed))
+        self._face_yaw = None if face_yaw is None else float(face_yaw)
+        self._arrived = False
+
+    def follow_waypoints(self, waypoints: Sequence[WaypointSpec], start_time: float,
+                         loop: bool = False) -> None:
+        """Walks the waypoints in order from simulated time ``start_time`` (repeating if ``loop``)."""
+        self._mode = "waypoints"
+        self._waypoints = list(waypoints)
+        self._wp_index = 0
+        self._wp_start = float(start_time)
+        self._wp_loop = bool(loop)
+        self._wait_until = None
+        self._goal = None
+        self._arrived = not self._waypoints
+
+    def stop(self) -> None:
+        """Stands still (decelerating) where it is."""
+        self._mode = "idle"
+        self._goal = None
+        self._turn_yaw = None
+        self._vel_cmd[:] = 0.0
+        self._arrived = True
+
+    def turn_to(self, yaw: float) -> None:
+        """Stops walking and turns on the spot to ``yaw``."""
+        self.stop()
+        self._turn_yaw = float(yaw)
+        self._arrived = False
+
+    def set_velocity_command(self, vx: float, vy: float, omega: float) -> None:
+        """Moves with a map-frame velocity (the force stays limited); replaces other modes."""
+        self._mode = "velocity"
+        self._vel_cmd = np.array([vx, vy, omega], dtype=float)
+        self._arrived = False
+
+    def grip(self, body_id: int, local_points: Sequence[np.ndarray], max_force: float = 150.0) -> None:
+        """Grips ``body_id`` at up to two points given in the body's base frame.
+
+        Each hand is a point-to-point constraint limited to ``max_force`` N, pinned where the
+        point is now relative to the person, so gripping causes no jump. Collisions between the
+        person and the gripped body are disabled while gripping (the hands hold it clear).
+        """
+        self.release()
+        pts = [np.asarray(q, dtype=float).reshape(3) for q in local_points][:2]
+        if not pts:
+            return
+        bpos, born = p.getBasePositionAndOrientation(body_id, physicsClientId=self.client)
+        ppos, porn = p.getBasePositionAndOrientation(self.body_id, physicsClientId=self.client)
+        inv_pos, inv_orn = p.invertTransform(ppos, porn)
+        locals_person = []
+        for q in pts:
+            world, _ = p.multiplyTransforms(bpos, born, q.tolist(), [0, 0, 0, 1])
+            local, _ = p.multiplyTransforms(inv_pos, inv_orn, world, [0, 0, 0, 1])
+            locals_person.append(np.asarray(local, dtype=float))
+        # The hand with the larger lateral (y) coordinate in the person frame is the left one.
+        order = np.argsort([-lp[1] for lp in locals_person])
+        p.setCollisionFilterPair(self.body_id, body_id, -1, -1, 0, physicsClientId=self.client)
+        for n in range(p.getNumJoints(body_id, physicsClientId=self.client)):
+            p.setCollisionFilterPair(self.body_id, body_id, -1, n, 0, physicsClientId=self.client)
+        self._grip_body = body_id
+        for hand, k in enumerate(order):
+            cid = p.createConstraint(body_id, -1, self.body_id, -1, p.JOINT_POINT2POINT, [0, 0, 0],
+                                     pts[k].tolist(), locals_person[k].tolist(),
+                                     physicsClientId=self.client)
+            p.changeConstraint(cid, maxForce=float(max_force), physicsClientId=self.client)
+            self._grips.append((cid, pts[k]))
+            self._grip_hand_local.append(locals_person[k])
+            self._grip_hands.append(hand if len(order) == 2 else int(locals_person[k][1] < 0))
+
+    def lift(self, dz: float) -> None:
+        """Raises (or lowers, ``dz`` < 0) the gripping hands by ``dz`` m relative to the body."""
+        for i, (cid, _) in enumerate(self._grips):
+            self._grip_hand_local[i] = self._grip_hand_local[i] + np.array([0.0, 0.0, dz])
+            p.changeConstraint(cid, jointChildPivot=self._grip_hand_local[i].tolist(),
+                               physicsClientId=self.client)
+
+    def release(self) -> None:
+        """Lets go of the gripped body."""
+        for cid, _ in self._grips:
+            p.removeConstraint(cid, physicsClientId=self.client)
+        if self._grip_body is not None:
+            body = self._grip_body
+            p.setCollisionFilterPair(self.body_id, body, -1, -1, 1, physicsClientId=self.client)
+            for n in range(p.getNumJoints(body, physicsClientId=self.client)):
+                p.setCollisionFilterPair(self.body_id, body, -1, n, 1, physicsClientId=self.client)
+        self._grips = []
+        self._grip_hand_local = []
+        self._grip_hands = []
+        self._grip_body = None
+
+    def grip_points_world(self) -> np.ndarray:
+        """``(n, 3)`` map positions of the gripped points (empty when not gripping)."""
+        if not self._grips:
+            return np.zeros((0, 3))
+        bpos, born = p.getBasePositionAndOrientation(self._grip_body, physicsClientId=self.client)
+        out = [p.multiplyTransforms(bpos, born, q.tolist(), [0, 0, 0, 1])[0] for _, q in self._grips]
+        return np.asarray(out, dtype=float)
+
+    # ---- stepping ------------------------------------------------------------------------------
+    def update(self, dt: float) -> None:
+        """Advances the person's controller by ``dt`` (called before every physics step)."""
+        self._time += dt
+        bp = self.params
+        pos, yaw = self._body_pose()
+        xy = pos[:2]
+        v_des, omega_des = self._desired_motion(xy, yaw)
+        dv = v_des - self._v_cmd
+        accel = bp.accel * (2.0 if self._mode == "velocity" else 1.0)
+        n = _norm(dv)
+        if n > accel * dt:
+            dv *= accel * dt / n
+        self._v_cmd = self._v_cmd + dv
+        self._omega_cmd = float(np.clip(omega_des, -bp.max_yaw_rate, bp.max_yaw_rate))
+        self._ref = self._ref + self._v_cmd * dt
+        self._ref_yaw = wrap_angle(self._ref_yaw + self._omega_cmd * dt)
+        lag = self._ref - xy
+        d = _norm(lag)
+        if d > bp.leash:
+            self._ref = xy + lag * (bp.leash / d)
+        yaw_lag = wrap_angle(self._ref_yaw - yaw)
+        if abs(yaw_lag) > 0.3:
+            self._ref_yaw = wrap_angle(yaw + math.copysign(0.3, yaw_lag))
+        p.changeConstraint(self._cid, jointChildPivot=[self._ref[0], self._ref[1], self._z],
+                           jointChildFrameOrientation=p.getQuaternionFromEuler([0, 0, self._ref_yaw]),
+                           maxForce=bp.max_force, physicsClientId=self.client)
+        p.applyExternalForce(self.body_id, -1, [0.0, 0.0, bp.mass * _GRAVITY], pos.tolist(),
+                             p.WORLD_FRAME, physicsClientId=self.client)
+        speed = _norm(self._v_cmd)
+        self._phase = (self._phase + 2.0 * math.pi * speed * dt / bp.stride) % (2.0 * math.pi)
+
+    def _desired_motion(self, xy: np.ndarray, yaw: float) -> tuple[np.ndarray, float]:
+        bp = self.params
+        zero = np.zeros(2)
+        if self._mode == "velocity":
+            return self._vel_cmd[:2].copy(), float(self._vel_cmd[2])
+        if self._mode == "waypoints":
+            return self._waypoint_motion(xy, yaw)
+        if self._mode == "goal" and self._goal is not None:
+            v, om, done = self._goal_motion(xy, yaw, self._goal, self._goal_speed, self._face_yaw)
+            if done:
+                self._arrived = True
+            return v, om
+        if self._turn_yaw is not None:
+            err = wrap_angle(self._turn_yaw - yaw)
+            if abs(err) < bp.yaw_tolerance:
+                self._arrived = True
+                return zero, 0.0
+            return zero, 4.0 * err
+        return zero, 0.0
+
+    def _goal_motion(self, xy, yaw, goal, speed, face_yaw):
+        """Velocity toward ``goal``: turn toward it first, brake to stop on it. Returns done."""
+        bp = self.params
+        err = goal - xy
+        dist = _norm(err)
+        if dist < bp.arrive_tolerance:
+            if face_yaw is None:
+                return np.zeros(2), 0.0, True
+            e = wrap_angle(face_yaw - yaw)
+            return np.zeros(2), 4.0 * e, abs(e) < bp.yaw_tolerance
+        heading = math.atan2(err[1], err[0])
+        yaw_err = wrap_angle(heading - yaw)
+        omega = 4.0 * yaw_err
+        # Walk only roughly facing the goal (people turn, then go); brake to stop on the goal.
+        align = max(0.0, math.cos(yaw_err)) ** 2 if abs(yaw_err) < 1.2 else 0.0
+        brake = math.sqrt(2.0 * bp.accel * max(dist - 0.5 * bp.arrive_tolerance, 0.0))
+        v = min(speed, brake) * align
+        return err / dist * v, omega, False
+
+    def _waypoint_motion(self, xy, yaw):
+        zero = np.zeros(2)
+        if self._time < self._wp_start or not self._waypoints:
+            return zero, 0.0
+        if self._wait_until is not None:
+            if self._time < self._wait_until:
+                return zero, 0.0
+            self._wait_until = None
+            self._advance_waypoint()
+            if self._arrived:
+                return zero, 0.0
+        wp = self._waypoints[self._wp_index]
+        v, om, done = self._goal_motion(xy, yaw, np.asarray(wp.xy, dtype=float), wp.speed, None)
+        if done:
+            if wp.wait_s > 0.0:
+                self._wait_until = self._time + wp.wait_s
+            else:
+                self._advance_waypoint()
+        return v, om
+
+    def _advance_waypoint(self) -> None:
+        if self._wp_index + 1 < len(self._waypoints):
+            self._wp_index += 1
+        elif self._wp_loop:
+            self._wp_index = 0
+        else:
+            self._arrived = True
+            self._mode = "idle"
+            self._turn_yaw = None
+
+    # ---- keypoints -----------------------------------------------------------------------------
+    def keypoints(self) -> np.ndarray:
+        """Ground-truth ``(17, 3)`` COCO keypoints in ``map`` (see the module docstring)."""
+        pos, yaw = self._body_pose()
+        local = self._local_keypoints(yaw, pos)
+        c, s = math.cos(yaw), math.sin(yaw)
+        out = local.copy()
+        out[:, 0] = pos[0] + c * local[:, 0] - s * local[:, 1]
+        out[:, 1] = pos[1] + s * local[:, 0] + c * local[:, 1]
+        return out
+
+    def _local_keypoints(self, yaw: float, pos: np.ndarray) -> np.ndarray:
+        bp = self.params
+        scale = bp.height / 1.75
+        speed = _norm(self._v_cmd)
+        amp = min(1.0, speed / 1.0)
+        phi = self._phase
+        kp = np.zeros((17, 3))
+        kp[0] = (0.10, 0.0, 1.62)
+        kp[1] = (0.08, 0.035, 1.66)
+        kp[2] = (0.08, -0.035, 1.66)
+        kp[3] = (0.0, 0.075, 1.63)
+        kp[4] = (0.0, -0.075, 1.63)
+        kp[5] = (0.0, 0.19, 1.45)
+        kp[6] = (0.0, -0.19, 1.45)
+        kp[11] = (0.0, 0.10, bp.hip_height / scale)
+        kp[12] = (0.0, -0.10, bp.hip_height / scale)
+        thigh, shin, upper, fore = 0.45, 0.42, 0.30, 0.27
+        for side, sign in ((0, 1.0), (1, -1.0)):
+            swing = sign * 0.35 * amp * math.sin(phi)
+            flex = 0.5 * amp * max(0.0, math.sin(phi + sign * 0.5 * math.pi))
+            hip = kp[11 + side]
+            knee = hip + thigh * np.array([math.sin(swing), 0.0, -math.cos(swing)])
+            ankle = knee + shin * np.array([math.sin(swing - flex), 0.0, -math.cos(swing - flex)])
+            kp[13 + side], kp[15 + side] = knee, ankle
+            arm = -sign * 0.4 * amp * math.sin(phi)
+            sh = kp[5 + side]
+            elbow = sh + upper * np.array([math.sin(arm), 0.0, -math.cos(arm)])
+            wrist = elbow + fore * np.array([math.sin(arm + 0.25), 0.0, -math.cos(arm + 0.25)])
+            kp[7 + side], kp[9 + side] = elbow, wrist
+        kp *= scale
+        if self._grips:
+            world = self.grip_points_world()
+            c, s = math.cos(yaw), math.sin(yaw)
+            for (hand, w) in zip(self._grip_hands, world):
+                d = w - pos
+                local = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], w[2]])
+                sh = kp[5 + hand]
+                kp[9 + hand] = local
+                mid = 0.5 * (sh + local)
+                outward = 0.06 if hand == 0 else -0.06
+                kp[7 + hand] = mid + np.array([0.0, outward, -0.08])
+        return kp
+
+    def __repr__(self) -> str:
+        x, y, th = self.pose()
+        return f"SimPerson({self.person_id!r}, pose=({x:.2f}, {y:.2f}, {th:.2f}), mode={self._mode})"

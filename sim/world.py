@@ -1,0 +1,335 @@
+"""The simulated lab: a PyBullet world built from a :class:`~anticipate.scenario.Scenario`.
+
+:class:`SimWorld` owns one PyBullet client (DIRECT unless ``gui``): the floor, the walls and
+occluders as static boxes, the furniture (multi-link URDFs from :mod:`anticipate.sim.assets`), the
+people (:class:`~anticipate.sim.people.SimPerson`; scripted ones start walking on their own) and
+the external cameras (:class:`~anticipate.sim.cameras.ExternalCamera`). Other parts of the
+simulator (the robot, the co-carrier's policy) plug in through :meth:`SimWorld.add_step_hook`,
+which runs before every physics step.
+
+Ground truth (:meth:`SimWorld.object_pose`, :meth:`SimWorld.ground_truth`) exists for metrics
+and tests only; perception must work from rendered images.
+
+Segmentation: every (body, link) the world knows maps to a label ``(class, object_id)`` with
+class ``table`` (tabletop link only), ``table_leg``, ``chair``, ``person``, ``robot`` or
+``wall``, and each label has a stable compact id (:meth:`SimWorld.segmentation_labels`); the floor
+and the sky are 0.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from typing import Callable
+
+import numpy as np
+import pybullet as p
+
+from anticipate.config import Config
+from anticipate.errors import UserError
+from anticipate.geometry import fold_pi
+from anticipate.robot.interface import RGBDFrame
+from anticipate.scenario import FurnitureSpec, Scenario
+from anticipate.scene import (
+    ObjectClass, Person, RobotModelState, SceneModel, SceneObject, StaticMap,
+)
+from anticipate.sim.assets import FURNITURE_FRICTION, furniture_model
+from anticipate.sim.cameras import ExternalCamera, register_labeler
+from anticipate.sim.people import SimPerson
+
+__all__ = ["SimWorld", "GRAVITY", "SOLVER_ITERATIONS"]
+
+GRAVITY = -9.81
+SOLVER_ITERATIONS = 20
+"""Enough for stacked contacts of furniture legs and the grip constraints at 240 Hz."""
+
+_WALL_RGBA = (0.86, 0.84, 0.80, 1.0)
+_FLOOR_RGBA = (0.55, 0.56, 0.58, 1.0)
+_PERSON_COLORS = [(0.15, 0.35, 0.75, 1.0), (0.70, 0.20, 0.20, 1.0), (0.20, 0.60, 0.30, 1.0),
+                  (0.60, 0.45, 0.15, 1.0), (0.50, 0.25, 0.60, 1.0)]
+
+
+class SimWorld:
+    """The simulated lab (see the module docstring).
+
+    Args:
+        scenario: The scenario to build.
+        gui: Open PyBullet's GUI instead of DIRECT.
+        seed: Seed of :attr:`rng` (defaults to the scenario's seed).
+        config: The system config (kept for the parts plugged into the world).
+        dt: Physics time step, s.
+    """
+
+    def __init__(self, scenario: Scenario, *, gui: bool = False, seed: int | None = None,
+                 config: Config | None = None, dt: float = 1.0 / 240.0) -> None:
+        self.scenario = scenario
+        self.config = config or Config()
+        self.dt = float(dt)
+        self.time = 0.0
+        self.seed = scenario.seed if seed is None else int(seed)
+        self.rng = np.random.default_rng(self.seed)
+        if gui and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+            raise UserError("--gui needs a display (DISPLAY is not set); run headless without --gui")
+        self.client = p.connect(p.GUI if gui else p.DIRECT)
+        if self.client < 0:
+            raise UserError("cannot connect to PyBullet (is a GUI already open?)")
+        self._closed = False
+        cid = self.client
+        p.resetSimulation(physicsClientId=cid)
+        p.setGravity(0.0, 0.0, GRAVITY, physicsClientId=cid)
+        p.setTimeStep(self.dt, physicsClientId=cid)
+        p.setPhysicsEngineParameter(numSolverIterations=SOLVER_ITERATIONS,
+                                    deterministicOverlappingPairs=1, physicsClientId=cid)
+        if gui:
+            p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=cid)
+        self._hooks: list[Callable[[float], None]] = []
+        self._labels: dict[tuple[int, int], tuple[str, str]] = {}   # (body, link) or (body, -2)
+        self._label_ids: dict[tuple[str, str], int] = {}
+        self.floor_id = self._make_floor()
+        self.wall_bodies: list[int] = []
+        for i, wall in enumerate(scenario.walls):
+            body = self._make_wall(wall)
+            self.wall_bodies.append(body)
+            self.register_body(body, "wall", f"{'occluder' if wall.occluder else 'wall'}_{i}")
+        self.object_bodies: dict[str, int] = {}
+        self.object_specs: dict[str, FurnitureSpec] = {}
+        self._object_base_height: dict[str, float] = {}
+        for spec in scenario.furniture:
+            self._make_furniture(spec)
+        # Settle the furniture on the floor before anything runs (people are not there yet: their
+        # weight support runs in their own update).
+        for _ in range(10):
+            p.stepSimulation(physicsClientId=cid)
+        self.people: dict[str, SimPerson] = {}
+        for k, spec in enumerate(scenario.people):
+            person = SimPerson(cid, spec.person_id, spec.start, no_collision_with=[self.floor_id],
+                               color=_PERSON_COLORS[k % len(_PERSON_COLORS)])
+            if spec.role == "scripted":
+                person.follow_waypoints(spec.waypoints, spec.start_time, loop=spec.loop)
+            self.people[spec.person_id] = person
+            self.register_body(person.body_id, "person", spec.person_id)
+        self._person_track_ids = {pid: k + 1 for k, pid in enumerate(self.people)}
+        self.cameras: dict[str, ExternalCamera] = {
+            c.name: ExternalCamera(c.name, c.position, c.look_at, c.fov, c.width, c.height)
+            for c in scenario.cameras}
+        self._robot_body: int | None = None
+        self._robot_radius = 0.27
+        self._robot_pose_fn: Callable[[], np.ndarray] | None = None
+        self._robot_velocity_fn: Callable[[], np.ndarray] | None = None
+        register_labeler(cid, self.label_link, self.label_id)
+
+    # ---- building ------------------------------------------------------------------------------
+    def _make_floor(self) -> int:
+        x0, x1, y0, y1 = self.scenario.bounds(margin=1.0)
+        cx, cy = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
+        half = [0.5 * (x1 - x0), 0.5 * (y1 - y0), 0.05]
+        col = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=self.client)
+        vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=_FLOOR_RGBA,
+                                  visualFramePosition=[cx, cy, -0.05], physicsClientId=self.client)
+        body = p.createMultiBody(0.0, col, vis, [0, 0, 0], physicsClientId=self.client)
+        p.changeDynamics(body, -1, lateralFriction=1.0, physicsClientId=self.client)
+        return body
+
+    def _make_wall(self, wall) -> int:
+        x, y, th = wall.pose
+        half = [0.5 * (wall.length + wall.thickness), 0.5 * wall.thickness, 0.5 * wall.height]
+        col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=self.client)
+        vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=_WALL_RGBA,
+                                  physicsClientId=self.client)
+        return p.createMultiBody(0.0, col, vis, [x, y, 0.5 * wall.height],
+                                 p.getQuaternionFromEuler([0, 0, th]), physicsClientId=self.client)
+
+    def _make_furniture(self, spec: FurnitureSpec) -> None:
+        model = furniture_model(spec.cls, spec.size)
+        x, y, th = spec.pose
+        body = p.loadURDF(str(model.urdf), [x, y, model.base_height + 0.001],
+                          p.getQuaternionFromEuler([0, 0, th]), physicsClientId=self.client)
+        for link in [-1] + list(range(p.getNumJoints(body, physicsClientId=self.client))):
+            p.changeDynamics(body, link, lateralFriction=FURNITURE_FRICTION, spinningFriction=0.001,
+                             rollingFriction=0.0, physicsClientId=self.client)
+            if spec.cls == "table":
+                cls = "table" if link == -1 else "table_leg"
+            else:
+                cls = "chair"
+            self._register_label((body, link), (cls, spec.object_id))
+        self.object_bodies[spec.object_id] = body
+        self.object_specs[spec.object_id] = spec
+        self._object_base_height[spec.object_id] = model.base_height
+
+    # ---- labels --------------------------------------------------------------------------------
+    def _register_label(self, key: tuple[int, int], label: tuple[str, str]) -> None:
+        self._labels[key] = label
+        if label not in self._label_ids:
+            self._label_ids[label] = len(self._label_ids) + 1
+
+    def register_body(self, body_id: int, cls: str, object_id: str) -> None:
+        """Labels every link of ``body_id`` as ``(cls, object_id)`` for segmentation."""
+        self._register_label((body_id, -2), (cls, object_id))
+
+    def attach_robot(self, body_id: int, footprint_radius: float = 0.27, object_id: str = "robot",
+                     pose_fn: Callable[[], np.ndarray] | None = None,
+                     velocity_fn: Callable[[], np.ndarray] | None = None) -> None:
+        """Declares the robot's body: it is labelled ``robot`` and appears in :meth:`ground_truth`.
+
+        Args:
+            body_id: The robot's body.
+            footprint_radius: Base radius, m.
+            object_id: Label of the robot in segmentation.
+            pose_fn: Ground-truth ``(x, y, theta)`` of ``base_link`` (needed when the base moves
+                through joints rather than as the body's base); defaults to the body's base pose.
+            velocity_fn: Ground-truth ``(vx, vy, omega)`` in ``base_link``; defaults to the body's
+                base velocity.
+        """
+        self._robot_body = int(body_id)
+        self._robot_radius = float(footprint_radius)
+        self._robot_pose_fn = pose_fn
+        self._robot_velocity_fn = velocity_fn
+        self.register_body(body_id, "robot", object_id)
+
+    def robot_pose(self) -> np.ndarray | None:
+        """GROUND TRUTH pose of the attached robot, or None without one."""
+        if self._robot_body is None:
+            return None
+        if self._robot_pose_fn is not None:
+            return np.asarray(self._robot_pose_fn(), dtype=float)[:3].copy()
+        pos, orn = p.getBasePositionAndOrientation(self._robot_body, physicsClientId=self.client)
+        return np.array([pos[0], pos[1], p.getEulerFromQuaternion(orn)[2]])
+
+    def label_link(self, body_id: int, link_index: int) -> tuple[str, str] | None:
+        """``(class, object_id)`` of a body's link, or None for the floor. Unknown bodies are taken
+        for the robot (it is the only body the world did not build)."""
+        label = self._labels.get((body_id, link_index)) or self._labels.get((body_id, -2))
+        if label is not None:
+            return label
+        if body_id == self.floor_id:
+            return None
+        self._register_label((body_id, -2), ("robot", "robot"))
+        return ("robot", "robot")
+
+    def label_id(self, label: tuple[str, str]) -> int:
+        """Stable compact segmentation id of a label (registered on first use)."""
+        if label not in self._label_ids:
+            self._label_ids[label] = len(self._label_ids) + 1
+        return self._label_ids[label]
+
+    def segmentation_labels(self) -> dict[int, tuple[str, str]]:
+        """Compact id -> ``(class, object_id)`` of everything the world labels (0 = background)."""
+        return {idx: label for label, idx in self._label_ids.items()}
+
+    # ---- stepping ------------------------------------------------------------------------------
+    def add_step_hook(self, fn: Callable[[float], None]) -> None:
+        """Calls ``fn(dt)`` before every physics step (after the people's own update)."""
+        self._hooks.append(fn)
+
+    def remove_step_hook(self, fn: Callable[[float], None]) -> None:
+        """Removes a hook added with :meth:`add_step_hook` (no-op if absent)."""
+        if fn in self._hooks:
+            self._hooks.remove(fn)
+
+    def step(self, n: int = 1) -> None:
+        """Runs ``n`` physics steps: people, hooks, ``stepSimulation``; advances :attr:`time`."""
+        cid = self.client
+        people = list(self.people.values())
+        for _ in range(int(n)):
+            for person in people:
+                person.update(self.dt)
+            for hook in self._hooks:
+                hook(self.dt)
+            p.stepSimulation(physicsClientId=cid)
+            self.time += self.dt
+
+    def run(self, seconds: float) -> None:
+        """Steps for ``seconds`` of simulated time."""
+        self.step(max(0, int(round(seconds / self.dt))))
+
+    # ---- maps and ground truth -----------------------------------------------------------------
+    def static_map(self, resolution: float = 0.05) -> StaticMap:
+        """Occupancy grid of the walls and occluders (not furniture, people or the robot)."""
+        x0, x1, y0, y1 = self.scenario.bounds(margin=0.5)
+        w = int(math.ceil((x1 - x0) / resolution))
+        h = int(math.ceil((y1 - y0) / resolution))
+        xs = x0 + (np.arange(w) + 0.5) * resolution
+        ys = y0 + (np.arange(h) + 0.5) * resolution
+        gx, gy = np.meshgrid(xs, ys)
+        occ = np.zeros((h, w), dtype=bool)
+        for wall in self.scenario.walls:
+            cx, cy, th = wall.pose
+            c, s = math.cos(th), math.sin(th)
+            dx, dy = gx - cx, gy - cy
+            along = c * dx + s * dy
+            across = -s * dx + c * dy
+            half_len = 0.5 * (wall.length + wall.thickness) + 0.5 * resolution
+            half_th = 0.5 * wall.thickness + 0.5 * resolution
+            occ |= (np.abs(along) <= half_len) & (np.abs(across) <= half_th)
+        return StaticMap(occupancy=occ, resolution=float(resolution), origin=(float(x0), float(y0)))
+
+    def object_pose(self, object_id: str) -> np.ndarray:
+        """GROUND TRUTH ``(x, y, theta)`` of a piece of furniture (metrics and tests only).
+
+        Tables keep theta in [0, pi) (their 180 degree symmetry).
+        """
+        body = self.object_bodies[object_id]
+        pos, orn = p.getBasePositionAndOrientation(body, physicsClientId=self.client)
+        yaw = p.getEulerFromQuaternion(orn)[2]
+        if self.object_specs[object_id].cls == "table":
+            yaw = fold_pi(yaw)
+        return np.array([pos[0], pos[1], yaw])
+
+    def object_height(self, object_id: str) -> float:
+        """GROUND TRUTH lift of a piece of furniture above its resting height, m."""
+        pos, _ = p.getBasePositionAndOrientation(self.object_bodies[object_id],
+                                                 physicsClientId=self.client)
+        return float(pos[2] - self._object_base_height[object_id])
+
+    def ground_truth(self) -> SceneModel:
+        """GROUND TRUTH scene model: every person, the robot (if attached), every object."""
+        persons = [Person(track_id=self._person_track_ids[pid], keypoints=person.keypoints(),
+                          velocity=person.velocity(), stamp=self.time)
+                   for pid, person in self.people.items()]
+        objects = []
+        for oid, spec in self.object_specs.items():
+            objects.append(SceneObject(object_id=oid, cls=ObjectClass(spec.cls),
+                                       pose=self.object_pose(oid), size=spec.size, stamp=self.time,
+                                       covariance=np.zeros((3, 3)), confidence=1.0, mesh=spec.cls))
+        robot = None
+        if self._robot_body is not None:
+            pose = self.robot_pose()
+            if self._robot_velocity_fn is not None:
+                vel = np.asarray(self._robot_velocity_fn(), dtype=float)[:3].copy()
+            else:
+                lin, ang = p.getBaseVelocity(self._robot_body, physicsClientId=self.client)
+                c, s = math.cos(pose[2]), math.sin(pose[2])
+                vel = np.array([c * lin[0] + s * lin[1], -s * lin[0] + c * lin[1], ang[2]])
+            robot = RobotModelState(pose=pose, velocity=vel,
+                                    stamp=self.time, covariance=np.zeros((3, 3)),
+                                    footprint_radius=self._robot_radius)
+        return SceneModel(stamp=self.time, persons=persons, robot=robot, objects=objects)
+
+    # ---- cameras -------------------------------------------------------------------------------
+    def render_camera(self, name: str) -> RGBDFrame:
+        """One frame of the external camera ``name`` (``frame_id`` ``map``, stable seg ids)."""
+        cam = self.cameras[name]
+        return cam.render(self.client, self.label_link, label_id=self.label_id, stamp=self.time)
+
+    # ---- lifetime ------------------------------------------------------------------------------
+    def close(self) -> None:
+        """Disconnects the PyBullet client (idempotent)."""
+        if not self._closed:
+            self._closed = True
+            register_labeler(self.client, None)
+            try:
+                p.disconnect(physicsClientId=self.client)
+            except p.error:
+                pass
+
+    def __enter__(self) -> "SimWorld":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __del__(self) -> None:  # pragma: no cover - best effort
+        try:
+            self.close()
+        except Exception:
+            pass
