@@ -1,0 +1,288 @@
+"""ROS 2 wiring of the robot: topic names, frames, QoS, message variants, joint names.
+
+The defaults are those of a PAL TIAGo++ running ROS 2 Jazzy with Nav2 (``ros2_control``
+controllers, AMCL, the ``goal_pose`` topic of Nav2's BT navigator). A YAML file mirrors the
+dataclass tree (see ``ros2_defaults.yaml`` next to this module, which holds the same values) and
+overrides any of them::
+
+    ros = load_ros2_config("my_robot.yaml")
+
+This module is pure Python: it imports no rclpy, so configs can be built and validated anywhere.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, get_args, get_origin, get_type_hints
+
+import yaml
+
+from anticipate.config import ConfigError
+
+__all__ = [
+    "DEFAULTS_YAML",
+    "TopicNames",
+    "FrameNames",
+    "QosConfig",
+    "JointNames",
+    "HeadGeometry",
+    "BehaviourConfig",
+    "Ros2Config",
+    "load_ros2_config",
+    "apply_ros2_overrides",
+]
+
+DEFAULTS_YAML = Path(__file__).with_name("ros2_defaults.yaml")
+"""The TIAGo++ defaults as a YAML file (a template to copy and edit)."""
+
+
+@dataclass
+class TopicNames:
+    """Topic and service names (absolute names; remap here instead of on the command line)."""
+
+    cmd_vel: str = "/mobile_base_controller/cmd_vel"
+    """Base velocity command of the omni base controller."""
+    cmd_vel_stamped: bool = True
+    """Publish ``geometry_msgs/TwistStamped`` (Jazzy ros2_control default) or plain ``Twist``."""
+    joint_states: str = "/joint_states"
+    odom: str = "/mobile_base_controller/odom"
+    map_pose: str = "/amcl_pose"
+    """Localisation in ``map`` (``PoseWithCovarianceStamped``), e.g. from AMCL."""
+    goal_pose: str = "/goal_pose"
+    """Nav2 BT navigator goal topic (``PoseStamped``)."""
+    virtual_cloud: str = "/anticipate/virtual_obstacles"
+    """Alg. 1 cloud for the Nav2 obstacle layer (``PointCloud2`` in ``base_link``)."""
+    arm_trajectory: dict[str, str] = field(default_factory=lambda: {
+        "left": "/arm_left_controller/joint_trajectory",
+        "right": "/arm_right_controller/joint_trajectory",
+    })
+    head_trajectory: str = "/head_controller/joint_trajectory"
+    gripper_trajectory: dict[str, str] = field(default_factory=lambda: {
+        "left": "/gripper_left_controller/joint_trajectory",
+        "right": "/gripper_right_controller/joint_trajectory",
+    })
+    compliance_service: str = "/arm_compliance/set_enabled"
+    """``std_srvs/SetBool``: true = gravity compensation with low stiffness."""
+    compliance_payload: str = "/arm_compliance/payload_kg"
+    """``std_msgs/Float64`` payload held in compliance, published before each service call."""
+    rgb: str = "/head_front_camera/rgb/image_raw"
+    depth: str = "/head_front_camera/depth_registered/image_raw"
+    camera_info: str = "/head_front_camera/rgb/camera_info"
+    scan: str = "/scan_raw"
+    map: str = "/map"
+    persons: str = "/sensor_network/persons"
+    """Scene model: persons as ``PointCloud2`` (one point per keypoint)."""
+    objects: str = "/sensor_network/objects"
+    """Scene model: object poses as ``PoseArray``."""
+    objects_meta: str = "/sensor_network/objects_meta"
+    """Scene model: ``std_msgs/String`` JSON sidecar of ``objects`` (ids, classes, sizes)."""
+    robot_estimate: str = "/initialpose"
+    """The sensor network's robot pose estimate (``PoseWithCovarianceStamped``, AMCL re-seed)."""
+    markers: str = "/sensor_network/markers"
+    anticipated_goal: str = "/anticipate/anticipated_goal"
+
+
+@dataclass
+class FrameNames:
+    """REP-105 frames."""
+
+    map: str = "map"
+    odom: str = "odom"
+    base: str = "base_link"
+    camera: str = "head_front_camera_rgb_optical_frame"
+
+
+@dataclass
+class QosConfig:
+    """Quality of service of the subscriptions and publishers."""
+
+    sensor_reliability: str = "best_effort"
+    """Subscriptions to joint states, odometry, scan, images: ``best_effort`` (matches both
+    reliable and best-effort publishers) or ``reliable``."""
+    depth: int = 10
+    """History depth of every queue."""
+    map_transient_local: bool = True
+    """``/map`` is latched by the map server (transient-local durability)."""
+
+
+@dataclass
+class JointNames:
+    """Joint names of the TIAGo++ and gripper positions."""
+
+    arms: dict[str, list[str]] = field(default_factory=lambda: {
+        arm: [f"arm_{arm}_{i}_joint" for i in range(1, 8)] for arm in ("left", "right")
+    })
+    head: list[str] = field(default_factory=lambda: ["head_1_joint", "head_2_joint"])
+    """Pan, tilt."""
+    grippers: dict[str, list[str]] = field(default_factory=lambda: {
+        arm: [f"gripper_{arm}_left_finger_joint", f"gripper_{arm}_right_finger_joint"]
+        for arm in ("left", "right")
+    })
+    gripper_open: float = 0.044
+    """Finger joint position when open, m."""
+    gripper_closed: float = 0.0
+    """Finger joint position when fully closed (nothing held), m."""
+
+
+@dataclass
+class HeadGeometry:
+    """Approximate head kinematics for look-at and the camera pose (no tf on this side)."""
+
+    pan_origin: list[float] = field(default_factory=lambda: [0.18, 0.0, 1.25])
+    """Pan/tilt axes intersection in ``base_link`` (torso at mid height), m."""
+    camera_offset: list[float] = field(default_factory=lambda: [0.07, 0.0, 0.10])
+    """Camera optical centre relative to the pan/tilt point in the head frame, m."""
+    tilt_sign: float = 1.0
+    """+1 when a positive tilt joint angle looks up (TIAGo's ``head_2_joint``), -1 otherwise."""
+    pan_limits: list[float] = field(default_factory=lambda: [-1.24, 1.24])
+    tilt_limits: list[float] = field(default_factory=lambda: [-0.98, 0.79])
+
+
+@dataclass
+class BehaviourConfig:
+    """Timing and tolerances of the backend's own logic."""
+
+    command_rate: float = 20.0
+    """The base command is re-published (or zeroed) at this rate, Hz."""
+    joint_tolerance: float = 0.02
+    """A joint trajectory is done when every joint is within this of its target, rad or m."""
+    trajectory_time_tolerance: float = 1.0
+    """... or this long after the trajectory's duration, s (then SUCCEEDED with a message)."""
+    trajectory_sample_period: float = 0.1
+    """Jerk-limited arm motions are sent as points this far apart (positions + velocities), s."""
+    default_joint_speed: float = 0.6
+    """Joint speed that sets a trajectory's duration when none is given, rad/s."""
+    gripper_tolerance: float = 0.002
+    """A gripper is open or closed when every finger is within this of its target, m."""
+    gripper_duration: float = 1.0
+    """Duration of an open or close trajectory, s."""
+    grasp_min_opening: float = 0.003
+    """Fingers that stop above this position (per finger) are holding something, m."""
+    grasp_stall_velocity: float = 0.002
+    """Fingers moving slower than this are stopped, m/s."""
+    goal_update_threshold: float = 0.05
+    """``update_goal`` re-sends the Nav2 goal only when it moved this much (m, or rad), m."""
+    nav_min_progress: float = 0.05
+    """Navigation must get this much closer within ``nav.progress_timeout``, m."""
+    state_timeout: float = 5.0
+    """``wait_for_state`` default timeout, s."""
+    warn_throttle: float = 2.0
+    """Repeated warnings of one kind are printed at most this often, s."""
+    odom_history: float = 3.0
+    """Odometry kept to dead-reckon from the last map pose, s."""
+    use_odom_as_map: bool = False
+    """No localisation running: take the odometry pose as the ``map`` pose (odom == map)."""
+    virtual_cloud_stale: float = 1.0
+    """The virtual cloud goes empty when ``publish_virtual_obstacles`` was not called for this
+    long, s (a stopped producer must not leave phantom obstacles, nor hide real ones)."""
+
+
+@dataclass
+class Ros2Config:
+    """All ROS 2 wiring of one robot."""
+
+    topics: TopicNames = field(default_factory=TopicNames)
+    frames: FrameNames = field(default_factory=FrameNames)
+    qos: QosConfig = field(default_factory=QosConfig)
+    joints: JointNames = field(default_factory=JointNames)
+    head: HeadGeometry = field(default_factory=HeadGeometry)
+    behaviour: BehaviourConfig = field(default_factory=BehaviourConfig)
+    laser_origin: list[float] = field(default_factory=lambda: [0.202, 0.0, 0.099])
+    """Laser scanner position in ``base_link`` (TIAGo base laser), m."""
+
+
+def _coerce(value: Any, hint: Any, where: str, source: str) -> Any:
+    origin = get_origin(hint)
+    if hint is bool:
+        if isinstance(value, bool):
+            return value
+        raise ConfigError(f"{source}: {where}: expected true or false, got {value!r}")
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{source}: {where}: expected an integer, got {value!r}")
+        return value
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                or not math.isfinite(float(value)):
+            raise ConfigError(f"{source}: {where}: expected a finite number, got {value!r}")
+        return float(value)
+    if hint is str:
+        if not isinstance(value, str) or not value:
+            raise ConfigError(f"{source}: {where}: expected a non-empty string, got {value!r}")
+        return value
+    if origin is list:
+        if not isinstance(value, list):
+            raise ConfigError(f"{source}: {where}: expected a list, got {value!r}")
+        (item,) = get_args(hint)
+        return [_coerce(v, item, f"{where}[{i}]", source) for i, v in enumerate(value)]
+    if origin is dict:
+        if not isinstance(value, dict):
+            raise ConfigError(f"{source}: {where}: expected a mapping, got {value!r}")
+        _, item = get_args(hint)
+        return {str(k): _coerce(v, item, f"{where}.{k}", source) for k, v in value.items()}
+    return value
+
+
+def _apply(obj: Any, data: Any, prefix: str, source: str) -> Any:
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: {prefix or 'top level'}: expected a mapping, "
+                          f"got {type(data).__name__}")
+    hints = get_type_hints(type(obj))
+    names = {f.name for f in dataclasses.fields(obj)}
+    changes = {}
+    for key, value in data.items():
+        where = f"{prefix}.{key}" if prefix else str(key)
+        if key not in names:
+            raise ConfigError(f"{source}: {where}: unknown key (known: {', '.join(sorted(names))})")
+        current = getattr(obj, key)
+        if dataclasses.is_dataclass(current):
+            changes[key] = _apply(current, value, where, source)
+        else:
+            changes[key] = _coerce(value, hints[key], where, source)
+    return dataclasses.replace(obj, **changes)
+
+
+def _validate(ros: Ros2Config, source: str) -> Ros2Config:
+    if ros.qos.sensor_reliability not in ("best_effort", "reliable"):
+        raise ConfigError(f"{source}: qos.sensor_reliability: expected best_effort or reliable, "
+                          f"got {ros.qos.sensor_reliability!r}")
+    for arm, names in ros.joints.arms.items():
+        if len(names) != 7:
+            raise ConfigError(f"{source}: joints.arms.{arm}: expected 7 joint names, got {len(names)}")
+    if len(ros.joints.head) != 2:
+        raise ConfigError(f"{source}: joints.head: expected 2 joint names (pan, tilt)")
+    for key in ("pan_origin", "camera_offset"):
+        if len(getattr(ros.head, key)) != 3:
+            raise ConfigError(f"{source}: head.{key}: expected 3 numbers")
+    if len(ros.laser_origin) != 3:
+        raise ConfigError(f"{source}: laser_origin: expected 3 numbers")
+    if ros.behaviour.command_rate <= 0:
+        raise ConfigError(f"{source}: behaviour.command_rate: must be positive")
+    return ros
+
+
+def apply_ros2_overrides(ros: Ros2Config, overrides: dict, source: str = "overrides") -> Ros2Config:
+    """A new config with ``overrides`` (a nested mapping like the YAML file) applied."""
+    return _validate(_apply(ros, overrides, "", source), source)
+
+
+def load_ros2_config(path: str | Path | None = None, base: Ros2Config | None = None) -> Ros2Config:
+    """TIAGo++ defaults, overridden by the YAML file at ``path`` (if given).
+
+    Raises:
+        ConfigError: The file is unreadable, not YAML, or has an unknown key or a bad value.
+    """
+    ros = base or Ros2Config()
+    if path is None:
+        return ros
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+    return apply_ros2_overrides(ros, data, str(path))

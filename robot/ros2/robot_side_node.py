@@ -1,0 +1,209 @@
+"""The robot's half of the wire: what a TIAGo++'s drivers, controllers, AMCL and Nav2 do.
+
+``RobotSideNode`` publishes joint states, odometry, the ``map`` pose, the laser, RGB-D and the
+static map, and turns what :class:`~anticipate.robot.ros2.backend.Ros2Robot` sends (base
+velocity, Nav2 goals, joint trajectories, compliance requests, the virtual obstacle cloud) into
+plain numpy callbacks. A simulator bridge (``anticipate sim-bridge``) wires these callbacks to the
+simulated robot; the backend's tests use it as the robot. Topic names, types and QoS come from the
+same :class:`~anticipate.robot.ros2.config.Ros2Config`, so both halves always match.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+
+import anticipate.robot.ros2  # noqa: F401  (DDS environment defaults)
+import rclpy
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, Twist, TwistStamped
+from nav_msgs.msg import OccupancyGrid, Odometry
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import CameraInfo, Image, JointState, LaserScan as LaserScanMsg, PointCloud2
+from std_msgs.msg import Float64
+from std_srvs.srv import SetBool
+from trajectory_msgs.msg import JointTrajectory
+
+from anticipate.robot.interface import LaserScan, RGBDFrame
+from anticipate.robot.ros2.config import Ros2Config
+from anticipate.robot.ros2.messages import (MalformedMessage, cloud_to_xyz,
+                                            intrinsics_to_camera_info, laser_scan_to_msg,
+                                            make_joint_state, make_odometry,
+                                            make_pose_with_covariance, numpy_to_image,
+                                            parse_joint_trajectory, parse_pose_stamped,
+                                            parse_twist, static_map_to_grid)
+from anticipate.scene import StaticMap
+
+__all__ = ["RobotSideNode"]
+
+TrajectoryCallback = Callable[[str, list[str], np.ndarray, np.ndarray], None]
+"""``(controller topic, joint names, positions (P, J), times from start (P,))``."""
+
+
+class RobotSideNode:
+    """Publishes the robot's state and receives the backend's commands.
+
+    Args:
+        ros: Topics, frames, QoS (the same config the backend uses).
+        node_name: Name of the node.
+        context: An initialised context to live in (None: create and own one, with ``domain_id``).
+        on_cmd_vel: Called with ``(v_x, v_y, omega)`` for every base command.
+        on_goal: Called with the Nav2 goal ``(x, y, theta)`` in ``map``.
+        on_trajectory: Called for every arm, head or gripper trajectory.
+        on_compliance: Called with ``(enabled, payload_kg)``; returns whether it was applied.
+            None: no compliance service is offered.
+        on_virtual_cloud: Called with the ``(N, 3)`` virtual obstacle points in ``base_link``.
+    """
+
+    def __init__(self, ros: Ros2Config | None = None, *, node_name: str = "anticipate_robot_side",
+                 context: Context | None = None, domain_id: int | None = None,
+                 on_cmd_vel: Callable[[np.ndarray], None] | None = None,
+                 on_goal: Callable[[np.ndarray], None] | None = None,
+                 on_trajectory: TrajectoryCallback | None = None,
+                 on_compliance: Callable[[bool, float], bool] | None = None,
+                 on_virtual_cloud: Callable[[np.ndarray], None] | None = None) -> None:
+        self.ros = ros or Ros2Config()
+        self.payload_kg = 0.0
+        self.rejected = 0
+        """Received commands that were malformed and ignored."""
+        self._owns_context = context is None
+        if context is None:
+            context = Context()
+            rclpy.init(context=context, domain_id=domain_id)
+        self.context = context
+        self.node = rclpy.create_node(node_name, context=context)
+        self.executor: SingleThreadedExecutor | None = None
+        if self._owns_context:
+            self.executor = SingleThreadedExecutor(context=context)
+            self.executor.add_node(self.node)
+        self._closed = False
+
+        t, depth, node = self.ros.topics, self.ros.qos.depth, self.node
+        reliable = QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
+                              reliability=ReliabilityPolicy.RELIABLE)
+        latched = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self._pubs = {
+            "joints": node.create_publisher(JointState, t.joint_states, reliable),
+            "odom": node.create_publisher(Odometry, t.odom, reliable),
+            "map_pose": node.create_publisher(PoseWithCovarianceStamped, t.map_pose, reliable),
+            "scan": node.create_publisher(LaserScanMsg, t.scan, reliable),
+            "rgb": node.create_publisher(Image, t.rgb, reliable),
+            "depth": node.create_publisher(Image, t.depth, reliable),
+            "info": node.create_publisher(CameraInfo, t.camera_info, reliable),
+            "map": node.create_publisher(OccupancyGrid, t.map,
+                                         latched if self.ros.qos.map_transient_local else reliable),
+        }
+
+        def guard(fn):
+            def cb(msg) -> None:
+                try:
+                    fn(msg)
+                except (MalformedMessage, ValueError) as exc:
+                    self.rejected += 1
+                    node.get_logger().warning(f"ignored a malformed command: {exc}",
+                                              throttle_duration_sec=2.0)
+            return cb
+
+        cmd_type = TwistStamped if t.cmd_vel_stamped else Twist
+        if on_cmd_vel is not None:
+            node.create_subscription(cmd_type, t.cmd_vel,
+                                     guard(lambda msg: on_cmd_vel(parse_twist(msg))), reliable)
+        if on_goal is not None:
+            node.create_subscription(
+                PoseStamped, t.goal_pose,
+                guard(lambda msg: on_goal(parse_pose_stamped(msg, self.ros.frames.map)[0])),
+                reliable)
+        if on_trajectory is not None:
+            for topic in [*t.arm_trajectory.values(), t.head_trajectory,
+                          *t.gripper_trajectory.values()]:
+                node.create_subscription(
+                    JointTrajectory, topic,
+                    guard(lambda msg, topic=topic: on_trajectory(topic, *parse_joint_trajectory(msg))),
+                    reliable)
+        if on_virtual_cloud is not None:
+            node.create_subscription(PointCloud2, t.virtual_cloud,
+                                     guard(lambda msg: on_virtual_cloud(cloud_to_xyz(msg))),
+                                     reliable)
+        node.create_subscription(Float64, t.compliance_payload, self._on_payload, reliable)
+        if on_compliance is not None:
+            def serve(request, response):
+                try:
+                    ok = bool(on_compliance(bool(request.data), self.payload_kg))
+                except Exception as exc:  # noqa: BLE001  a service must always answer
+                    ok, response.message = False, f"{type(exc).__name__}: {exc}"
+                else:
+                    response.message = "applied" if ok else "refused"
+                response.success = ok
+                return response
+            node.create_service(SetBool, t.compliance_service, serve)
+
+    def _on_payload(self, msg: Float64) -> None:
+        if np.isfinite(msg.data):
+            self.payload_kg = float(msg.data)
+
+    # ---- state out ----------------------------------------------------------------------
+    def now(self) -> float:
+        return self.node.get_clock().now().nanoseconds * 1e-9
+
+    def publish_joint_states(self, positions: Mapping[str, float], stamp: float | None = None,
+                             velocities: Mapping[str, float] | None = None) -> None:
+        self._pubs["joints"].publish(make_joint_state(positions, self._t(stamp), velocities))
+
+    def publish_odometry(self, pose: Sequence[float], velocity: Sequence[float],
+                         stamp: float | None = None) -> None:
+        """Odometry pose in ``odom`` and velocity in ``base_link``."""
+        self._pubs["odom"].publish(make_odometry(pose, velocity, self._t(stamp),
+                                                 self.ros.frames.odom, self.ros.frames.base))
+
+    def publish_map_pose(self, pose: Sequence[float], covariance: np.ndarray | None = None,
+                         stamp: float | None = None) -> None:
+        """The localisation's pose in ``map`` (as AMCL would)."""
+        self._pubs["map_pose"].publish(make_pose_with_covariance(
+            pose, np.eye(3) * 1e-3 if covariance is None else covariance, self.ros.frames.map,
+            self._t(stamp)))
+
+    def publish_scan(self, scan: LaserScan, frame_id: str = "base_laser_link") -> None:
+        self._pubs["scan"].publish(laser_scan_to_msg(scan, frame_id))
+
+    def publish_rgbd(self, frame: RGBDFrame) -> None:
+        """Colour (rgb8), depth (32FC1, metres) and camera info of one head-camera frame."""
+        cam = self.ros.frames.camera
+        self._pubs["rgb"].publish(numpy_to_image(frame.rgb, "rgb8", cam, frame.stamp))
+        depth = np.nan_to_num(np.asarray(frame.depth, dtype=np.float32), nan=0.0)
+        self._pubs["depth"].publish(numpy_to_image(depth, "32FC1", cam, frame.stamp))
+        self._pubs["info"].publish(intrinsics_to_camera_info(frame.intrinsics, cam, frame.stamp))
+
+    def publish_map(self, static_map: StaticMap, stamp: float | None = None) -> None:
+        """The static map (latched: late subscribers get it too)."""
+        self._pubs["map"].publish(static_map_to_grid(static_map, self.ros.frames.map,
+                                                     self._t(stamp)))
+
+    def _t(self, stamp: float | None) -> float:
+        return self.now() if stamp is None else float(stamp)
+
+    # ---- life cycle ---------------------------------------------------------------------
+    def spin(self, duration: float) -> None:
+        """Processes callbacks for ``duration`` s (only when the node owns its context)."""
+        if self.executor is None:
+            raise RuntimeError("RobotSideNode: spin the executor of the context you passed")
+        end = time.monotonic() + max(duration, 0.0)
+        while not self._closed:
+            remaining = end - time.monotonic()
+            self.executor.spin_once(timeout_sec=max(remaining, 0.0))
+            if remaining <= 0:
+                return
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        if self.executor is not None:
+            self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        if self._owns_context:
+            self.context.try_shutdown()

@@ -1,0 +1,52 @@
+# ROS 2 wiring of a PAL TIAGo++ (ROS 2 Jazzy, ros2_control, Nav2 + AMCL): the defaults of
+# anticipate.robot.ros2.config.Ros2Config. Copy this file, edit what differs on your robot and
+# load it with anticipate.robot.ros2.config.load_ros2_config(path). Unknown keys are errors.
+topics:
+  cmd_vel: /mobile_base_controller/cmd_vel
+  cmd_vel_stamped: true
+  joint_states: /joint_states
+  odom: /mobile_base_controller/odom
+  map_pose: /amcl_pose
+  goal_pose: /goal_pose
+  virtual_cloud: /anticipate/virtual_obstacles
+  arm_trajectory: {left: /arm_left_controller/joint_trajectory, right: /arm_right_controller/joint_trajectory}
+  head_trajectory: /head_controller/joint_trajectory
+  gripper_trajectory: {left: /gripper_left_controller/joint_trajectory, right: /gripper_right_controller/joint_trajectory}
+  compliance_service: /arm_compliance/set_enabled
+  compliance_payload: /arm_compliance/payload_kg
+  rgb: /head_front_camera/rgb/image_raw
+  depth: /head_front_camera/depth_registered/image_raw
+  camera_info: /head_front_camera/rgb/camera_info
+  scan: /scan_raw
+  map: /map
+  persons: /sensor_network/persons
+  objects: /sensor_network/objects
+  objects_meta: /sensor_network/objects_meta
+  robot_estimate: /initialpose
+  markers: /sensor_network/markers
+  anticipated_goal: /anticipate/anticipated_goal
+frames: {map: map, odom: odom, base: base_link, camera: head_front_camera_rgb_optical_frame}
+qos: {sensor_reliability: best_effort, depth: 10, map_transient_local: true}
+joints:
+  arms:
+    left: [arm_left_1_joint, arm_left_2_joint, arm_left_3_joint, arm_left_4_joint, arm_left_5_joint, arm_left_6_joint,
+      arm_left_7_joint]
+    right: [arm_right_1_joint, arm_right_2_joint, arm_right_3_joint, arm_right_4_joint, arm_right_5_joint,
+      arm_right_6_joint, arm_right_7_joint]
+  head: [head_1_joint, head_2_joint]
+  grippers:
+    left: [gripper_left_left_finger_joint, gripper_left_right_finger_joint]
+    right: [gripper_right_left_finger_joint, gripper_right_right_finger_joint]
+  gripper_open: 0.044
+  gripper_closed: 0.0
+head:
+  pan_origin: [0.18, 0.0, 1.25]
+  camera_offset: [0.07, 0.0, 0.1]
+  tilt_sign: 1.0
+  pan_limits: [-1.24, 1.24]
+  tilt_limits: [-0.98, 0.79]
+behaviour: {command_rate: 20.0, joint_tolerance: 0.02, trajectory_time_tolerance: 1.0, trajectory_sample_period: 0.1,
+  default_joint_speed: 0.6, gripper_tolerance: 0.002, gripper_duration: 1.0, grasp_min_opening: 0.003,
+  grasp_stall_velocity: 0.002, goal_update_threshold: 0.05, nav_min_progress: 0.05, state_timeout: 5.0,
+  warn_throttle: 2.0, odom_history: 3.0, use_odom_as_map: false, virtual_cloud_stale: 1.0}
+laser_origin: [0.202, 0.0, 0.099]

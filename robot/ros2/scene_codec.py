@@ -1,0 +1,350 @@
+"""The scene model M on ROS 2 topics, with standard messages only.
+
+Encoding (SPEC section 3, paper Eqs. 1-3):
+
+- **Persons**: one ``sensor_msgs/PointCloud2`` in ``map``, one point per observed keypoint, fields
+  ``x y z`` (float32), ``track_id`` (uint32), ``keypoint`` (uint16, COCO index), ``vx vy vz``
+  (float32, the track's root velocity, repeated on each of its points), ``pos_var`` and
+  ``vel_var`` (float32, mean of the diagonal of the root position / velocity covariance; Alg. 1's
+  covariance inflation needs them). Unobserved (NaN) keypoints have no point. RViz shows the cloud
+  as is; any PointCloud2 tool can read it.
+- **Objects**: ``geometry_msgs/PoseArray`` (RViz-visible poses on the ground plane) plus a
+  ``std_msgs/String`` JSON sidecar, same header stamp, with one entry per pose in the same order:
+  ``{"stamp": s, "frame_id": f, "objects": [{"id", "class", "size", "confidence", "mesh",
+  "covariance"}]}``. Standard messages have no typed object list (vision_msgs is not available);
+  JSON keeps ids and classes explicit and is trivially read from any language.
+- **Robot**: ``geometry_msgs/PoseWithCovarianceStamped`` (the topic ``initialpose`` re-seeds AMCL).
+- **Markers**: ``visualization_msgs/MarkerArray`` of person skeletons, object boxes, layout slots
+  and the anticipated goal.
+
+Every function here is pure (message classes, no node); :class:`SceneAssembler` turns the latest
+messages back into a :class:`~anticipate.scene.SceneModel`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Sequence
+
+import numpy as np
+from geometry_msgs.msg import Point, PoseArray, PoseStamped, PoseWithCovarianceStamped
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import ColorRGBA, String
+from visualization_msgs.msg import Marker, MarkerArray
+
+from anticipate.scene import (NUM_KEYPOINTS, Layout, ObjectClass, Person, RobotModelState,
+                              SceneModel, SceneObject)
+from anticipate.robot.ros2.messages import (MalformedMessage, check_frame, make_header,
+                                            make_pose_stamped, make_pose_with_covariance,
+                                            pack_cloud, parse_pose_with_covariance,
+                                            pose2d_to_pose, pose_to_pose2d, sec_to_duration,
+                                            stamp_to_sec, unpack_cloud, xyz_to_cloud)
+
+__all__ = [
+    "PERSON_CLOUD_DTYPE",
+    "COCO_SKELETON",
+    "encode_persons",
+    "decode_persons",
+    "encode_objects",
+    "decode_objects",
+    "encode_robot_estimate",
+    "decode_robot_estimate",
+    "encode_goal",
+    "encode_virtual_cloud",
+    "scene_markers",
+    "SceneAssembler",
+]
+
+PERSON_CLOUD_DTYPE = np.dtype({
+    "names": ["x", "y", "z", "track_id", "vx", "vy", "vz", "pos_var", "vel_var", "keypoint"],
+    "formats": [np.float32, np.float32, np.float32, np.uint32, np.float32, np.float32, np.float32,
+                np.float32, np.float32, np.uint16],
+    "offsets": [0, 4, 8, 12, 16, 20, 24, 28, 32, 36],
+    "itemsize": 40,
+})
+"""Point layout of the persons cloud: 38 bytes of fields, padded to 40."""
+
+COCO_SKELETON: tuple[tuple[int, int], ...] = (
+    (15, 13), (13, 11), (16, 14), (14, 12), (11, 12), (5, 11), (6, 12), (5, 6), (5, 7), (6, 8),
+    (7, 9), (8, 10), (1, 2), (0, 1), (0, 2), (1, 3), (2, 4), (3, 5), (4, 6),
+)
+"""Limbs of the COCO 17-keypoint skeleton (pairs of keypoint indices)."""
+
+
+def _mean_var(cov: np.ndarray) -> float:
+    cov = np.asarray(cov, dtype=float)
+    if cov.shape != (3, 3) or not np.all(np.isfinite(cov)):
+        return 0.0
+    return float(max(np.trace(cov) / 3.0, 0.0))
+
+
+# ---- persons --------------------------------------------------------------------------------
+def encode_persons(persons: Sequence[Person], stamp: float, frame_id: str = "map") -> PointCloud2:
+    """Persons as one cloud, one point per finite keypoint (see the module docstring)."""
+    chunks = []
+    for person in persons:
+        kp = np.asarray(person.keypoints, dtype=float).reshape(-1, 3)
+        ok = np.flatnonzero(np.all(np.isfinite(kp), axis=1))
+        vel = np.asarray(person.velocity, dtype=float).reshape(3)
+        if not np.all(np.isfinite(vel)):
+            vel = np.zeros(3)
+        arr = np.zeros(len(ok), dtype=PERSON_CLOUD_DTYPE)
+        arr["x"], arr["y"], arr["z"] = kp[ok, 0], kp[ok, 1], kp[ok, 2]
+        arr["track_id"] = int(person.track_id)
+        arr["keypoint"] = ok
+        arr["vx"], arr["vy"], arr["vz"] = vel
+        arr["pos_var"] = _mean_var(person.position_cov)
+        arr["vel_var"] = _mean_var(person.velocity_cov)
+        chunks.append(arr)
+    points = np.concatenate(chunks) if chunks else np.zeros(0, dtype=PERSON_CLOUD_DTYPE)
+    return pack_cloud(points, frame_id, stamp)
+
+
+def decode_persons(msg: PointCloud2, num_keypoints: int = NUM_KEYPOINTS,
+                   frame_id: str | None = "map") -> list[Person]:
+    """Persons of a cloud made by :func:`encode_persons`, by ascending track id.
+
+    Missing keypoints are NaN rows. Raises :class:`MalformedMessage` on a wrong frame, missing
+    fields or a keypoint index ``>= num_keypoints``; points with NaN coordinates are skipped.
+    """
+    if frame_id is not None:
+        check_frame(msg.header, frame_id, "persons cloud")
+    arr = unpack_cloud(msg, ("x", "y", "z", "track_id", "keypoint", "vx", "vy", "vz"))
+    stamp = stamp_to_sec(msg.header.stamp)
+    if len(arr) == 0:
+        return []
+    kidx = arr["keypoint"].astype(int)
+    if np.any(kidx < 0) or np.any(kidx >= num_keypoints):
+        raise MalformedMessage(f"persons cloud: keypoint index out of 0..{num_keypoints - 1}")
+    xyz = np.stack([arr["x"], arr["y"], arr["z"]], axis=1).astype(float)
+    vel = np.stack([arr["vx"], arr["vy"], arr["vz"]], axis=1).astype(float)
+    has_var = "pos_var" in arr.dtype.names and "vel_var" in arr.dtype.names
+    persons = []
+    tids = arr["track_id"].astype(np.int64)
+    for tid in np.unique(tids):
+        rows = np.flatnonzero((tids == tid) & np.all(np.isfinite(xyz), axis=1))
+        if len(rows) == 0:
+            continue
+        kp = np.full((num_keypoints, 3), np.nan)
+        kp[kidx[rows]] = xyz[rows]
+        v = vel[rows[0]] if np.all(np.isfinite(vel[rows[0]])) else np.zeros(3)
+        pos_cov = vel_cov = np.zeros((3, 3))
+        if has_var:
+            pv, vv = float(arr["pos_var"][rows[0]]), float(arr["vel_var"][rows[0]])
+            pos_cov = np.eye(3) * (pv if math.isfinite(pv) and pv > 0 else 0.0)
+            vel_cov = np.eye(3) * (vv if math.isfinite(vv) and vv > 0 else 0.0)
+        persons.append(Person(track_id=int(tid), keypoints=kp, velocity=v.copy(), stamp=stamp,
+                              velocity_cov=vel_cov, position_cov=pos_cov))
+    return persons
+
+
+# ---- objects --------------------------------------------------------------------------------
+def encode_objects(objects: Sequence[SceneObject], stamp: float, frame_id: str = "map"
+                   ) -> tuple[PoseArray, String]:
+    """Objects as a ``PoseArray`` and its JSON sidecar (see the module docstring)."""
+    header = make_header(frame_id, stamp)
+    poses = PoseArray(header=header)
+    entries = []
+    for obj in objects:
+        poses.poses.append(pose2d_to_pose(obj.pose))
+        cov = np.asarray(obj.covariance, dtype=float)
+        entries.append({
+            "id": obj.object_id, "class": ObjectClass(obj.cls).value,
+            "size": [float(v) for v in obj.size], "confidence": float(obj.confidence),
+            "mesh": obj.mesh, "stamp": float(obj.stamp),
+            "covariance": cov.tolist() if cov.shape == (3, 3) and np.all(np.isfinite(cov))
+            else None,
+        })
+    meta = {"stamp": {"sec": header.stamp.sec, "nanosec": header.stamp.nanosec},
+            "frame_id": frame_id, "objects": entries}
+    return poses, String(data=json.dumps(meta, separators=(",", ":")))
+
+
+def decode_objects(poses: PoseArray, meta: String, frame_id: str | None = "map"
+                   ) -> list[SceneObject]:
+    """Objects from a ``PoseArray`` and its sidecar; they must carry the same stamp and count."""
+    if frame_id is not None:
+        check_frame(poses.header, frame_id, "objects PoseArray")
+    try:
+        data = json.loads(meta.data)
+        entries = data["objects"]
+        sec, nsec = int(data["stamp"]["sec"]), int(data["stamp"]["nanosec"])
+    except (ValueError, KeyError, TypeError) as exc:
+        raise MalformedMessage(f"objects sidecar: not the expected JSON ({exc})") from None
+    if (sec, nsec) != (poses.header.stamp.sec, poses.header.stamp.nanosec):
+        raise MalformedMessage("objects sidecar: stamp differs from the PoseArray's")
+    if not isinstance(entries, list) or len(entries) != len(poses.poses):
+        raise MalformedMessage(f"objects sidecar: {len(entries) if isinstance(entries, list) else '?'}"
+                               f" entries for {len(poses.poses)} poses")
+    stamp = stamp_to_sec(poses.header.stamp)
+    objects = []
+    for i, (pose, entry) in enumerate(zip(poses.poses, entries)):
+        try:
+            size = tuple(float(v) for v in entry["size"])
+            if len(size) != 3 or not all(math.isfinite(v) and v > 0 for v in size):
+                raise ValueError("size must be 3 positive numbers")
+            cov = entry.get("covariance")
+            cov = np.eye(3) * 1e-4 if cov is None else np.asarray(cov, dtype=float)
+            if cov.shape != (3, 3) or not np.all(np.isfinite(cov)):
+                raise ValueError("covariance must be 3x3 finite")
+            objects.append(SceneObject(
+                object_id=str(entry["id"]), cls=ObjectClass(entry["class"]),
+                pose=pose_to_pose2d(pose, f"object {i}"), size=size,
+                stamp=float(entry.get("stamp") or stamp), covariance=cov,
+                confidence=float(entry.get("confidence", 1.0)), mesh=str(entry.get("mesh", ""))))
+        except (KeyError, TypeError, ValueError) as exc:
+            if isinstance(exc, MalformedMessage):
+                raise
+            raise MalformedMessage(f"objects sidecar: entry {i}: {exc}") from None
+    return objects
+
+
+# ---- robot, goal, virtual cloud ------------------------------------------------------------
+def encode_robot_estimate(robot: RobotModelState, frame_id: str = "map") -> PoseWithCovarianceStamped:
+    return make_pose_with_covariance(robot.pose, robot.covariance, frame_id, robot.stamp)
+
+
+def decode_robot_estimate(msg: PoseWithCovarianceStamped, frame_id: str | None = "map",
+                          footprint_radius: float = 0.27) -> RobotModelState:
+    """The sensor network's robot estimate; velocity is not part of the message (zeros)."""
+    pose, cov, stamp = parse_pose_with_covariance(msg, frame_id)
+    return RobotModelState(pose=pose, velocity=np.zeros(3), stamp=stamp, covariance=cov,
+                           footprint_radius=footprint_radius)
+
+
+def encode_goal(pose2d: Sequence[float], stamp: float, frame_id: str = "map") -> PoseStamped:
+    """The anticipated goal (Alg. 2 or 3) as a ``PoseStamped``."""
+    return make_pose_stamped(pose2d, frame_id, stamp)
+
+
+def encode_virtual_cloud(points: np.ndarray, stamp: float, frame_id: str = "base_link"
+                         ) -> PointCloud2:
+    """Alg. 1's ``(N, 3)`` points as a float32 x/y/z cloud; ``N = 0`` gives an empty cloud."""
+    return xyz_to_cloud(points, frame_id, stamp)
+
+
+# ---- markers --------------------------------------------------------------------------------
+_COLOURS = {
+    "person": (1.0, 0.55, 0.0, 1.0), "table": (0.55, 0.35, 0.2, 0.8),
+    "chair": (0.2, 0.45, 0.8, 0.8), "slot": (0.2, 0.8, 0.2, 0.35), "goal": (0.9, 0.1, 0.6, 1.0),
+}
+
+
+def _marker(ns: str, mid: int, mtype: int, frame_id: str, stamp: float, colour: str,
+            lifetime: float) -> Marker:
+    m = Marker(header=make_header(frame_id, stamp), ns=ns, id=mid, type=mtype, action=Marker.ADD)
+    r, g, b, a = _COLOURS[colour]
+    m.color = ColorRGBA(r=r, g=g, b=b, a=a)
+    m.pose.orientation.w = 1.0
+    m.lifetime = sec_to_duration(lifetime)
+    return m
+
+
+def scene_markers(scene: SceneModel, stamp: float, frame_id: str = "map",
+                  layout: Layout | None = None, goal: Sequence[float] | None = None,
+                  lifetime: float = 1.0) -> MarkerArray:
+    """RViz markers: a DELETEALL, then person skeletons (LINE_LIST), object boxes (CUBE) with id
+    labels, layout slots (translucent CUBE + ARROW) and the anticipated goal (ARROW)."""
+    out = MarkerArray()
+    clear = Marker(header=make_header(frame_id, stamp), action=Marker.DELETEALL)
+    out.markers.append(clear)
+    for person in scene.persons:
+        m = _marker("persons", int(person.track_id) % (2 ** 31), Marker.LINE_LIST, frame_id,
+                    stamp, "person", lifetime)
+        m.scale.x = 0.04
+        kp = np.asarray(person.keypoints, dtype=float)
+        for a, b in COCO_SKELETON:
+            if a < len(kp) and b < len(kp) and np.all(np.isfinite(kp[[a, b]])):
+                m.points.append(Point(x=kp[a, 0], y=kp[a, 1], z=kp[a, 2]))
+                m.points.append(Point(x=kp[b, 0], y=kp[b, 1], z=kp[b, 2]))
+        if m.points:
+            out.markers.append(m)
+    for i, obj in enumerate(scene.objects):
+        cls = ObjectClass(obj.cls).value
+        box = _marker("objects", i, Marker.CUBE, frame_id, stamp, cls, lifetime)
+        box.pose = pose2d_to_pose(obj.pose, z=obj.size[2] / 2.0)
+        box.scale.x, box.scale.y, box.scale.z = (float(v) for v in obj.size)
+        out.markers.append(box)
+        label = _marker("object_ids", i, Marker.TEXT_VIEW_FACING, frame_id, stamp, cls, lifetime)
+        label.pose = pose2d_to_pose(obj.pose, z=obj.size[2] + 0.2)
+        label.scale.z = 0.2
+        label.text = obj.object_id
+        out.markers.append(label)
+    for i, slot in enumerate(layout.slots if layout is not None else []):
+        area = _marker("slots", i, Marker.CUBE, frame_id, stamp, "slot", lifetime)
+        area.pose = pose2d_to_pose(slot.pose, z=0.01)
+        length, width = (1.6, 0.8) if slot.cls is ObjectClass.TABLE else (0.5, 0.5)
+        area.scale.x, area.scale.y, area.scale.z = length, width, 0.02
+        out.markers.append(area)
+        arrow = _marker("slot_axes", i, Marker.ARROW, frame_id, stamp, "slot", lifetime)
+        arrow.pose = pose2d_to_pose(slot.pose, z=0.03)
+        arrow.scale.x, arrow.scale.y, arrow.scale.z = 0.5, 0.05, 0.05
+        out.markers.append(arrow)
+    if goal is not None and np.all(np.isfinite(np.asarray(goal, dtype=float)[:3])):
+        arrow = _marker("anticipated_goal", 0, Marker.ARROW, frame_id, stamp, "goal", lifetime)
+        arrow.pose = pose2d_to_pose(goal, z=0.05)
+        arrow.scale.x, arrow.scale.y, arrow.scale.z = 0.6, 0.08, 0.08
+        out.markers.append(arrow)
+    return out
+
+
+# ---- assembling the scene model -------------------------------------------------------------
+class SceneAssembler:
+    """Keeps the latest persons, objects and robot estimate and builds the scene model.
+
+    Feed it decoded messages (the ``on_*`` methods raise :class:`MalformedMessage` for bad ones,
+    leaving the previous value in place). The PoseArray and its sidecar are paired by stamp,
+    whichever arrives first.
+    """
+
+    def __init__(self, frame_id: str = "map", num_keypoints: int = NUM_KEYPOINTS,
+                 footprint_radius: float = 0.27) -> None:
+        self.frame_id = frame_id
+        self.num_keypoints = num_keypoints
+        self.footprint_radius = footprint_radius
+        self.persons: list[Person] = []
+        self.persons_stamp = 0.0
+        self.objects: list[SceneObject] = []
+        self.objects_stamp = 0.0
+        self.robot: RobotModelState | None = None
+        self._pending_poses: PoseArray | None = None
+        self._pending_meta: String | None = None
+
+    def on_persons(self, msg: PointCloud2) -> None:
+        self.persons = decode_persons(msg, self.num_keypoints, self.frame_id)
+        self.persons_stamp = stamp_to_sec(msg.header.stamp)
+
+    def on_objects(self, msg: PoseArray) -> None:
+        check_frame(msg.header, self.frame_id, "objects PoseArray")
+        self._pending_poses = msg
+        self._try_pair()
+
+    def on_objects_meta(self, msg: String) -> None:
+        self._pending_meta = msg
+        self._try_pair()
+
+    def on_robot(self, msg: PoseWithCovarianceStamped) -> None:
+        self.robot = decode_robot_estimate(msg, self.frame_id, self.footprint_radius)
+
+    def _try_pair(self) -> None:
+        if self._pending_poses is None or self._pending_meta is None:
+            return
+        try:
+            meta_stamp = json.loads(self._pending_meta.data)["stamp"]
+            same = (int(meta_stamp["sec"]), int(meta_stamp["nanosec"])) == (
+                self._pending_poses.header.stamp.sec, self._pending_poses.header.stamp.nanosec)
+        except (ValueError, KeyError, TypeError):
+            self._pending_meta = None
+            raise MalformedMessage("objects sidecar: not the expected JSON") from None
+        if not same:
+            return  # the partner of the newer one is still on its way
+        poses, meta = self._pending_poses, self._pending_meta
+        self._pending_poses = self._pending_meta = None
+        self.objects = decode_objects(poses, meta, self.frame_id)
+        self.objects_stamp = stamp_to_sec(poses.header.stamp)
+
+    def scene_model(self) -> SceneModel:
+        stamps = [self.persons_stamp, self.objects_stamp, self.robot.stamp if self.robot else 0.0]
+        return SceneModel(stamp=max(stamps), persons=list(self.persons), robot=self.robot,
+                          objects=list(self.objects))

@@ -1,0 +1,566 @@
+"""``Ros2Robot`` over real DDS on loopback (domain 71): a peer node plays the robot's drivers."""
+
+from __future__ import annotations
+
+import math
+import os
+import threading
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+pytestmark = pytest.mark.ros2
+
+DOMAIN_ID = 71
+
+
+@pytest.fixture(scope="module", autouse=True)
+def ros_env():
+    """Loopback-only discovery on a domain of this module's own, set before any rclpy.init."""
+    saved = {k: os.environ.get(k) for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID")}
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    os.environ["ROS_DOMAIN_ID"] = str(DOMAIN_ID)
+    threads_before = threading.active_count()
+    yield
+    for k, v in saved.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v
+    # every robot and peer is closed: no spin threads left behind
+    assert threading.active_count() <= threads_before
+
+
+import rclpy  # noqa: E402
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, TwistStamped  # noqa: E402
+from nav_msgs.msg import OccupancyGrid, Odometry  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from sensor_msgs.msg import CameraInfo, Image, JointState, LaserScan, PointCloud2  # noqa: E402
+from std_msgs.msg import Float64  # noqa: E402
+from std_srvs.srv import SetBool  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory  # noqa: E402
+
+from anticipate.config import Config, apply_overrides  # noqa: E402
+from anticipate.robot.interface import ActionState, CameraIntrinsics  # noqa: E402
+from anticipate.robot.interface import LaserScan as ScanData  # noqa: E402
+from anticipate.robot.ros2 import messages as m  # noqa: E402
+from anticipate.robot.ros2.backend import Ros2Robot, Ros2TimeoutError  # noqa: E402
+from anticipate.robot.ros2.config import Ros2Config, apply_ros2_overrides  # noqa: E402
+from anticipate.scene import StaticMap  # noqa: E402
+
+ROS = Ros2Config()
+T = ROS.topics
+
+
+class Peer:
+    """The robot's side: drivers, controllers, Nav2, AMCL, a compliance service."""
+
+    def __init__(self, compliance_ok: bool | None = True) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=DOMAIN_ID)
+        self.node = rclpy.create_node("peer", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        n = self.node
+        self.pub = {
+            "odom": n.create_publisher(Odometry, T.odom, 10),
+            "joints": n.create_publisher(JointState, T.joint_states, 10),
+            "amcl": n.create_publisher(PoseWithCovarianceStamped, T.map_pose, 10),
+            "rgb": n.create_publisher(Image, T.rgb, 10),
+            "depth": n.create_publisher(Image, T.depth, 10),
+            "info": n.create_publisher(CameraInfo, T.camera_info, 10),
+            "scan": n.create_publisher(LaserScan, T.scan, 10),
+            "persons": n.create_publisher(PointCloud2, T.persons, 10),
+            "map": n.create_publisher(OccupancyGrid, T.map, QoSProfile(
+                depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                durability=DurabilityPolicy.TRANSIENT_LOCAL)),
+        }
+        self.got: dict[str, list] = {k: [] for k in ("cmd", "goal", "cloud", "traj", "payload")}
+        n.create_subscription(TwistStamped, T.cmd_vel, self.got["cmd"].append, 50)
+        n.create_subscription(PoseStamped, T.goal_pose, self.got["goal"].append, 10)
+        n.create_subscription(PointCloud2, T.virtual_cloud, self.got["cloud"].append, 10)
+        n.create_subscription(Float64, T.compliance_payload, self.got["payload"].append, 10)
+        for topic in [*T.arm_trajectory.values(), T.head_trajectory, *T.gripper_trajectory.values()]:
+            n.create_subscription(JointTrajectory, topic,
+                                  lambda msg, topic=topic: self.got["traj"].append((topic, msg)), 10)
+        self.service_calls: list[bool] = []
+        if compliance_ok is not None:
+            def serve(req, res):
+                self.service_calls.append(req.data)
+                res.success, res.message = compliance_ok, "ok" if compliance_ok else "refused"
+                return res
+            n.create_service(SetBool, T.compliance_service, serve)
+
+    def odom(self, pose, vel=(0.0, 0.0, 0.0), stamp=None):
+        self.pub["odom"].publish(m.make_odometry(pose, vel, self.now() if stamp is None else stamp))
+
+    def amcl(self, pose):
+        self.pub["amcl"].publish(m.make_pose_with_covariance(pose, np.eye(3) * 0.01, "map",
+                                                             self.now()))
+
+    def joints(self, positions, velocities=None):
+        self.pub["joints"].publish(m.make_joint_state(positions, self.now(), velocities))
+
+    def now(self):
+        return self.node.get_clock().now().nanoseconds * 1e-9
+
+    def close(self):
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        self.context.try_shutdown()
+
+
+def pump(robot, peer, seconds, until=None, every=None):
+    """Spins both sides for up to ``seconds``; ``every()`` runs each round (a driver's loop)."""
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        if every is not None:
+            every()
+        robot.spin(0.004)
+        peer.executor.spin_once(timeout_sec=0.004)
+        if until is not None and until():
+            return True
+    return until() if until is not None else True
+
+
+ALL_JOINTS = {n: 0.0 for names in ROS.joints.arms.values() for n in names}
+ALL_JOINTS.update({n: 0.0 for n in ROS.joints.head})
+ALL_JOINTS.update({n: ROS.joints.gripper_open for names in ROS.joints.grippers.values()
+                   for n in names})
+
+
+@pytest.fixture
+def pair(request):
+    overrides = getattr(request, "param", {}) or {}
+    config = apply_overrides(Config(), overrides.get("config", {}))
+    ros = apply_ros2_overrides(ROS, overrides.get("ros", {}))
+    peer = Peer(overrides.get("compliance_ok", True))
+    robot = Ros2Robot(config, ros, "robot_under_test", domain_id=DOMAIN_ID,
+                      kinematics=overrides.get("kinematics"))
+    yield robot, peer
+    robot.close()
+    peer.close()
+
+
+def feed_state(robot, peer, pose=(1.0, 2.0, 0.5), joints=None):
+    """Publishes odom + joints + amcl until the robot has a state."""
+    joints = joints or ALL_JOINTS
+
+    def every():
+        peer.odom(pose)
+        peer.joints(joints)
+        peer.amcl(pose)
+    assert pump(robot, peer, 3.0, until=lambda: not robot._missing_state_topics(), every=every)
+
+
+# ---- tests ----------------------------------------------------------------------------------
+def test_missing_topics_time_out_clearly_and_nothing_moves(pair):
+    robot, peer = pair
+    assert robot.wait_for_state(0.2) is False
+    with pytest.raises(Ros2TimeoutError, match=r"/mobile_base_controller/odom.*/joint_states"):
+        robot.require_state(0.1)
+    with pytest.raises(Ros2TimeoutError, match="/amcl_pose"):
+        robot.state()
+    sent = robot.set_base_velocity(0.5, 0.0, 0.2)
+    assert np.allclose(sent, 0.0)
+    nav = robot.navigate_to((3.0, 0.0, 0.0))
+    assert nav.status().state is ActionState.FAILED and nav.status().failure == "stale_state"
+    pump(robot, peer, 0.5, until=lambda: len(peer.got["cmd"]) >= 3)
+    assert peer.got["cmd"] and all(c.twist.linear.x == 0.0 and c.twist.angular.z == 0.0
+                                   for c in peer.got["cmd"])
+    assert peer.got["goal"] == []
+    with pytest.raises(Ros2TimeoutError, match="/map"):
+        robot.static_map()
+
+
+def test_state_round_trip_and_dead_reckoning_from_the_map_fix(pair):
+    robot, peer = pair
+    feed_state(robot, peer, pose=(1.0, 2.0, 0.5))
+    st = robot.state()
+    assert np.allclose(st.pose, (1.0, 2.0, 0.5), atol=1e-9)
+    assert st.joint_positions["arm_left_3_joint"] == 0.0 and st.ee_poses == {}
+    assert robot.now() - st.pose_stamp < 1.0
+    # AMCL said (1, 2, 0.5) when odometry was at (1, 2, 0.5); odometry now moved 1 m forward
+    # and a different map fix arrives for the same odometry pose
+    peer.amcl((5.0, 5.0, math.pi / 2))
+    pump(robot, peer, 1.0, until=lambda: np.allclose(robot.state().pose[:2], (5.0, 5.0)))
+    target = (1.0 + math.cos(0.5), 2.0 + math.sin(0.5), 0.5)
+    pump(robot, peer, 1.0, every=lambda: peer.odom(target, (0.3, 0.0, 0.0)),
+         until=lambda: np.allclose(robot.state().velocity, (0.3, 0, 0)))
+    st = robot.state()
+    assert np.allclose(st.pose, (5.0, 6.0, math.pi / 2), atol=1e-6)
+    assert np.allclose(st.velocity, (0.3, 0.0, 0.0))
+
+
+def test_base_command_is_clipped_stamped_and_zeroed_when_odometry_stops(pair):
+    robot, peer = pair
+    feed_state(robot, peer)
+    sent = robot.set_base_velocity(3.0, 0.0, -2.0)
+    assert np.allclose(sent, (1.0, 0.0, -1.0))
+    pump(robot, peer, 1.0, until=lambda: any(c.twist.linear.x == 1.0 for c in peer.got["cmd"]))
+    cmd = [c for c in peer.got["cmd"] if c.twist.linear.x == 1.0][0]
+    assert cmd.header.frame_id == "base_link" and cmd.twist.angular.z == -1.0
+    # odometry at 20 Hz while a behavior commands 0.3 m/s at 20 Hz: motion
+    clock = {"next": 0.0}
+
+    def drive(with_odom: bool):
+        def every():
+            t = time.monotonic()
+            if t >= clock["next"]:
+                clock["next"] = t + 0.05
+                robot.set_base_velocity(0.3, 0.0, 0.0)
+                if with_odom:
+                    peer.odom((1.0, 2.0, 0.5))
+        return every
+    pump(robot, peer, 0.5, every=drive(True))
+    peer.got["cmd"].clear()
+    pump(robot, peer, 0.3, every=drive(True))
+    assert peer.got["cmd"] and all(abs(c.twist.linear.x - 0.3) < 1e-9 for c in peer.got["cmd"])
+    # odometry stops; the behavior keeps commanding: zero after the stale timeout
+    stopped = time.monotonic()
+    peer.got["cmd"].clear()
+    pump(robot, peer, 1.2, every=drive(False))
+    late = list(peer.got["cmd"])
+    assert late, "commands must keep coming"
+    assert late[-1].twist.linear.x == 0.0
+    assert sum(c.twist.linear.x == 0.0 for c in late) >= 5
+    assert any("no fresh odometry" in w for w in robot.warnings)
+    assert time.monotonic() - stopped >= ROS.behaviour.command_rate ** -1
+
+
+def test_tick_stall_stops_the_base_then_leaves_cmd_vel_alone(pair):
+    robot, peer = pair
+    feed_state(robot, peer)
+    robot.set_base_velocity(0.4, 0.0, 0.0)
+    pump(robot, peer, 1.2, every=lambda: peer.odom((1.0, 2.0, 0.5)))
+    xs = [c.twist.linear.x for c in peer.got["cmd"]]
+    assert xs[0] == 0.4 and xs[-1] == 0.0
+    n = len(peer.got["cmd"])
+    pump(robot, peer, 0.3, every=lambda: peer.odom((1.0, 2.0, 0.5)))
+    assert len(peer.got["cmd"]) == n  # silent again: Nav2 may drive
+
+
+def test_malformed_and_wrong_frame_messages_are_dropped_with_a_warning(pair, capfd):
+    robot, peer = pair
+    feed_state(robot, peer, pose=(1.0, 2.0, 0.5))
+    bad_nan = m.make_odometry((np.nan, 0.0, 0.0), (0, 0, 0), peer.now())
+    bad_frame = m.make_odometry((9.0, 9.0, 0.0), (0, 0, 0), peer.now(), frame_id="world")
+    bad_child = m.make_odometry((9.0, 9.0, 0.0), (0, 0, 0), peer.now(), child_frame_id="map")
+    bad_joints = JointState(name=["arm_left_1_joint", "arm_left_2_joint"], position=[1.0])
+    bad_amcl = m.make_pose_with_covariance((7.0, 7.0, 0.0), None, "odom", peer.now())
+    bad_persons = m.xyz_to_cloud(np.ones((3, 3)), "map", peer.now())  # no track_id field
+    for msg in (bad_nan, bad_frame, bad_child):
+        peer.pub["odom"].publish(msg)
+    peer.pub["joints"].publish(bad_joints)
+    peer.pub["amcl"].publish(bad_amcl)
+    peer.pub["persons"].publish(bad_persons)
+    pump(robot, peer, 2.0, until=lambda: sum(robot.dropped.values()) >= 6)
+    assert robot.dropped[T.odom] == 3 and robot.dropped[T.joint_states] == 1
+    assert robot.dropped[T.map_pose] == 1 and robot.dropped[T.persons] == 1
+    st = robot.state()
+    assert np.allclose(st.pose, (1.0, 2.0, 0.5)) and st.joint_positions["arm_left_1_joint"] == 0.0
+    assert robot.scene_model().persons == []
+    assert any("frame_id 'world'" in w for w in robot.warnings)
+    err = capfd.readouterr().err
+    assert "dropped a message on /mobile_base_controller/odom" in err
+
+
+def test_virtual_cloud_decodes_to_the_given_points_and_clears(pair):
+    robot, peer = pair
+    pts = np.random.default_rng(5).uniform(-3, 3, size=(57, 3))
+    pts[:, 2] = 0.1
+    robot.publish_virtual_obstacles(pts, robot.now())
+    pump(robot, peer, 1.0, until=lambda: any(c.width == 57 for c in peer.got["cloud"]))
+    cloud = [c for c in peer.got["cloud"] if c.width == 57][-1]
+    assert cloud.header.frame_id == "base_link"
+    assert [f.name for f in cloud.fields] == ["x", "y", "z"]
+    back = m.cloud_to_xyz(cloud)
+    assert np.allclose(back, pts.astype(np.float32), atol=0) and np.allclose(back, pts, atol=1e-6)
+    robot.publish_virtual_obstacles(np.zeros((0, 3)), robot.now())
+    peer.got["cloud"].clear()
+    pump(robot, peer, 0.5, until=lambda: len(peer.got["cloud"]) >= 2)
+    assert all(c.width == 0 for c in peer.got["cloud"])
+    # a fixed rate: several clouds in half a second even without new calls
+    robot.publish_virtual_obstacles(pts[:4], robot.now())
+    peer.got["cloud"].clear()
+    pump(robot, peer, 0.5)
+    assert 3 <= len(peer.got["cloud"]) <= 7
+
+
+@pytest.mark.parametrize("pair", [{"ros": {"behaviour": {"virtual_cloud_stale": 0.3}}}],
+                         indirect=True)
+def test_virtual_cloud_goes_empty_when_the_producer_stops(pair):
+    robot, peer = pair
+    robot.publish_virtual_obstacles(np.ones((5, 3)), robot.now())
+    pump(robot, peer, 0.25, until=lambda: any(c.width == 5 for c in peer.got["cloud"]))
+    pump(robot, peer, 0.6)
+    assert peer.got["cloud"][-1].width == 0
+
+
+@pytest.mark.parametrize("pair", [{"config": {"nav": {"progress_timeout": 0.6}}}], indirect=True)
+def test_navigation_goal_arrival_no_progress_and_cancel(pair):
+    robot, peer = pair
+    feed_state(robot, peer, pose=(0.0, 0.0, 0.0))
+    nav = robot.navigate_to((2.0, 1.0, 0.5))
+    pump(robot, peer, 1.0, until=lambda: peer.got["goal"])
+    goal = peer.got["goal"][-1]
+    assert goal.header.frame_id == "map"
+    assert np.allclose(m.pose_to_pose2d(goal.pose), (2.0, 1.0, 0.5))
+    assert nav.status().state is ActionState.RUNNING
+    # Nav2 drives there: the odometry (and AMCL) follow
+    pose = {"p": np.array([0.0, 0.0, 0.0])}
+
+    def drive():
+        pose["p"] = pose["p"] + 0.02 * (np.array([2.0, 1.0, 0.5]) - pose["p"]) / max(
+            np.linalg.norm(np.array([2.0, 1.0, 0.5]) - pose["p"]), 0.02)
+        peer.odom(pose["p"])
+    assert pump(robot, peer, 4.0, every=drive,
+                until=lambda: nav.status().state is ActionState.SUCCEEDED)
+    assert nav.status().progress == 1.0
+    # stuck: no progress for progress_timeout -> FAILED no_progress, goal reset to the pose
+    nav2 = robot.navigate_to((5.0, 1.0, 0.0))
+    peer.got["goal"].clear()
+    assert pump(robot, peer, 2.0, every=lambda: peer.odom(pose["p"]),
+                until=lambda: nav2.status().state is ActionState.FAILED)
+    assert nav2.status().failure == "no_progress"
+    assert pump(robot, peer, 0.5, until=lambda: bool(peer.got["goal"]) and np.allclose(
+        m.pose_to_pose2d(peer.got["goal"][-1].pose), pose["p"], atol=1e-6))
+    # cancel: current pose as goal, zero velocity; a new goal supersedes a running one
+    nav3 = robot.navigate_to((5.0, 1.0, 0.0))
+    nav4 = robot.navigate_to((6.0, 1.0, 0.0))
+    assert nav3.status().state is ActionState.CANCELLED
+    peer.got["goal"].clear()
+    peer.got["cmd"].clear()
+    nav4.cancel()
+    assert nav4.status().state is ActionState.CANCELLED
+    def goal_is_pose():
+        return bool(peer.got["goal"]) and np.allclose(
+            m.pose_to_pose2d(peer.got["goal"][-1].pose), pose["p"], atol=1e-6)
+    assert pump(robot, peer, 0.5, until=lambda: goal_is_pose() and peer.got["cmd"])
+    assert peer.got["cmd"][-1].twist.linear.x == 0.0
+    bad = robot.navigate_to((np.nan, 0.0, 0.0))
+    assert bad.status().failure == "bad_goal"
+
+
+@pytest.mark.parametrize("pair", [{"ros": {"behaviour": {"trajectory_time_tolerance": 0.3}}}],
+                         indirect=True)
+def test_arm_head_gripper_trajectories_and_their_handles(pair):
+    robot, peer = pair
+    feed_state(robot, peer, pose=(0.0, 0.0, 0.0))
+    target = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7]
+    h = robot.move_arm_joints({"left": target}, duration=0.4)
+    pump(robot, peer, 1.0, until=lambda: peer.got["traj"])
+    topic, traj = peer.got["traj"][-1]
+    assert topic == "/arm_left_controller/joint_trajectory"
+    names, q, t = m.parse_joint_trajectory(traj)
+    assert names == robot.arm_joint_names("left") and np.allclose(q[-1], target)
+    # jerk-limited (ruckig) and sampled: at least the given duration, within the joint limits
+    assert t[-1] >= 0.4 and len(t) > 3 and np.all(np.diff(t) > 0)
+    vel = np.array([p.velocities for p in traj.points])
+    assert np.all(np.abs(vel) <= robot.config.grasp.max_joint_vel + 1e-9)
+    assert np.allclose(vel[-1], 0.0) and np.allclose(q[0], 0.0, atol=0.05)
+    assert h.status().state is ActionState.RUNNING
+    joints = dict(ALL_JOINTS)
+    joints.update(dict(zip(names, target)))
+    assert pump(robot, peer, 1.0, every=lambda: peer.joints(joints),
+                until=lambda: h.status().state is ActionState.SUCCEEDED)
+    # never reached: FAILED after duration + tolerance
+    h2 = robot.move_arm_joints({"right": [0.05] * 7}, duration=0.2)
+    assert pump(robot, peer, 1.5, every=lambda: peer.joints(joints),
+                until=lambda: h2.done)
+    assert h2.status().failure == "not_reached"
+    assert robot.move_arm_joints({"left": [0.0] * 6}).status().failure == "bad_target"
+    assert robot.move_arm_cartesian({"left": [np.eye(4)]}).status().failure == "ik_unreachable"
+    # head: a point straight ahead at head height, then one to the left
+    peer.got["traj"].clear()
+    origin = np.array(ROS.head.pan_origin)
+    robot.look_at(origin + (2.0, 2.0, 0.0), frame="base_link")
+    pump(robot, peer, 1.0, until=lambda: peer.got["traj"])
+    topic, traj = peer.got["traj"][-1]
+    assert topic == T.head_trajectory
+    assert np.allclose(m.parse_joint_trajectory(traj)[1][-1], (math.pi / 4, 0.0), atol=1e-9)
+    assert robot.look_at((np.nan, 0, 0)).status().failure == "bad_target"
+    # gripper: closing on an object stops the fingers at 2 cm -> grasp detected
+    g = robot.set_grippers(["left"], closed=True)
+    held = dict(joints)
+    held.update({n: 0.02 for n in ROS.joints.grippers["left"]})
+    assert pump(robot, peer, 1.5, every=lambda: peer.joints(held), until=lambda: g.done)
+    assert g.status().state is ActionState.SUCCEEDED, g.status()
+    assert "stopped" in g.status().message
+    assert robot.grasp_detected("left") and not robot.grasp_detected("right")
+    empty = dict(held)
+    empty.update({n: 0.0 for n in ROS.joints.grippers["left"]})
+    pump(robot, peer, 0.6, every=lambda: peer.joints(empty))
+    assert not robot.grasp_detected("left")  # closed fully: nothing in the hand
+    robot.set_grippers(["left"], closed=False)
+    assert not robot.grasp_detected("left")
+
+
+class _GantryKinematics:
+    """A test double of the kinematics protocol: joints 1-3 are the grasp point's x, y, z."""
+
+    def forward(self, arm, q):
+        pose = np.eye(4)
+        pose[:3, 3] = q[:3]
+        return pose
+
+    def inverse(self, arm, target, seed):
+        if np.linalg.norm(target[:3, 3]) > 1.0:
+            return None
+        q = np.array(seed, dtype=float)
+        q[:3] = target[:3, 3]
+        return q
+
+
+@pytest.mark.parametrize("pair", [{"kinematics": _GantryKinematics()}], indirect=True)
+def test_cartesian_path_through_kinematics(pair):
+    robot, peer = pair
+    feed_state(robot, peer)
+    assert np.allclose(robot.state().ee_position("left"), 0.0)
+    wp = [np.eye(4), np.eye(4)]
+    wp[0][:3, 3], wp[1][:3, 3] = (0.3, 0.0, 0.0), (0.3, 0.2, 0.0)
+    h = robot.move_arm_cartesian({"left": wp}, speed=0.5)
+    pump(robot, peer, 1.0, until=lambda: peer.got["traj"])
+    names, q, t = m.parse_joint_trajectory(peer.got["traj"][-1][1])
+    assert q.shape == (2, 7) and np.allclose(q[:, :3], [[0.3, 0, 0], [0.3, 0.2, 0]])
+    assert np.allclose(t, [0.6, 1.0])
+    assert h.status().state is ActionState.RUNNING
+    far = np.eye(4)
+    far[:3, 3] = (2.0, 0.0, 0.0)
+    assert robot.move_arm_cartesian({"left": [far]}).status().failure == "ik_unreachable"
+
+
+def test_compliance_service_round_trip(pair):
+    robot, peer = pair
+    assert pump(robot, peer, 2.0, until=robot._compliance_client.service_is_ready)
+    robot.set_compliance(True, payload_kg=7.5)
+    req = robot.compliance_request()
+    assert pump(robot, peer, 2.0, until=lambda: req.done)
+    assert req.status().state is ActionState.SUCCEEDED and robot.compliance_enabled()
+    assert peer.service_calls == [True]
+    pump(robot, peer, 0.5, until=lambda: peer.got["payload"])
+    assert peer.got["payload"][-1].data == 7.5
+    robot.set_compliance(False)
+    assert pump(robot, peer, 2.0, until=lambda: robot.compliance_request().done)
+    assert not robot.compliance_enabled() and peer.service_calls == [True, False]
+
+
+@pytest.mark.parametrize("pair", [{"compliance_ok": None}], indirect=True)
+def test_compliance_without_service_is_a_named_failure(pair):
+    robot, peer = pair
+    robot.set_compliance(True, 5.0)
+    assert robot.compliance_request().status().failure == "service_unavailable"
+    assert not robot.compliance_enabled()
+
+
+def test_sensors_rgbd_laser_and_latched_map(pair):
+    robot, peer = pair
+    occ = np.zeros((20, 30), dtype=bool)
+    occ[0, :] = True
+    peer.pub["map"].publish(m.static_map_to_grid(StaticMap(occ, 0.1, (-1.0, -1.0)), "map", 0.0))
+    intr = CameraIntrinsics.from_fov(8, 6, 45.0)
+    rgb = np.random.default_rng(7).integers(0, 255, size=(6, 8, 3), dtype=np.uint8)
+    depth = np.full((6, 8), 2.0, dtype=np.float32)
+    scan = ScanData(ranges=np.array([1.0, 2.0, np.inf]), angle_min=-0.1, angle_increment=0.1,
+                    range_min=0.05, range_max=10.0, stamp=3.0)
+
+    def sensors():  # a camera and a laser publish continuously (volatile)
+        peer.pub["rgb"].publish(m.numpy_to_image(rgb, "rgb8", "cam", 3.0))
+        peer.pub["depth"].publish(m.numpy_to_image(depth, "32FC1", "cam", 3.0))
+        peer.pub["info"].publish(m.intrinsics_to_camera_info(intr, "cam", 3.0))
+        peer.pub["scan"].publish(m.laser_scan_to_msg(scan))
+    assert pump(robot, peer, 2.0, every=sensors, until=lambda: robot.rgbd() is not None
+                and robot.laser_scan() is not None and robot._static_map is not None)
+    frame = robot.rgbd()
+    assert np.array_equal(frame.rgb, rgb) and np.allclose(frame.depth, 2.0)
+    assert frame.intrinsics == intr and frame.frame_id == "base_link" and frame.stamp == 3.0
+    # head at zero: the optical axis (z) points along base_link x
+    assert np.allclose(frame.camera_pose[:3, 2], (1.0, 0.0, 0.0))
+    assert np.allclose(robot.laser_scan().points(), np.array([[1.202, 0.0], [2.202, 0.0]])
+                       + np.array([[np.cos(-0.1) - 1, np.sin(-0.1)], [0, 0]]), atol=1e-6)
+    smap = robot.static_map()
+    assert np.array_equal(smap.occupancy, occ) and smap.origin == (-1.0, -1.0)
+    # a late-joining robot still gets the latched map
+    late = Ros2Robot(Config(), ROS, "late_robot", domain_id=DOMAIN_ID)
+    try:
+        assert pump(late, peer, 3.0, until=lambda: late._static_map is not None)
+    finally:
+        late.close()
+
+
+def test_background_spin_thread_and_clean_close():
+    peer = Peer()
+    robot = Ros2Robot(Config(), ROS, "bg_robot", domain_id=DOMAIN_ID, background=True)
+    try:
+        end = time.monotonic() + 3.0
+        while robot._missing_state_topics() and time.monotonic() < end:
+            peer.odom((0.0, 0.0, 0.0))
+            peer.joints(ALL_JOINTS)
+            peer.amcl((0.0, 0.0, 0.0))
+            peer.executor.spin_once(timeout_sec=0.02)
+        assert robot.wait_for_state(1.0)
+        assert robot._thread is not None and robot._thread.is_alive()
+    finally:
+        robot.close()
+        peer.close()
+    assert not robot._thread.is_alive()
+    robot.close()  # idempotent
+
+
+def test_navigation_stops_on_stale_odometry_and_on_stalled_ticks(pair):
+    robot, peer = pair
+    feed_state(robot, peer, pose=(0.0, 0.0, 0.0))
+    # odometry stops while the tree keeps polling: stale_state, the goal is reset to the pose
+    nav = robot.navigate_to((3.0, 0.0, 0.0))
+    assert pump(robot, peer, 2.0, until=lambda: nav.status().state is ActionState.FAILED)
+    assert nav.status().failure == "stale_state"
+    assert pump(robot, peer, 0.5, until=lambda: len(peer.got["goal"]) >= 2)
+    assert np.allclose(m.pose_to_pose2d(peer.got["goal"][-1].pose), 0.0)
+    # odometry flows but the tree stops polling: tick_stall, stopped without anyone asking
+    pump(robot, peer, 0.2, every=lambda: peer.odom((0.0, 0.0, 0.0)))
+    nav2 = robot.navigate_to((3.0, 0.0, 0.0))
+    assert nav2 is not nav
+    pump(robot, peer, 1.0, every=lambda: peer.odom((0.0, 0.0, 0.0)))
+    assert nav2.status().failure == "tick_stall"
+    assert any("not polled" in w for w in robot.warnings)
+
+
+def test_update_goal_resends_only_moved_goals(pair):
+    robot, peer = pair
+    feed_state(robot, peer, pose=(0.0, 0.0, 0.0))
+    nav = robot.navigate_to((2.0, 0.0, 0.0))
+    assert pump(robot, peer, 1.0, until=lambda: len(peer.got["goal"]) == 1)
+    nav.update_goal((2.01, 0.0, 0.01))  # jitter of a per-tick re-evaluation: kept
+    nav.update_goal((np.nan, 0.0, 0.0))  # ignored
+    nav.update_goal((2.0, 1.0, 0.0))  # the person switched side: re-sent
+    assert pump(robot, peer, 1.0, every=lambda: peer.odom((0.0, 0.0, 0.0)),
+                until=lambda: len(peer.got["goal"]) >= 2)
+    pump(robot, peer, 0.2, every=lambda: (peer.odom((0.0, 0.0, 0.0)), nav.status()))
+    assert len(peer.got["goal"]) == 2
+    assert np.allclose(m.pose_to_pose2d(peer.got["goal"][-1].pose), (2.0, 1.0, 0.0))
+    assert np.allclose(nav.goal, (2.0, 1.0, 0.0))
+
+
+def test_virtual_points_computed_for_an_old_stamp_are_not_published(pair):
+    robot, peer = pair
+    robot.publish_virtual_obstacles(np.ones((5, 3)), robot.now() - 10.0)
+    pump(robot, peer, 0.4, until=lambda: len(peer.got["cloud"]) >= 2)
+    assert peer.got["cloud"] and all(c.width == 0 for c in peer.got["cloud"])
+    robot.publish_virtual_obstacles(np.ones((5, 3)), float("nan"))  # unknown stamp: now
+    assert pump(robot, peer, 0.5, until=lambda: peer.got["cloud"][-1].width == 5)
+
+
+def test_a_map_fix_before_any_odometry_is_dead_reckoned_afterwards(pair):
+    robot, peer = pair
+    assert pump(robot, peer, 2.0, every=lambda: (peer.amcl((3.0, 0.0, 0.0)),
+                                                 peer.joints(ALL_JOINTS)),
+                until=lambda: robot._map_fix is not None and robot._joint_pos)
+    assert pump(robot, peer, 1.0, every=lambda: peer.odom((10.0, 10.0, 0.0)),
+                until=lambda: robot.wait_for_state(0.0))
+    pump(robot, peer, 0.8, every=lambda: peer.odom((10.5, 10.0, 0.0)))
+    assert not robot._state_is_stale()  # odometry keeps the AMCL fix fresh
+    assert np.allclose(robot.state().pose, (3.5, 0.0, 0.0), atol=1e-9)
