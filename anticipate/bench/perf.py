@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 
-__all__ = ["bench_alg1"]
+__all__ = ["bench_alg1", "bench_table_view", "run"]
 
 
 def _alg1_scene(num_persons: int, seed: int = 0):
@@ -61,6 +61,70 @@ def bench_alg1(repeats: int = 200) -> dict:
         "alg1_naive_ratio": float(np.median(slow)) / fast_med,
         "alg1_points": float(len(points)),
     }
+
+
+def bench_table_view(scenario: str = "lab", repeats: int = 5, seed: int = 0) -> dict:
+    """Edge-sensor table pose per table per 640x480 view, rendering excluded (SPEC section 11).
+
+    Renders every external camera of ``scenario`` once, then times the table pipeline
+    (:func:`anticipate.perception.tables.detect_tables`, ICP included) on each view ``repeats``
+    times and divides by the number of tables it returned.
+
+    Returns:
+        ``table_ms_per_view`` (median over views and repeats, ms per table) and
+        ``table_views`` (views that saw at least one table).
+    """
+    from anticipate.config import Config
+    from anticipate.perception.detector import SegmentationDetector
+    from anticipate.perception.tables import detect_tables
+    from anticipate.scenario import load_scenario
+    from anticipate.sim.world import SimWorld
+
+    config = Config()
+    scen = load_scenario(scenario)
+    sizes = {f.object_id: tuple(f.size) for f in scen.furniture}
+    detector = SegmentationDetector(classes=("table",))
+    per_table: list[float] = []
+    views = 0
+    with SimWorld(scen, seed=seed, config=config) as world:
+        world.step(10)
+        for name in world.cameras:
+            frame = world.render_camera(name)
+            detections = detector.detect(frame)
+            if not any(d.cls == "table" for d in detections):
+                continue
+            views += 1
+            for _ in range(max(int(repeats), 1)):
+                t0 = time.perf_counter()
+                found = detect_tables(frame, detections, config.perception, sizes=sizes)
+                elapsed = time.perf_counter() - t0
+                if found:
+                    per_table.append(1e3 * elapsed / len(found))
+    return {
+        "table_ms_per_view": float(np.median(per_table)) if per_table else float("nan"),
+        "table_views": float(views),
+    }
+
+
+def run(args) -> dict:
+    """``anticipate bench perf``: Alg. 1, the mission-tree tick, and the table pipeline."""
+    from anticipate.bench.common import format_table, progress, write_bench_json
+    from anticipate.trees.profiling import bench_tick
+
+    progress("perf: Algorithm 1 (10 persons x 17 keypoints x 9 steps)")
+    metrics = dict(bench_alg1(repeats=200 if args.runs is None else max(args.runs, 10)))
+    progress("perf: mission tree tick without leaf work")
+    metrics["tick_median_ms"] = float(bench_tick(2000))
+    progress("perf: edge-sensor table pose per table per view (rendering excluded)")
+    metrics.update(bench_table_view(args.scenario or "lab", seed=args.seed))
+    budgets = {"alg1_median_ms": 0.5, "tick_median_ms": 0.5, "table_ms_per_view": 15.0}
+    rows = []
+    for name in ("alg1_median_ms", "alg1_naive_ratio", "tick_median_ms", "table_ms_per_view"):
+        budget = budgets.get(name)
+        verdict = "" if budget is None else ("ok" if metrics[name] <= budget else "OVER")
+        rows.append([name, metrics[name], "" if budget is None else f"<= {budget}", verdict])
+    print(format_table(["figure", "value", "budget", ""], rows))
+    return write_bench_json(args.out, "perf", metrics)
 
 
 if __name__ == "__main__":  # pragma: no cover - manual run
