@@ -164,8 +164,9 @@ class GraspConfig:
 class ChairConfig:
     """Chair handling: the robot alone pushes or pulls the chair by its backrest."""
 
-    standoff: float = 0.55
-    """Robot base centre to chair centre while holding the backrest, m."""
+    standoff: float = 0.72
+    """Robot base centre to chair centre while holding the backrest, m (0.55 put the backrest,
+    grasped from above, out of the arms' reach; 0.65-0.8 is reachable)."""
     tau_goal: float = 0.02
     tau_goal_yaw: float = math.radians(1.5)
     k_lin: float = 1.2
@@ -348,8 +349,13 @@ class PerceptionConfig:
     render_near_distance: float = 2.0
     """A camera's object view is re-rendered only while a person or the robot is this close to a
     tracked object it sees, m."""
-    occlusion_depth_scale: float = 0.5
-    """Resolution scale of the depth image rendered for the keypoint occlusion test."""
+    object_motion_render_scale: float = 0.5
+    """Resolution scale of the object views re-rendered because someone is near an object (the
+    start-up views and views with unconfirmed tracks render at full resolution); 0.5 renders 4x
+    faster at about twice the per-view error (~2 cm instead of ~1 cm for a table)."""
+    object_max_views_per_update: int = 1
+    """At most this many motion-triggered object views per object update, least recently
+    rendered first (0: all that are due); bounds the rendering cost while people move furniture."""
 
 
 @dataclass
