@@ -1,0 +1,141 @@
+"""Multi-view person keypoints, tracks and Algorithm 1's filter (perception/persons.py)."""
+
+import numpy as np
+
+from anticipate.config import Config, PerceptionConfig
+from anticipate.perception import filter_outlier
+from anticipate.perception.persons import (
+    KeypointView,
+    PersonTracker,
+    cluster_views,
+    triangulate_keypoints,
+)
+from anticipate.perception.pointcloud import project_points
+from anticipate.scene import Person
+
+from _perception_synth import default_intrinsics, look_at_pose
+
+CFG = PerceptionConfig()
+INTR = default_intrinsics()
+CAMS = {
+    "c0": look_at_pose([-4.0, -4.0, 2.5], [0.0, 0.0, 1.0]),
+    "c1": look_at_pose([4.0, -4.0, 2.5], [0.0, 0.0, 1.0]),
+    "c2": look_at_pose([0.0, 5.0, 2.5], [0.0, 0.0, 1.0]),
+}
+
+
+def body(root_xy) -> np.ndarray:
+    rng = np.random.default_rng(0)
+    local = np.column_stack([rng.uniform(-0.15, 0.15, 17), rng.uniform(-0.2, 0.2, 17),
+                             np.linspace(1.65, 0.05, 17)])
+    local[11] = (0.0, 0.1, 0.95)
+    local[12] = (0.0, -0.1, 0.95)
+    return local + np.array([root_xy[0], root_xy[1], 0.0])
+
+
+def views_of(kp, t, cams, rng, noise=2.0, drop=()):
+    out = []
+    for name in cams:
+        uv, z = project_points(kp, INTR, CAMS[name])
+        uv = uv + rng.normal(0.0, noise, uv.shape)
+        inside = (uv[:, 0] >= 0) & (uv[:, 0] < 640) & (uv[:, 1] >= 0) & (uv[:, 1] < 480) & (z > 0)
+        uv[~inside] = np.nan
+        uv[list(drop)] = np.nan
+        out.append(KeypointView(name, INTR, CAMS[name], uv, z.copy(), t))
+    return out
+
+
+def test_triangulation_multi_view_accurate():
+    rng = np.random.default_rng(1)
+    kp = body((0.3, -0.2))
+    pts, n = triangulate_keypoints(views_of(kp, 0.0, CAMS, rng, noise=1.0))
+    assert (n >= 2).all()
+    assert np.nanmax(np.linalg.norm(pts - kp, axis=1)) < 0.05
+
+
+def test_single_view_uses_depth():
+    rng = np.random.default_rng(2)
+    kp = body((0.5, 0.5))
+    views = views_of(kp, 0.0, ["c1"], rng, noise=0.0)
+    pts, n = triangulate_keypoints(views)
+    assert (n == 1).all()
+    assert np.max(np.linalg.norm(pts - kp, axis=1)) < 1e-6
+    tr = PersonTracker(CFG)
+    for k in range(5):
+        tr.update(views_of(kp, k / 15, ["c1"], rng), now=k / 15)
+    ps = tr.persons(now=4 / 15)
+    assert len(ps) == 1 and ps[0].num_valid_keypoints == 17
+
+
+def test_velocity_error_small_after_one_second():
+    rng = np.random.default_rng(3)
+    v = np.array([1.0, 0.5])
+    tr = PersonTracker(CFG)
+    for k in range(16):
+        t = k / 15.0
+        tr.update(views_of(body(np.array([-1.0, -0.5]) + v * t), t, CAMS, rng), now=t)
+    ps = tr.persons(now=1.0)
+    assert len(ps) == 1
+    assert np.linalg.norm(ps[0].velocity[:2] - v) < 0.2  # 2 px noise, ~1.5 cm per root
+    assert abs(ps[0].velocity[2]) < 0.15
+    assert np.all(np.diag(ps[0].velocity_cov) > 0)
+
+
+def test_two_people_two_tracks():
+    rng = np.random.default_rng(4)
+    tr = PersonTracker(CFG)
+    for k in range(6):
+        t = k / 15.0
+        views = views_of(body((-1.0 + 0.5 * t, 0.0)), t, CAMS, rng) + \
+            views_of(body((1.5, 1.0 - 0.5 * t)), t, CAMS, rng)
+        tr.update(views, now=t)
+    ps = tr.persons(now=5 / 15)
+    assert len(ps) == 2
+    assert len({p.track_id for p in ps}) == 2
+
+
+def test_track_coasts_then_dropped_after_lost_time():
+    rng = np.random.default_rng(5)
+    v = np.array([1.0, 0.0])
+    tr = PersonTracker(CFG)
+    t = 0.0
+    for k in range(16):
+        t = k / 15.0
+        tr.update(views_of(body(v * t), t, CAMS, rng), now=t)
+    last = t
+    # unseen: coasting (keypoints move with the velocity)
+    tr.update([], now=last + 1.0)
+    ps = tr.persons(now=last + 1.0)
+    assert len(ps) == 1
+    assert abs(ps[0].root[0] - (last + 1.0)) < 0.25
+    tr.update([], now=last + CFG.track_lost_after + 0.1)
+    assert tr.persons(now=last + CFG.track_lost_after + 0.1) == []
+
+
+def test_missing_keypoints_are_nan_and_bad_views():
+    rng = np.random.default_rng(6)
+    tr = PersonTracker(CFG)
+    for k in range(4):
+        tr.update(views_of(body((0, 0)), k / 15, CAMS, rng, drop=(0, 1, 2)), now=k / 15)
+    p = tr.persons(now=3 / 15)[0]
+    assert np.isnan(p.keypoints[:3]).all() and p.num_valid_keypoints == 14
+    # empty / all-NaN / no-depth views: defined, no track
+    tr2 = PersonTracker(CFG)
+    nan_view = KeypointView("c0", INTR, CAMS["c0"], np.full((17, 2), np.nan), np.full(17, np.nan), 0.0)
+    assert tr2.update([], now=0.0) == []
+    assert tr2.update([nan_view, None], now=0.1) == []
+    assert cluster_views([nan_view]) == []
+    assert tr2.persons(now=0.2) == []
+
+
+def test_filter_outlier_range_and_keypoints():
+    cfg = Config()
+    full = body((1.0, 0.0))
+    half = full.copy()
+    half[:9] = np.nan  # 8 of 17 valid: fewer than half
+    far = body((7.0, 0.0))
+    ps = [Person(1, full, np.zeros(3), 0.0), Person(2, half, np.zeros(3), 0.0),
+          Person(3, far, np.zeros(3), 0.0), Person(4, np.full((17, 3), np.nan), np.zeros(3), 0.0)]
+    kept = filter_outlier(ps, np.array([0.0, 0.0, 0.0]), cfg)
+    assert [p.track_id for p in kept] == [1]
+    assert [p.track_id for p in filter_outlier(ps, np.array([6.0, 0.0, 0.0]), cfg.alg1)] == [1, 3]
