@@ -1,10 +1,12 @@
 # Navigation past an occluding wall (paper Table I, Fig. 6): the robot drives 11 m along a 3 m
-# wide corridor; a 1.2 m wide side passage crosses it at x = 6.2-7.4, hidden by the corridor's
-# north wall (the occluder). A person walks down the passage, close to its occluded side, and
-# crosses the robot's path. On a collision course the robot's laser (0.2 m high, corridor centre
-# line) first sees the person only when they are ~0.4 m from leaving the passage: ~2.7 m away,
-# 1.8-2.0 s before impact (at 1.0 resp. 0.6 m/s); the cameras see into the passage all along.
-# start_time 5.0 s puts the crossing on the path of a robot driving 0.6 m/s from t = 0.
+# wide corridor; a 1.2 m wide side passage (x = 6.2-7.4) joins it from the north, hidden by the
+# corridor's north wall (the occluder); a wider passage (x = 5.7-7.9) leaves it to the south, so
+# the walk across the corridor may slant. A person walks down the north passage, close to its
+# occluded side, and crosses the robot's path. The robot's laser (0.2 m high, corridor centre
+# line) first sees them about when they step out of the passage; the cameras see into it all along.
+# start_time 5.0 s makes the person step out when a robot driving 0.6 m/s from t = 0 is ~1.7 m
+# before the crossing: a collision course. `anticipate bench nav` varies speed, angle and timing
+# per seed (anticipate/bench/nav.py).
 name: corner
 seed: 0
 limits:
@@ -13,16 +15,16 @@ room:
   thickness: 0.2
   height: 2.2
   walls:
-    - [[0.0, 0.0], [6.1, 0.0]]        # corridor south wall, west part
-    - [[7.5, 0.0], [13.0, 0.0]]       # corridor south wall, east part
+    - [[0.0, 0.0], [5.6, 0.0]]        # corridor south wall, west part
+    - [[8.0, 0.0], [13.0, 0.0]]       # corridor south wall, east part
     - [[7.5, 3.2], [13.0, 3.2]]       # corridor north wall, east part
     - [[0.0, 0.0], [0.0, 3.2]]        # west end
     - [[13.0, 0.0], [13.0, 3.2]]      # east end
     - [[7.5, 3.2], [7.5, 8.0]]        # north passage, east side
     - [[6.1, 8.0], [7.5, 8.0]]        # north passage, end
-    - [[6.1, 0.0], [6.1, -4.0]]       # south passage, west side
-    - [[7.5, 0.0], [7.5, -4.0]]       # south passage, east side
-    - [[6.1, -4.0], [7.5, -4.0]]      # south passage, end
+    - [[5.6, 0.0], [5.6, -4.0]]       # south passage, west side
+    - [[8.0, 0.0], [8.0, -4.0]]       # south passage, east side
+    - [[5.6, -4.0], [8.0, -4.0]]      # south passage, end
   occluders:
     - [[0.0, 3.2], [6.1, 3.2]]        # corridor north wall, west part: hides the passage
     - [[6.1, 3.2], [6.1, 8.0]]        # north passage, west side
@@ -37,7 +39,7 @@ robot:
   goal: [12.0, 1.6, 0.0]
 people:
   - id: crosser
-    start: [6.55, 6.6, -1.57079633]
+    start: [6.55, 5.2, -1.5361]
     start_time: 5.0
     waypoints:
-      - {xy: [6.55, -3.3], speed: 1.2}
+      - {xy: [6.8, -2.0], speed: 1.2}

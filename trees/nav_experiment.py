@@ -1,0 +1,43 @@
+"""The tree of the occluded-corner navigation experiment (paper Sec. IV-A, Table I)."""
+
+from __future__ import annotations
+
+import py_trees
+from py_trees.common import ParallelPolicy
+from py_trees.composites import Parallel
+
+from anticipate.behaviors.anticipation import ProjectPredictedPersons
+from anticipate.behaviors.common import Keys
+from anticipate.config import Config
+from anticipate.trees.navigation import create_navigation_subtree
+
+__all__ = ["create_nav_experiment"]
+
+
+def create_nav_experiment(config: Config | None = None, anticipation: bool = True,
+                          goal_key: str = Keys.NAV_GOAL) -> py_trees.behaviour.Behaviour:
+    """Drive to the goal in ``goal_key``, with or without Algorithm 1.
+
+    Structure::
+
+        Parallel Corner run (succeeds with the navigation)
+          ProjectPredictedPersons        Alg. 1 every tick (anticipation only)
+          Navigate to goal               the navigation subtree (recovery, named failures)
+
+    Without anticipation the robot's local cost map holds only its own laser: the very same
+    navigator, without the virtual cloud of predicted persons.
+
+    Args:
+        config: Config (defaults when None).
+        anticipation: Include :class:`ProjectPredictedPersons`.
+        goal_key: Blackboard key of the goal ``(x, y, theta)`` in ``map``.
+    """
+    cfg = config or Config()
+    navigate = create_navigation_subtree("Navigate to goal", goal_key, cfg)
+    children: list[py_trees.behaviour.Behaviour] = []
+    if anticipation:
+        children.append(ProjectPredictedPersons("Project predicted persons", cfg))
+    children.append(navigate)
+    return Parallel("Corner run" if anticipation else "Corner run (baseline)",
+                    policy=ParallelPolicy.SuccessOnSelected([navigate], synchronise=False),
+                    children=children)
