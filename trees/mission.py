@@ -92,10 +92,17 @@ def _chair(config: Config | None = None, anticipation: bool = True,
     return create_chair_task(config, perceive)
 
 
+def _nav_experiment(config: Config | None = None, anticipation: bool = True, perceive=None):
+    from anticipate.trees.nav_experiment import create_nav_experiment
+
+    return create_nav_experiment(config, anticipation)
+
+
 TREES: dict[str, Callable[..., py_trees.behaviour.Behaviour]] = {
     "mission": create_mission,
     "table_task": create_table_task,
     "chair_task": _chair,
     "navigation": _navigation,
+    "nav_experiment": _nav_experiment,
 }
 """Tree builders by name, each ``(config=None, anticipation=True, perceive=None) -> root``."""
