@@ -895,7 +895,7 @@ class Ros2Robot(RobotInterface):
             path = CartesianPath(self.kinematics.solvers,
                                  {a: [np.asarray(T, dtype=float) for T in p] for a, p in paths.items()},
                                  q_start, MotionLimits.from_config(self.config.grasp), speed=speed,
-                                 torso=self.kinematics._torso())
+                                 torso=self.kinematics._torso(), gripper_symmetric=True)
         except (TypeError, ValueError, AttributeError, KeyError):
             return None
         if not path.ok:

@@ -1,0 +1,353 @@
+"""``anticipate run --backend ros2``: run the mission tree on a robot over ROS 2 (or on
+``anticipate sim-bridge``) and write ``OUT/report.json``.
+
+The layout and the pickup areas come from ``--layout`` (a YAML file with ``slots`` and ``areas``
+as in a scenario) or else from ``--scenario``. Before the first tick the robot's state (odometry,
+joint states, map pose) must arrive within ``--state-timeout`` s: otherwise one line names the
+missing topics, the base is never commanded and the exit status is 2. Every tick is published as
+JSON (``std_msgs/String``) on ``~/tree_snapshot`` (``/anticipate_robot/tree_snapshot``):
+``{"tick", "time", "status", "tip", "nodes": [[name, status, feedback], ...]}`` of the nodes
+that ran (``status`` ``WAITING`` and tick 0 while it waits for the robot before the first tick). ``report.json`` has the same keys as ``anticipate demo``'s; the metrics that need ground
+truth (true placement errors, clearance to people) are filled only when a simulator publishes
+``/sim/ground_truth`` (``anticipate sim-bridge`` does), else they are null. Exit status: 0 when
+the mission succeeded, 1 when it failed or timed out, 2 on bad input or missing state.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+from anticipate.errors import UserError
+
+__all__ = ["add_parser", "run", "load_layout_file", "layout_and_areas", "LatencyProbe",
+           "resolve_ros_config", "sim_time_spin", "wait_for_fresh_state"]
+
+
+def resolve_ros_config(value: str | None):
+    """The :class:`Ros2Config` of ``--ros-config`` (``sim``: ``robot/ros2/sim_robot.yaml``, the
+    simulated robot of ``anticipate sim-bridge``; None: the TIAGo++ defaults)."""
+    from anticipate.robot.ros2.config import load_ros2_config
+
+    if value == "sim":
+        import anticipate.robot.ros2 as ros2_pkg
+
+        return load_ros2_config(Path(ros2_pkg.__file__).parent / "sim_robot.yaml")
+    return load_ros2_config(value)
+
+
+def add_parser(subparsers, name: str = "run") -> argparse.ArgumentParser:
+    p = subparsers.add_parser(name, help="run the mission tree on a robot over ROS 2",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--backend", choices=("ros2",), default="ros2", help="robot backend (ros2)")
+    p.add_argument("--config", default=None, help="YAML file overriding algorithm parameters")
+    p.add_argument("--ros-config", default=None,
+                   help="YAML file overriding topics, frames and joints (ros2_defaults.yaml); "
+                        "'sim' for the simulated robot of 'anticipate sim-bridge'")
+    p.add_argument("--scenario", default=None,
+                   help="scenario whose layout and areas to use (default: lab, unless --layout)")
+    p.add_argument("--layout", default=None, help="YAML file with 'slots' and 'areas'")
+    p.add_argument("--out", default="run_out", help="output directory (default: run_out)")
+    p.add_argument("--max-time", type=float, default=None,
+                   help="stop the mission after this many seconds of the robot's clock "
+                        "(default: the scenario's limit, else 900)")
+    p.add_argument("--baseline", action="store_true", help="the baseline without anticipation")
+    p.add_argument("--state-timeout", type=float, default=None,
+                   help="seconds to wait for the robot's state (default: ros config "
+                        "behaviour.state_timeout)")
+    p.add_argument("--scene-timeout", type=float, default=10.0,
+                   help="seconds to wait for the first objects of the sensor network (default: 10)")
+    p.add_argument("--urdf", default=None,
+                   help="robot URDF for arm kinematics (default: the project's TIAGo++ model)")
+    clock = p.add_mutually_exclusive_group()
+    clock.add_argument("--use-sim-time", action="store_true",
+                       help="follow /clock (default: when something publishes /clock, e.g. "
+                            "'anticipate sim-bridge')")
+    clock.add_argument("--wall-time", action="store_true", help="ignore /clock")
+    p.add_argument("--record", default=None, help="also write a JSON-lines recording of every tick")
+    p.add_argument("--domain-id", type=int, default=None,
+                   help="ROS domain id (default: ROS_DOMAIN_ID or 0)")
+    p.set_defaults(func=run)
+    return p
+
+
+def load_layout_file(path: str | Path):
+    """``(Layout, {area name: Area})`` from a YAML file with ``slots`` and ``areas`` (the same
+    syntax as a scenario's); a clear one-line error naming the file and key when malformed."""
+    import yaml
+
+    from anticipate.scenario import ScenarioError, _Parser
+    from anticipate.scene import Area, Layout
+
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read: {exc.strerror}") from None
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f"{path}: not valid YAML: {getattr(exc, 'problem', None) or exc}") from None
+    parser = _Parser(str(path))
+    parser.mapping(data, "", {"slots": True, "areas": False})
+    slots = parser.slots(data["slots"])
+    areas = parser.areas(data.get("areas"))
+    return Layout([s.to_slot() for s in slots]), {n: Area(n, poly) for n, poly in areas.items()}
+
+
+def layout_and_areas(scenario: str | None, layout_file: str | None):
+    """``(Layout, areas, scenario or None)`` from the layout file, else the scenario (default lab)."""
+    if layout_file is not None:
+        layout, areas = load_layout_file(layout_file)
+        return layout, areas, None
+    from anticipate.scenario import load_scenario
+
+    sc = load_scenario(scenario or "lab")
+    return sc.layout(), sc.areas(), sc
+
+
+class LatencyProbe:
+    """Measures, on the robot's side, the wall time from the start of a tick to each command
+    the backend publishes during that tick (base twist, Nav2 goal, joint trajectory).
+
+    It wraps the backend's publishing methods (``_publish_cmd``, ``_publish_goal``,
+    ``_send_trajectory``) of one :class:`~anticipate.robot.ros2.Ros2Robot` instance; commands
+    re-published by the backend's own timers between ticks are not counted.
+    """
+
+    def __init__(self, robot) -> None:
+        self.samples: dict[str, list[float]] = {"cmd_vel": [], "goal": [], "trajectory": []}
+        self.tick_ms: list[float] = []
+        self._tick_start: float | None = None
+        for attr, key in (("_publish_cmd", "cmd_vel"), ("_publish_goal", "goal"),
+                          ("_send_trajectory", "trajectory")):
+            original = getattr(robot, attr, None)
+            if original is not None:
+                setattr(robot, attr, self._wrap(original, key))
+
+    def _wrap(self, fn, key: str):
+        def timed(*args, **kwargs):
+            out = fn(*args, **kwargs)
+            if self._tick_start is not None:
+                self.samples[key].append(time.perf_counter() - self._tick_start)
+            return out
+        return timed
+
+    def pre_tick(self, tree) -> None:  # noqa: ARG002
+        self._tick_start = time.perf_counter()
+
+    def post_tick(self, tree) -> None:  # noqa: ARG002
+        if self._tick_start is not None:
+            self.tick_ms.append(1e3 * (time.perf_counter() - self._tick_start))
+        self._tick_start = None
+
+    def summary(self) -> dict:
+        """Median / p95 / count per kind, ms."""
+        import numpy as np
+
+        out = {}
+        for key, values in {**self.samples, "tick": [v / 1e3 for v in self.tick_ms]}.items():
+            if values:
+                v = 1e3 * np.asarray(values)
+                out[key] = {"median_ms": round(float(np.median(v)), 3),
+                            "p95_ms": round(float(np.percentile(v, 95)), 3), "n": int(v.size)}
+        return out
+
+
+def _snapshot(runner, tick: int) -> str:
+    nodes = [[n.name, n.status.value, n.feedback_message] for n in runner.root.iterate()
+             if n.id in runner.snapshot.visited]
+    tip = runner.root.tip()
+    return json.dumps({"tick": tick, "time": round(runner.robot.now(), 4),
+                       "status": runner.root.status.value, "tip": tip.name if tip else None,
+                       "nodes": nodes})
+
+
+def run(args) -> int:
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    from anticipate.commands.sim_bridge import domain_from_args
+
+    domain = domain_from_args(args.domain_id)
+    from anticipate.robot.ros2 import check_rclpy
+
+    reason = check_rclpy()
+    if reason:
+        raise UserError(reason)
+    from anticipate.config import load_config
+    config = load_config(args.config)
+    ros = resolve_ros_config(args.ros_config)
+    layout, areas, scenario = layout_and_areas(args.scenario, args.layout)
+    max_time = args.max_time if args.max_time is not None else (
+        scenario.time_s if scenario is not None else 900.0)
+    if not (max_time > 0 and math.isfinite(max_time)):
+        raise UserError(f"--max-time must be a positive number of seconds, got {max_time}")
+    out = Path(args.out)
+
+    from anticipate.report import GroundTruthRecorder, build_report, write_report
+    from anticipate.robot.ros2.backend import Ros2Robot, Ros2TimeoutError
+    from anticipate.robot.ros2.bridge import (GROUND_TRUTH_TOPIC, SEGMENTATION_TOPIC, SimCameraFeed,
+                                           parse_ground_truth)
+    from anticipate.runner import MissionRunner
+    from anticipate.trees.mission import create_mission, mission_blackboard
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import String
+
+    kinematics = _kinematics(args.urdf, ros, config)
+    robot = Ros2Robot(config, ros, kinematics=kinematics, domain_id=domain)
+    if kinematics is not None:
+        kinematics.torso = lambda: robot.joint_position("torso_lift_joint")
+    runner = None
+    try:
+        recorder = {"gt": GroundTruthRecorder(config.robot.radius)}
+
+        def on_truth(msg: String) -> None:
+            data = parse_ground_truth(msg.data)
+            if data is not None:
+                recorder["gt"].update(data)
+
+        robot.node.create_subscription(String, GROUND_TRUTH_TOPIC, on_truth, 10)
+        snapshots = robot.node.create_publisher(String, "~/tree_snapshot", 10)
+        print(f"run: waiting for the robot's state on ROS domain {domain}", flush=True)
+        robot.require_state(args.state_timeout)
+        sim_time = args.use_sim_time or (not args.wall_time and robot.node.count_publishers("/clock") > 0)
+        if sim_time:  # stamps and timeouts in simulated time: a slow simulator stays consistent
+            robot.node.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
+            robot.require_state(args.state_timeout)
+            sim_spin = sim_time_spin(robot)
+
+            def spin(duration: float) -> None:
+                if runner is None:  # waiting: a snapshot of no tick keeps a lockstep bridge going
+                    snapshots.publish(String(data=json.dumps(
+                        {"tick": 0, "time": robot.now(), "status": "WAITING", "tip": None,
+                         "nodes": []})))
+                sim_spin(duration)
+
+            robot.spin = spin
+            if not wait_for_fresh_state(robot, args.state_timeout or robot.ros.behaviour.state_timeout):
+                raise Ros2TimeoutError(f"the robot's state on {ros.topics.odom} is not fresh on the "
+                                       "simulated clock (/clock): is the simulator paused? "
+                                       "The base stays still.")
+            print("run: following the simulated clock on /clock", flush=True)
+        if robot.node.count_publishers(SEGMENTATION_TOPIC) > 0:
+            SimCameraFeed(robot)  # a simulator: its segmentation plays the onboard detector
+        if len(layout) and not _wait_for_objects(robot, args.scene_timeout):
+            print(f"run: warning: no objects from the sensor network on {ros.topics.objects} "
+                  f"within {args.scene_timeout:.0f} s", file=sys.stderr, flush=True)
+
+        root = create_mission(config, anticipation=not args.baseline)
+        runner = MissionRunner(root, robot, config,
+                               mission_blackboard(layout, areas.get("table_pickup"),
+                                                  areas.get("chair_pickup")),
+                               record_path=args.record, on_event=lambda line: print(line, flush=True))
+        probe = LatencyProbe(robot)
+        runner.tree.add_pre_tick_handler(probe.pre_tick)
+        runner.tree.add_post_tick_handler(probe.post_tick)
+        runner.tree.add_post_tick_handler(
+            lambda tree: snapshots.publish(String(data=_snapshot(runner, runner.ticks))))
+        recorder["gt"] = GroundTruthRecorder(config.robot.radius)  # the mission's own span
+        print(f"run: mission on {len(layout)} slots ({', '.join(s.slot_id for s in layout.slots)}), "
+              f"up to {max_time:.0f} s; tree snapshots on {snapshots.topic_name}", flush=True)
+        mission_start = robot.now()
+        try:
+            result = runner.run(max_time)
+        except Ros2TimeoutError as exc:
+            robot.stop_base()
+            from anticipate.runner import RunResult
+
+            result = RunResult("stale_state", str(exc), runner.ticks, 0.0, 0.0,
+                               list(runner.result().placements), runner.stalls)
+        robot.spin(0.3)  # the newest ground truth after the last placement
+        gt = recorder["gt"]
+        sim_elapsed = gt.sim_elapsed() if not sim_time else None
+        report = build_report(result, None, slots=layout, ground_truth=gt.objects(),
+                              clearance=gt.clearance, sim_time=sim_elapsed,
+                              extra={"backend": "ros2", "ros_domain_id": domain, "sim_clock": bool(sim_time),
+                                     "mission_start_s": round(mission_start, 3),
+                                     "ground_truth_objects": gt.objects(),
+                                     "ground_truth_robot": gt.robot_pose(),
+                                     "latency": probe.summary(),
+                                     "dropped_messages": dict(robot.dropped)})
+        path = write_report(out / "report.json", report)
+        print(f"run: {result.status}; report in {path}", flush=True)
+        return 0 if result.status == "success" else 1
+    finally:
+        if runner is not None:
+            runner.close()
+        robot.close()
+
+
+def wait_for_fresh_state(robot, timeout: float, max_age: float = 0.2) -> bool:
+    """Spins until the robot's pose is at most ``max_age`` s old on its own clock (after switching
+    to simulated time, state received before the first ``/clock`` is stamped on the old clock)."""
+    end = time.monotonic() + max(timeout, 0.0)
+    while True:
+        try:
+            state = robot.state()
+            now = robot.now()
+            if now > 0 and now - state.pose_stamp <= max_age:  # 0: no /clock yet
+                return True
+        except UserError:
+            pass
+        if time.monotonic() >= end:
+            return False
+        robot.spin(0.02)
+
+
+def sim_time_spin(robot, wall_factor: float = 20.0, poll: float = 0.005):
+    """A ``spin(duration)`` for ``robot`` that runs its executor until ``duration`` seconds of the
+    robot's (simulated) clock passed, as the robot interface defines ``spin``; the backend's own
+    ``spin`` counts wall seconds, which at a real-time factor other than 1 would tick the tree at
+    another rate of simulated time. Bounded by ``wall_factor * duration`` wall seconds (at least
+    0.5 s) so a stopped simulator cannot hang the runner."""
+    original = robot.spin
+
+    def spin(duration: float) -> None:
+        if not (duration > 0 and math.isfinite(duration)):
+            return
+        end = robot.now() + duration
+        wall_end = time.monotonic() + max(wall_factor * duration, 0.5)
+        while robot.now() < end and time.monotonic() < wall_end:
+            original(poll)
+
+    return spin
+
+
+def _kinematics(urdf: str | None, ros, config):
+    """Pinocchio arm kinematics per arm (None with a warning when the URDF does not fit)."""
+    from anticipate.robot.ros2.backend import PerArmKinematics
+
+    try:
+        from anticipate.control.kinematics import ArmKinematics
+    except ImportError as exc:
+        print(f"run: warning: no arm kinematics ({exc}): Cartesian motions will fail",
+              file=sys.stderr)
+        return None
+    if urdf is None:
+        import anticipate.sim.models as models
+
+        urdf = Path(models.__file__).parent / "tiago.urdf"
+    if not Path(urdf).is_file():
+        raise UserError(f"--urdf {urdf}: no such file")
+    g = config.grasp
+    solvers = {}
+    for arm in ros.joints.arms:
+        try:
+            solvers[arm] = ArmKinematics(urdf, arm, torso=config.robot.torso_height,
+                                         ik_tolerance=g.ik_tolerance, ik_max_iters=g.ik_max_iters,
+                                         ik_damping=g.ik_damping, seed=7)
+        except ValueError as exc:
+            raise UserError(f"--urdf {urdf}: {exc}") from None
+    return PerArmKinematics(solvers)
+
+
+def _wait_for_objects(robot, timeout: float) -> bool:
+    end = time.monotonic() + max(timeout, 0.0)
+    while True:
+        if robot.scene_model().objects:
+            return True
+        if time.monotonic() >= end:
+            return False
+        robot.spin(0.05)
