@@ -94,6 +94,39 @@ def _try_add_robot(world):
     return robot
 
 
+def _point_head_at_nearest_object(world, robot) -> None:
+    """Turns the head toward the nearest piece of furniture so the head images show something."""
+    import numpy as np
+
+    from anticipate.geometry import inverse_transform_points
+
+    pose = robot.ground_truth_pose()
+    best = None
+    for oid in world.object_bodies:
+        xy = world.object_pose(oid)[:2]
+        d = float(np.hypot(*(xy - pose[:2])))
+        if best is None or d < best[0]:
+            best = (d, xy)
+    if best is not None:
+        local = inverse_transform_points(pose, np.array([[best[1][0], best[1][1], 0.6]]))[0]
+        robot.look_at_base(local)
+
+
+def _write_frame(out: Path, name: str, frame, cost: float) -> None:
+    """Writes ``<name>_rgb.png``, ``_depth.png`` and ``_seg.png`` of one RGB-D frame."""
+    import cv2
+
+    cv2.imwrite(str(out / f"{name}_rgb.png"), cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))
+    cv2.imwrite(str(out / f"{name}_depth.png"),
+                cv2.cvtColor(depth_to_color(frame.depth), cv2.COLOR_RGB2BGR))
+    if frame.segmentation is not None:
+        cv2.imwrite(str(out / f"{name}_seg.png"),
+                    cv2.cvtColor(segmentation_to_color(frame.segmentation), cv2.COLOR_RGB2BGR))
+    seen = sorted({f"{c}:{o}" for c, o in frame.instance_labels.values() if c != "wall"})
+    print(f"wrote {name}_rgb/_depth/_seg.png ({frame.intrinsics.width}x"
+          f"{frame.intrinsics.height}, {cost * 1000:.0f} ms): {', '.join(seen) or 'nothing'}")
+
+
 def run(args) -> int:
     import cv2
     import numpy as np
@@ -130,6 +163,8 @@ def run(args) -> int:
         tty = sys.stdout.isatty()
         progress_s = 1.0 if tty else max(1.0, args.seconds / 10.0)
         progress_every = max(1, int(round(progress_s / world.dt)))
+        if has_robot and hasattr(robot, "look_at_base"):
+            _point_head_at_nearest_object(world, robot)
         t0 = time.perf_counter()
         for k in range(total):
             if k % record_every == 0:
@@ -158,15 +193,11 @@ def run(args) -> int:
         for name in names:
             t = time.perf_counter()
             frame = world.render_camera(name)
-            cost = time.perf_counter() - t
-            cv2.imwrite(str(out / f"{name}_rgb.png"), cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))
-            cv2.imwrite(str(out / f"{name}_depth.png"),
-                        cv2.cvtColor(depth_to_color(frame.depth), cv2.COLOR_RGB2BGR))
-            cv2.imwrite(str(out / f"{name}_seg.png"),
-                        cv2.cvtColor(segmentation_to_color(frame.segmentation), cv2.COLOR_RGB2BGR))
-            seen = sorted({f"{c}:{o}" for c, o in frame.instance_labels.values() if c != "wall"})
-            print(f"wrote {name}_rgb/_depth/_seg.png ({frame.intrinsics.width}x"
-                  f"{frame.intrinsics.height}, {cost * 1000:.0f} ms): {', '.join(seen) or 'nothing'}")
+            _write_frame(out, name, frame, time.perf_counter() - t)
+        if has_robot and hasattr(robot, "render_head_camera"):
+            t = time.perf_counter()
+            frame = robot.render_head_camera(stamp=world.time)
+            _write_frame(out, "head", frame, time.perf_counter() - t)
     finally:
         world.close()
     return 0
