@@ -252,7 +252,7 @@ def test_snapshot_command_writes_the_pictures(tmp_path, capsys):
                "--cameras", "cam_passage,cam_west"])
     assert rc == 0
     for name in ("topdown.png", "cam_passage_rgb.png", "cam_passage_depth.png", "cam_passage_seg.png",
-                 "cam_west_rgb.png"):
+                 "cam_west_rgb.png", "head_rgb.png", "head_depth.png", "head_seg.png"):
         assert (out / name).stat().st_size > 1000, name
     assert not (out / "cam_east_rgb.png").exists()
     printed = capsys.readouterr().out
