@@ -133,6 +133,16 @@ class CarryConfig:
     """Smoothing of the carry command: angular acceleration limit, rad/s^2."""
     look_at_height: float = 0.75
     """Height of the head's look-at point above the goal (table top), m."""
+    partner_hand_distance: float = 0.5
+    """A person's wrist within this of the far end edge of the carried table holds it, m."""
+    partner_done_time: float = 1.0
+    """A partner's hands away from the table this long with the table at its slot: it set its
+    end down (stop and place), s."""
+    table_length: float = 1.6
+    """Length of a carried table when perception gives no size, m."""
+    edge_offset_max_jump: float = 0.3
+    """The carried table's pose from its near edge replaces the perceived centre unless they
+    differ by more than this (then the edge fit is suspect), m."""
 
 
 @dataclass
@@ -158,6 +168,9 @@ class GraspConfig:
     align_yaw_tolerance: float = math.radians(2.0)
     lift_height: float = 0.05
     """Lift after grasping a table, m."""
+    release_lower: float = 0.02
+    """Placing: the opened hands first move this far down, then back along the approach (a
+    table's edge settles onto the lower fingers when they open; pulling straight back drags it), m."""
 
 
 @dataclass

@@ -133,6 +133,11 @@ class TouchscreenInput(RobotBehaviour):
             scene = self.robot.scene_model()
             table = scene.object(str(entry.get("table")))
             side = entry.get("side")
+            end = entry.get("end_xy")
+            if table is not None and end is not None and np.all(np.isfinite(np.asarray(end, float))):
+                # The entry's end as a point: the side in the perceived table's own frame.
+                n_t = np.array([np.cos(table.pose[2]), np.sin(table.pose[2])])
+                side = 1 if float(n_t @ (np.asarray(end, float)[:2] - table.pose[:2])) >= 0.0 else -1
             usable = (table is not None and table.cls is ObjectClass.TABLE and side in (1, -1)
                       and (area is None or area.contains(table.pose[:2])))
             if usable:

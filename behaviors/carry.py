@@ -11,7 +11,7 @@ from anticipate.scene import ObjectClass
 
 from anticipate.behaviors.common import Keys, RobotBehaviour
 
-__all__ = ["CarryCompliant", "ee_positions"]
+__all__ = ["CarryCompliant", "ReportCarryFailure", "ee_positions"]
 
 
 def ee_positions(robot) -> dict[str, np.ndarray]:
@@ -50,6 +50,10 @@ class CarryCompliant(RobotBehaviour):
         self._offset: np.ndarray | None = None
         self._look: tuple[float, np.ndarray] | None = None
         self._rest_since: float | None = None
+        self.last_failure: tuple[str, str] | None = None
+        self._partner_seen = False
+        self._unheld_since: float | None = None
+        self._length: float | None = None
 
     def initialise(self) -> None:
         super().initialise()
@@ -68,6 +72,53 @@ class CarryCompliant(RobotBehaviour):
             self._offset = None
         self._look = None
         self._rest_since = None
+        self.last_failure = None
+        self._partner_seen = False
+        self._unheld_since = None
+        self._length = float(obj.size[0]) if obj is not None and obj.size else None
+        if self._length is None and self.cls is ObjectClass.TABLE:
+            self._length = self.config.carry.table_length
+        if perceived is not None and self.cls is ObjectClass.TABLE and self._offset is not None:
+            self._offset = self._table_offset(perceived, self._offset)
+
+    def _table_offset(self, perceived, offset: np.ndarray) -> np.ndarray:
+        """The table's pose in ``base_link`` from the near edge it is held by (see
+        :func:`~anticipate.control.carry.table_offset_from_grasps`); the perceived centre when
+        the two disagree by more than ``carry.edge_offset_max_jump``."""
+        from anticipate.control.carry import table_offset_from_grasps
+        from anticipate.geometry import fold_pi
+
+        edge = table_offset_from_grasps(perceived.grasp_poses, self._length,
+                                        self.config.perception.grasp_inset)
+        if edge is None:
+            return offset
+        # Same yaw convention as the perceived pose (the table is symmetric under a half turn).
+        if abs(fold_pi(edge[2] - offset[2] + np.pi / 2) - np.pi / 2) > np.pi / 4:
+            return offset
+        d_yaw = float(np.remainder(edge[2] - offset[2] + np.pi / 2, np.pi) - np.pi / 2)
+        edge[2] = offset[2] + d_yaw
+        if float(np.hypot(*(edge[:2] - offset[:2]))) > self.config.carry.edge_offset_max_jump:
+            return offset
+        return edge
+
+    def _partner_holding(self, object_pose, robot_pose) -> bool:
+        """Whether the scene model shows a person's hand at the far end of the carried object.
+
+        Unknown (no person tracked, or the object's size unknown) counts as holding: the grasp
+        and the hands' drop (``carry.release_drop``) still tell a partner who let go. Once a
+        partner has been seen holding, losing the hands for ``carry.release_timeout`` is a
+        release.
+        """
+        from anticipate.control.carry import partner_holds_table
+
+        model = self.robot.scene_model()
+        persons = list(getattr(model, "persons", None) or [])
+        if not persons or self._length is None:
+            return True
+        holding = partner_holds_table(persons, object_pose, self._length, robot_pose[:2],
+                                      self.config.carry.partner_hand_distance)
+        self._partner_seen = self._partner_seen or holding
+        return holding or not self._partner_seen
 
     def _look_at(self, point) -> None:
         if point is None:
@@ -79,7 +130,7 @@ class CarryCompliant(RobotBehaviour):
             self.robot.look_at(point, "map")
             self._look = (now, point)
 
-    def _slot_nearest_to_object(self, layout, robot_pose):
+    def _slot_nearest_to_object(self, layout, robot_pose, offset):
         """Baseline: the slot nearest to where the person has brought the object, and its goal."""
         from anticipate.control.placement import robot_goal_for_slot
 
@@ -88,11 +139,12 @@ class CarryCompliant(RobotBehaviour):
         slots = layout.of_class(self.cls)
         if not slots:
             return None
-        obj = se2_compose(robot_pose, self._offset)
+        obj = se2_compose(robot_pose, offset)
         slot = min(slots, key=lambda s: float(np.hypot(s.x - obj[0], s.y - obj[1])))
-        return slot, robot_goal_for_slot(slot, self._offset, robot_pose)
+        return slot, robot_goal_for_slot(slot, offset, robot_pose)
 
     def update(self) -> Status:
+        from anticipate.control.carry import held_object_offset
         from anticipate.control.placement import update_goal
 
         if self._offset is None:
@@ -100,10 +152,15 @@ class CarryCompliant(RobotBehaviour):
             return self.fail("object_unknown", "no perception of the carried object")
         layout = self.get(self._bb, Keys.LAYOUT)
         state = self.robot.state()
+        hands = ee_positions(self.robot)
+        # Where the compliant hands hold the object now (it moves with them in the grippers).
+        offset = held_object_offset(self._offset, self.controller.ee_init, hands)
+        if offset is None:
+            offset = self._offset
         if self.anticipation:
-            found = update_goal(layout, state.pose, self._offset, self.cls) if layout is not None else None
+            found = update_goal(layout, state.pose, offset, self.cls) if layout is not None else None
         else:
-            found = self._slot_nearest_to_object(layout, state.pose)
+            found = self._slot_nearest_to_object(layout, state.pose, offset)
         if found is None:
             self.robot.stop_base()
             return self.fail("no_slot", f"no {self.cls.value} slot left in the layout")
@@ -111,8 +168,20 @@ class CarryCompliant(RobotBehaviour):
         self._bb.set(Keys.SLOT, slot)
         self._bb.set(Keys.PLACE_GOAL, np.asarray(goal, dtype=float).copy())
         grasp_ok = all(self.robot.grasp_detected(arm) for arm in self.robot.arms)
-        step = self.controller.step(self.now(), ee_positions(self.robot), state.pose,
-                                    goal if self.anticipation else None, grasp_ok)
+        obj = se2_compose(state.pose, offset)
+        near = float(np.hypot(obj[0] - slot.x, obj[1] - slot.y)) < self.config.tree.baseline_slot_radius
+        holding = self._partner_holding(obj, state.pose)
+        if holding:
+            self._unheld_since = None
+        elif self._unheld_since is None:
+            self._unheld_since = self.now()
+        set_down = (self._unheld_since is not None and near
+                    and self.now() - self._unheld_since >= self.config.carry.partner_done_time)
+        # A partner who lets go at the slot has set its end down (the baseline's end, or a person
+        # who gives the table up there); anywhere else it released the table mid-carry.
+        step = self.controller.step(self.now(), hands, state.pose,
+                                    goal if self.anticipation else None, grasp_ok,
+                                    partner_holding=holding or near, partner_done=set_down)
         self.robot.set_base_velocity(*(float(v) for v in step.velocity))
         self._look_at(step.look_at if self.anticipation else None)
         dist = float(np.hypot(*(np.asarray(goal)[:2] - state.pose[:2])))
@@ -125,10 +194,13 @@ class CarryCompliant(RobotBehaviour):
             self.robot.stop_base()
             return self.fail("co_carrier_released",
                              f"the person let go {dist:.1f} m from slot {slot.slot_id}")
+        if step.state == "set_down":
+            self.robot.stop_base()
+            self.feedback_message = f"the person set the table down at slot {slot.slot_id}"
+            self.emit(f"set down with the person at slot {slot.slot_id}: placing")
+            return Status.SUCCESS
         if not self.anticipation:
             hands_at_rest = step.command is not None and step.command.branch == "idle"
-            obj = se2_compose(state.pose, self._offset)
-            near = float(np.hypot(obj[0] - slot.x, obj[1] - slot.y)) < self.config.tree.baseline_slot_radius
             if hands_at_rest and near:
                 if self._rest_since is None:
                     self._rest_since = self.now()
@@ -142,6 +214,32 @@ class CarryCompliant(RobotBehaviour):
         self.feedback_message = f"{branch}: {dist:.2f} m to slot {slot.slot_id}"
         return Status.RUNNING
 
+    def fail(self, failure: str, message: str) -> Status:
+        self.last_failure = (failure, message)
+        return super().fail(failure, message)
+
     def terminate(self, new_status: Status) -> None:
         if self.robot is not None and new_status is Status.INVALID:
             self.robot.stop_base()
+
+
+class ReportCarryFailure(RobotBehaviour):
+    """FAILURE with the failure of ``carry`` (a :class:`CarryCompliant`), once the arms have let go.
+
+    The release after a failed carry may itself fail (the partner's let-go left the arms where
+    a retract cannot plan): the run still ends with the carry's reason (``co_carrier_released``).
+    """
+
+    def __init__(self, name: str, carry: CarryCompliant, config: Config | None = None):
+        super().__init__(name, config)
+        self.carry = carry
+
+    def initialise(self) -> None:
+        pass
+
+    def update(self) -> Status:
+        failure = getattr(self.carry, "last_failure", None)
+        if failure is None:
+            self.feedback_message = "passing the failure on"
+            return Status.FAILURE
+        return self.fail(*failure)

@@ -174,14 +174,31 @@ class ReachGrasp(ActionLeaf):
 
 
 class RetractFromGrasp(ActionLeaf):
-    """Placing is the grasp in reverse: from the grasp pose back along the approach axis."""
+    """Placing is the grasp in reverse: from the grasp pose back along the approach axis.
+
+    With ``lower`` (tables) the opened hands first move ``grasp.release_lower`` down.
+    """
 
     failure = "retract_failed"
+
+    def __init__(self, name: str = "Retract", config: Config | None = None, lower: bool = False):
+        super().__init__(name, config)
+        self.lower = lower
 
     def start(self) -> ActionHandle | str:
         ee = self.robot.state().ee_poses
         offset = self.config.grasp.pregrasp_offset
-        paths = {arm: [offset_along_approach(ee[arm], offset)] for arm in self.robot.arms if arm in ee}
+        paths = {}
+        for arm in self.robot.arms:
+            if arm not in ee:
+                continue
+            # Down first (off the lower finger the released edge rests on), then back.
+            if self.lower and self.config.grasp.release_lower > 0.0:
+                lowered = np.asarray(ee[arm], dtype=float).copy()
+                lowered[2, 3] -= self.config.grasp.release_lower
+                paths[arm] = [lowered, offset_along_approach(lowered, offset)]
+            else:
+                paths[arm] = [offset_along_approach(ee[arm], offset)]
         return self.robot.move_arm_cartesian(paths, speed=self.config.grasp.cartesian_speed)
 
 

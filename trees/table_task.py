@@ -7,7 +7,7 @@ from py_trees.common import ParallelPolicy
 from py_trees.composites import Parallel, Selector, Sequence
 
 from anticipate.behaviors.anticipation import AnticipatePickupPose, TouchscreenInput
-from anticipate.behaviors.carry import CarryCompliant
+from anticipate.behaviors.carry import CarryCompliant, ReportCarryFailure
 from anticipate.behaviors.common import ClearTask, Fail, Keys
 from anticipate.behaviors.head import LookAtObject
 from anticipate.behaviors.layout import UpdateLayout
@@ -47,14 +47,17 @@ def create_grasp_subtree(name: str, cls: ObjectClass | str, config: Config | Non
     return py_trees.decorators.Retry(name, attempt, num_failures=cfg.grasp.grasp_retries + 1)
 
 
-def create_release_subtree(name: str, config: Config | None = None) -> py_trees.behaviour.Behaviour:
-    """Placing is the grasp in reverse: stiff arms, open, retract along the approach, arms home."""
+def create_release_subtree(name: str, config: Config | None = None,
+                           lower: bool = False) -> py_trees.behaviour.Behaviour:
+    """Placing is the grasp in reverse: stiff arms, open, retract along the approach, arms home.
+
+    ``lower``: the opened hands move down before retracting (a table's edge rests on them)."""
     cfg = config or Config()
     return Sequence(name, memory=True, children=[
         StopBase("Stop", cfg),
         DisableCompliance("Compliance off", cfg),
         SetGrippers("Open grippers", closed=False, config=cfg),
-        RetractFromGrasp("Retract", cfg),
+        RetractFromGrasp("Retract", cfg, lower=lower),
         MoveArmsHome("Arms home", cfg),
     ])
 
@@ -92,18 +95,20 @@ def create_table_task(config: Config | None = None, anticipation: bool = True,
             TouchscreenInput("Touchscreen input", cfg),
             create_navigation_subtree("Drive to the pickup pose", Keys.PICKUP_GOAL, cfg),
         ]))
+    carry_leaf = CarryCompliant("Carry compliantly", cfg, anticipation=anticipation, cls=ObjectClass.TABLE)
     carry = Selector("Carry or release", memory=True, children=[
-        CarryCompliant("Carry compliantly", cfg, anticipation=anticipation, cls=ObjectClass.TABLE),
+        carry_leaf,
         Sequence("Release safely", memory=True, children=[
-            create_release_subtree("Let go of the table", cfg),
-            Fail("Report the release", None, config=cfg),
+            py_trees.decorators.FailureIsSuccess(
+                "Let go (even if a step fails)", create_release_subtree("Let go of the table", cfg, lower=True)),
+            ReportCarryFailure("Report the release", carry_leaf, cfg),
         ]),
     ])
     steps += [
         create_grasp_subtree("Grasp table", ObjectClass.TABLE, cfg, perceive),
         EnableCompliance("Compliance on", None, cfg),
         carry,
-        create_release_subtree("Place table", cfg),
+        create_release_subtree("Place table", cfg, lower=True),
         UpdateLayout("Update layout", cfg),
     ]
     name = "Table task" if anticipation else "Table task (baseline)"

@@ -318,6 +318,8 @@ class ScriptedRobot(RobotInterface):
 
     def _step(self, dt: float) -> None:
         self.time += dt
+        pose_before = self.pose.copy()
+        carriers = self._co_carriers()
         active = [n for n in self.navigations if n.state is ActionState.RUNNING]
         stale = self.time - self._pose_stamp > self.config.safety.stale_state_timeout
         if active and stale:  # as a backend must: no motion on stale state
@@ -341,9 +343,33 @@ class ScriptedRobot(RobotInterface):
                 obj.pose[2] = obj.pose[2] % np.pi
             obj.stamp = self.time
         self._guide()
+        if carriers:
+            # A co-carrier holding the far end walks with the table the robot moves.
+            move = se2_compose(self.pose, se2_inverse(pose_before))
+            c, s = np.cos(move[2]), np.sin(move[2])
+            for tid in carriers:
+                kp = self.persons[tid].keypoints
+                xy = kp[:, :2].copy()
+                kp[:, 0] = c * xy[:, 0] - s * xy[:, 1] + move[0]
+                kp[:, 1] = s * xy[:, 0] + c * xy[:, 1] + move[1]
         for person in self.persons.values():
             person.keypoints[:, :2] += person.velocity[:2] * dt
             person.stamp = self.time
+
+    def _co_carriers(self, max_dist: float = 0.6) -> list[int]:
+        """Persons whose wrists are at the far end of the held object (they carry it)."""
+        if self.held is None:
+            return []
+        obj = self.objects[self.held[0]]
+        axis = np.array([np.cos(obj.pose[2]), np.sin(obj.pose[2])])
+        ends = [obj.pose[:2] + 0.5 * obj.size[0] * axis, obj.pose[:2] - 0.5 * obj.size[0] * axis]
+        far = max(ends, key=lambda e: float(np.hypot(*(e - self.pose[:2]))))
+        out = []
+        for tid, person in self.persons.items():
+            wrists = person.keypoints[[9, 10], :2]
+            if np.all(np.isfinite(wrists)) and float(np.min(np.hypot(*(wrists - far).T))) <= max_dist:
+                out.append(tid)
+        return out
 
     def _guide(self) -> None:
         if self._guidance is None:
