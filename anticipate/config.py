@@ -362,6 +362,12 @@ class PerceptionConfig:
     render_near_distance: float = 2.0
     """A camera's object view is re-rendered only while a person or the robot is this close to a
     tracked object it sees, m."""
+    render_moved_distance: float = 0.5
+    """... or when a person or the robot in its view moved this far since its last render, m
+    (furniture may have been carried in or out of view)."""
+    carrier_memory: float = 60.0
+    """A person or the robot counts as possibly carrying furniture for this long after it was
+    within ``render_near_distance`` of a tracked object, s."""
     object_motion_render_scale: float = 0.5
     """Resolution scale of the object views re-rendered because someone is near an object (the
     start-up views and views with unconfirmed tracks render at full resolution); 0.5 renders 4x

@@ -125,6 +125,8 @@ class SensorNetwork:
         self._next_object = -math.inf
         self._next_robot = -math.inf
         self._rendered: dict[str, float] = {}
+        self._movers_at_render: dict[str, list[np.ndarray]] = {}
+        self._carrier_until: dict[str, float] = {}
         self._stamp = float(world.time)
         self._object_stamp = -math.inf
         self._robot_links = []
@@ -271,14 +273,31 @@ class SensorNetwork:
 
     def _movers(self, now: float) -> list[np.ndarray]:
         """Ground positions of what can move furniture: tracked persons and the robot."""
-        pts = [pp.root[:2] for pp in self.person_tracker.persons(now)
-               if np.all(np.isfinite(pp.root))]
+        return list(self._keyed_movers(now).values())
+
+    def _keyed_movers(self, now: float) -> dict[str, np.ndarray]:
+        """:meth:`_movers` by key (``person_<track id>``, ``robot``)."""
+        pts = {f"person_{pp.track_id}": np.asarray(pp.root[:2])
+               for pp in self.person_tracker.persons(now) if np.all(np.isfinite(pp.root))}
         st = self.robot_tracker.state(now)
         if st is not None:
-            pts.append(np.asarray(st.pose[:2]))
+            pts["robot"] = np.asarray(st.pose[:2])
         elif self.robot is not None:
-            pts.append(np.asarray(self.robot.estimated_pose()[:2]))
+            pts["robot"] = np.asarray(self.robot.estimated_pose()[:2])
         return pts
+
+    def _carriers(self, now: float) -> list[np.ndarray]:
+        """Movers that were within ``render_near_distance`` of a tracked object during the last
+        ``carrier_memory`` seconds: those may be carrying or pushing it, even where its track
+        has been left behind."""
+        near = self.cfg.render_near_distance
+        out = []
+        for key, m in self._keyed_movers(now).items():
+            if any(np.hypot(*(t.pose[:2] - m)) < near for t in self.object_tracker.tracks):
+                self._carrier_until[key] = now + self.cfg.carrier_memory
+            if self._carrier_until.get(key, -math.inf) >= now:
+                out.append(m)
+        return out
 
     def cameras_due(self, now: float) -> tuple[list[str], list[str]]:
         """Cameras whose object view must be rendered now (see the module docstring).
@@ -286,9 +305,11 @@ class SensorNetwork:
         Returns:
             ``(start_up, motion)``: cameras never rendered or seeing unconfirmed tracks (rendered
             at full resolution), and cameras seeing a tracked object with a person or the robot
-            within ``render_near_distance`` (least recently rendered first).
+            within ``render_near_distance`` or seeing a carrier that moved since the camera's last
+            render (least recently rendered first).
         """
         movers = self._movers(now)
+        carriers = self._carriers(now)
         start_up, motion = [], []
         near = self.cfg.render_near_distance
         scale = self.cfg.object_motion_render_scale
@@ -307,9 +328,31 @@ class SensorNetwork:
                 if area >= _MIN_OBJECT_AREA_PX:
                     motion.append(name)
                     quality[name] = area
+                    continue
+            if self._mover_moved_in_view(name, cam, carriers):
+                # Something that can carry furniture moved through this view since it was last
+                # rendered: an object may have left or arrived where no track expects one (a
+                # table set down on its slot, a chair pushed away from its old track).
+                motion.append(name)
+                quality[name] = 0.0
         # least recently rendered first among the views that show the moving objects well
         motion.sort(key=lambda n: (self._rendered.get(n, -math.inf), -quality[n]))
         return start_up, motion
+
+    def _mover_moved_in_view(self, name: str, cam, movers: list[np.ndarray]) -> bool:
+        """True if a carrier (see :meth:`_carriers`) in ``cam``'s view is farther than
+        ``render_moved_distance`` from every mover position recorded at its last render."""
+        before = self._movers_at_render.get(name, [])
+        moved = self.cfg.render_moved_distance
+        for m in movers:
+            uv, d = project_points(np.array([[m[0], m[1], 0.8]]), cam.intrinsics, cam.pose)
+            u, v = uv[0]
+            if not (np.isfinite(u) and cam.near < d[0] < cam.far
+                    and 0 <= u < cam.intrinsics.width and 0 <= v < cam.intrinsics.height):
+                continue
+            if all(np.hypot(*(m - b)) > moved for b in before):
+                return True
+        return False
 
     def _render(self, name: str, scale: float):
         cam = self.world.cameras[name]
@@ -326,6 +369,7 @@ class SensorNetwork:
         self.stats.render_s += time.perf_counter() - t0
         self.stats.renders += 1
         self._rendered[name] = self.world.time
+        self._movers_at_render[name] = self._movers(self.world.time)
         return frame
 
     def update_objects(self, now: float, cameras: list[str] | None = None) -> None:
