@@ -10,7 +10,7 @@ from anticipate.scene import ObjectClass
 
 from anticipate.behaviors.common import Keys, RobotBehaviour
 
-__all__ = ["SelectChair", "PushChairToSlot"]
+__all__ = ["SelectChair", "PushChairToSlot", "BackAway"]
 
 
 class SelectChair(RobotBehaviour):
@@ -121,4 +121,48 @@ class PushChairToSlot(RobotBehaviour):
 
     def terminate(self, new_status: Status) -> None:
         if self.robot is not None and new_status is Status.INVALID:
+            self.robot.stop_base()
+
+
+class BackAway(RobotBehaviour):
+    """Drives the base straight back ``distance`` (odometry of the localization estimate).
+
+    After letting go of a chair's backrest from above, the hands sit right over the backrest: the
+    arms would sweep through it on their way home, so the base backs off first.
+
+    Args:
+        distance: How far to back off, m.
+        speed: Backward speed, m/s (clipped to ``chair.max_lin``).
+        timeout: FAILURE ``back_away_blocked`` after this long, s.
+    """
+
+    def __init__(self, name: str = "Back away", distance: float = 0.3, speed: float = 0.2,
+                 timeout: float = 5.0, config: Config | None = None):
+        super().__init__(name, config)
+        self.distance = float(distance)
+        self.speed = float(speed)
+        self.timeout = float(timeout)
+        self._start_xy: np.ndarray | None = None
+        self._start_time = 0.0
+
+    def initialise(self) -> None:
+        super().initialise()
+        self._start_xy = np.asarray(self.robot.state().pose[:2], dtype=float).copy()
+        self._start_time = self.now()
+
+    def update(self) -> Status:
+        moved = float(np.hypot(*(np.asarray(self.robot.state().pose[:2]) - self._start_xy)))
+        if moved >= self.distance:
+            self.robot.stop_base()
+            self.feedback_message = f"backed off {moved:.2f} m"
+            return Status.SUCCESS
+        if self.now() - self._start_time > self.timeout:
+            self.robot.stop_base()
+            return self.fail("back_away_blocked", f"backed off only {moved:.2f} m of {self.distance:.2f} m")
+        self.robot.set_base_velocity(-min(self.speed, self.config.chair.max_lin), 0.0, 0.0)
+        self.feedback_message = f"backing off: {moved:.2f} m"
+        return Status.RUNNING
+
+    def terminate(self, new_status: Status) -> None:
+        if self.robot is not None and new_status is not Status.SUCCESS:
             self.robot.stop_base()

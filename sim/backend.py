@@ -74,7 +74,7 @@ class Navigator(Protocol):
 
 JOINT_GOAL_TOLERANCE = 0.02
 """A joint-space motion succeeds when every joint is this close to its goal, rad."""
-CARTESIAN_GOAL_TOLERANCE = 0.005
+CARTESIAN_GOAL_TOLERANCE = 0.01
 """A Cartesian motion succeeds when every joint is this close to its last IK solution, rad."""
 ROTATION_WEIGHT = 0.3
 """Metres of progress a radian of yaw error counts for (no-progress detection)."""
@@ -530,6 +530,22 @@ class PyBulletRobot(RobotInterface):
 
     def grasp_detected(self, arm: str) -> bool:
         return arm in self.arms and self.robot.grasp_detected(arm)
+
+    def holding(self, object_id: str) -> bool:
+        """True while a gripper is closed on ``object_id``'s body (beyond the interface: the
+        simulated co-carrier's cue that the robot holds the other end)."""
+        body = getattr(self.world, "object_bodies", {}).get(object_id)
+        return body is not None and any(self.robot.grasped_body(a) == body for a in self.arms)
+
+    def set_touchscreen(self, source: Callable[[], dict | None] | None) -> None:
+        """Connects the baseline's touchscreen: ``source()`` returns the person's entry or None."""
+        self._touchscreen = source
+
+    def touchscreen_input(self) -> dict | None:
+        """The person's touchscreen entry (``{"table": id, "side": +1|-1}``, the robot's end) or
+        None (also when no touchscreen is connected, see :meth:`set_touchscreen`)."""
+        source = getattr(self, "_touchscreen", None)
+        return None if source is None else source()
 
     def grasp_slipped(self, arm: str) -> bool:
         """True when the last grasp of ``arm`` was lost by slipping (beyond the interface)."""

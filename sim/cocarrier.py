@@ -537,7 +537,15 @@ class CoCarrier:
             return
         if not self.robot_holding(self.table_id):
             self._t_state = self.now
+            self._grasp_rest = None
             return
+        if getattr(self, "_grasp_rest", None) is None:
+            # The table relative to the robot the moment the robot's hands close: the rest of its
+            # compliant hands (the robot may already move during the reaction time).
+            getter = getattr(self.world, "robot_pose", None)
+            rpose = getter() if callable(getter) else None
+            self._grasp_rest = None if rpose is None else se2_between(
+                np.asarray(rpose, float), self.table_pose(self.table_id))
         if self.now - self._t_state >= self.params["reaction_time"]:
             body = self.world.object_bodies[self.table_id]
             self.person.grip(body, self.grip_points(), self.params["grip_force"])
@@ -551,7 +559,9 @@ class CoCarrier:
             # Where the table sits relative to the robot at rest (hands where they grasped).
             getter = getattr(self.world, "robot_pose", None)
             rpose = getter() if callable(getter) else None
-            self._rest_in_robot = None if rpose is None else se2_between(np.asarray(rpose, float), tpose)
+            self._rest_in_robot = getattr(self, "_grasp_rest", None)
+            if self._rest_in_robot is None and rpose is not None:
+                self._rest_in_robot = se2_between(np.asarray(rpose, float), tpose)
             self._prev_table_pose = self.table_pose(self.table_id)
             self._lifted = 0.0
             self._set_state("lift", table=self.table_id)

@@ -5,7 +5,10 @@ from __future__ import annotations
 import py_trees
 from py_trees.composites import Selector, Sequence
 
-from anticipate.behaviors.chair import PushChairToSlot, SelectChair
+from anticipate.behaviors.chair import BackAway, PushChairToSlot, SelectChair
+from anticipate.behaviors.manipulation import (DisableCompliance, MoveArmsHome, RetractFromGrasp,
+                                               SetGrippers)
+from anticipate.behaviors.navigation import StopBase
 from anticipate.behaviors.common import ClearTask, Fail, Keys
 from anticipate.behaviors.layout import UpdateLayout
 from anticipate.behaviors.perception import Perceiver
@@ -13,9 +16,9 @@ from anticipate.config import Config
 from anticipate.scene import ObjectClass
 
 from anticipate.trees.navigation import create_navigation_subtree
-from anticipate.trees.table_task import create_grasp_subtree, create_release_subtree
+from anticipate.trees.table_task import create_grasp_subtree
 
-__all__ = ["create_chair_task"]
+__all__ = ["create_chair_task", "create_chair_release_subtree"]
 
 
 def create_chair_task(config: Config | None = None,
@@ -31,7 +34,7 @@ def create_chair_task(config: Config | None = None,
     push = Selector("Push or release", memory=True, children=[
         PushChairToSlot("Push chair to slot", cfg),
         Sequence("Release the chair", memory=True, children=[
-            create_release_subtree("Let go of the chair", cfg),
+            create_chair_release_subtree("Let go of the chair", cfg),
             Fail("Report the push failure", None, config=cfg),
         ]),
     ])
@@ -41,6 +44,22 @@ def create_chair_task(config: Config | None = None,
         create_navigation_subtree("Drive behind the chair", Keys.PICKUP_GOAL, cfg),
         create_grasp_subtree("Grasp backrest", ObjectClass.CHAIR, cfg, perceive),
         push,
-        create_release_subtree("Release chair", cfg),
+        create_chair_release_subtree("Release chair", cfg),
         UpdateLayout("Update layout", cfg),
+    ])
+
+
+def create_chair_release_subtree(name: str, config: Config | None = None) -> py_trees.behaviour.Behaviour:
+    """Letting go of the backrest: open, retract up, back the base off (the hands are over the
+    backrest, the way home would sweep through it), arms home."""
+    cfg = config or Config()
+    return Sequence(name, memory=True, children=[
+        StopBase("Stop", cfg),
+        DisableCompliance("Compliance off", cfg),
+        # the fingers may still jitter on the backrest's faces when the first open times out
+        py_trees.decorators.Retry("Open grippers", SetGrippers("Open", closed=False, config=cfg),
+                                  num_failures=3),
+        RetractFromGrasp("Retract", cfg),
+        BackAway("Back away", config=cfg),
+        MoveArmsHome("Arms home", cfg),
     ])

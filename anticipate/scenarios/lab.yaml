@@ -15,9 +15,10 @@ room:
     - [[20.0, 12.0], [0.0, 12.0]]
     - [[0.0, 12.0], [0.0, 0.0]]
   occluders:
-    # A 4 m wall stub from the north wall: the robot drives past its end (8.5, 8.0) on the way
-    # between the layout area and the table pickup area; people come round it.
-    - [[8.5, 12.0], [8.5, 8.0]]
+    # A 2.4 m wall stub from the north wall: the robot drives past its end (8.5, 9.6) on the way
+    # to the tables' north ends; people come round it. (Longer, the carried tables' paths from
+    # the pickup area to the layout area would sweep the robot into its end.)
+    - [[8.5, 12.0], [8.5, 9.6]]
 cameras:
   - {name: cam_1, position: [0.3, 11.7, 2.5], look_at: [3.8, 8.2, 0.3], fov: 60}
   - {name: cam_2, position: [0.3, 4.2, 2.5], look_at: [3.8, 8.8, 0.3], fov: 60}
@@ -55,17 +56,20 @@ slots:
 people:
   - id: operator
     role: co-carrier
-    start: [3.8, 6.4, 1.57079633]
+    # Starts nearest to table_4: it takes the tables from east to west, so no carried table
+    # sweeps through one still standing (each goes south-east to the layout area).
+    start: [6.3, 6.4, 1.57079633]
   - id: walker_1
-    # Comes round the occluding wall and crosses the robot's way between the areas.
+    # Comes round the occluding wall's end and crosses the robot's way to the tables' north
+    # ends; it keeps out of the carrying lanes and the layout area (people here do not walk
+    # round furniture: they would push it).
     start: [11.0, 10.5, 3.14159265]
     start_time: 5.0
     loop: true
     waypoints:
-      - {xy: [9.6, 7.4], speed: 1.2}
-      - {xy: [6.8, 5.2], speed: 1.2}
-      - {xy: [7.0, 2.5], speed: 1.0, wait_s: 2.0}
-      - {xy: [9.2, 3.6], speed: 1.0}
+      - {xy: [9.3, 9.2], speed: 1.2}
+      - {xy: [7.2, 10.7], speed: 1.2, wait_s: 2.0}
+      - {xy: [9.3, 9.2], speed: 1.0}
       - {xy: [11.0, 10.5], speed: 1.3, wait_s: 4.0}
   - id: walker_2
     start: [14.5, 8.8, 0.0]
