@@ -89,6 +89,10 @@ def grasp_frame(position: np.ndarray, approach: np.ndarray, opening: np.ndarray)
     return T
 
 
+_RANSAC_SCORE_POINTS = 3000
+"""Points a plane hypothesis is scored on in :func:`fit_plane_ransac`."""
+
+
 def fit_plane_ransac(points: np.ndarray, threshold: float = 0.01, iterations: int = 100,
                      max_tilt: float = math.radians(15.0),
                      rng: np.random.Generator | None = None) -> tuple[np.ndarray, float, np.ndarray] | None:
@@ -102,25 +106,24 @@ def fit_plane_ransac(points: np.ndarray, threshold: float = 0.01, iterations: in
     if len(p) < 10:
         return None
     rng = rng or np.random.default_rng(0)
-    best_mask, best_count = None, 0
-    cos_tilt = math.cos(max_tilt)
-    for _ in range(iterations):
-        idx = rng.choice(len(p), 3, replace=False)
-        n = np.cross(p[idx[1]] - p[idx[0]], p[idx[2]] - p[idx[0]])
-        nn = np.linalg.norm(n)
-        if nn < 1e-9:
-            continue
-        n /= nn
-        if n[2] < 0:
-            n = -n
-        if n[2] < cos_tilt:
-            continue
-        mask = np.abs(p @ n - n @ p[idx[0]]) < threshold
-        c = int(mask.sum())
-        if c > best_count:
-            best_count, best_mask = c, mask
-    if best_mask is None or best_count < 10:
+    # Hypotheses are scored on a random subsample (a close-up tabletop has ~10^5 points); the
+    # winner's inliers are then taken from the whole cloud.
+    sample = p if len(p) <= _RANSAC_SCORE_POINTS else p[rng.choice(len(p), _RANSAC_SCORE_POINTS, replace=False)]
+    triples = np.stack([rng.choice(len(sample), 3, replace=False) for _ in range(iterations)])
+    a, b, c3 = sample[triples[:, 0]], sample[triples[:, 1]], sample[triples[:, 2]]
+    normals = np.cross(b - a, c3 - a)
+    norms = np.linalg.norm(normals, axis=1)
+    ok = norms > 1e-9
+    normals[ok] /= norms[ok, None]
+    normals *= np.where(normals[:, 2:3] < 0, -1.0, 1.0)
+    ok &= normals[:, 2] >= math.cos(max_tilt)
+    if not ok.any():
         return None
+    normals, offsets = normals[ok], np.einsum("ij,ij->i", normals[ok], a[ok])
+    counts = (np.abs(sample @ normals.T - offsets) < threshold).sum(axis=0)
+    best = int(np.argmax(counts))
+    best_mask = np.abs(p @ normals[best] - offsets[best]) < threshold
+    best_count = int(best_mask.sum())
     q = p[best_mask]
     c = q.mean(axis=0)
     _, _, vt = np.linalg.svd(q - c, full_matrices=False)
