@@ -172,21 +172,24 @@ class Fail(RobotBehaviour):
     """FAILURE at once with a named failure (ends a branch that has exhausted its options).
 
     With ``failure=None`` it fails without overwriting an earlier named failure (a recovery that
-    gives the original reason back).
+    gives the original reason back). With ``defer_to_earlier`` it names ``failure`` only when no
+    failure is pending: a fallback after a failed task keeps the task's reason.
     """
 
     def __init__(self, name: str, failure: str | None = None, message: str = "",
-                 config: Config | None = None):
+                 config: Config | None = None, defer_to_earlier: bool = False):
         super().__init__(name, config)
         self.failure = failure
         self.message = message
+        self.defer_to_earlier = defer_to_earlier
 
     def initialise(self) -> None:
         pass
 
     def update(self) -> Status:
-        if self.failure is None:
-            self.feedback_message = "passing the failure on"
+        pending = self.get(self._mission, Keys.FAILURE)
+        if self.failure is None or (self.defer_to_earlier and pending):
+            self.feedback_message = f"passing the failure on ({pending})"
             return Status.FAILURE
         return self.fail(self.failure, self.message)
 
@@ -204,5 +207,8 @@ class ClearTask(RobotBehaviour):
     def update(self) -> Status:
         for key in TASK_KEYS:
             self._task.set(key, None)
+        # A new task starts with no pending failure: only its own can end the mission.
+        self._mission.set(Keys.FAILURE, None)
+        self._mission.set(Keys.FAILURE_MESSAGE, None)
         self.feedback_message = "task keys cleared"
         return Status.SUCCESS

@@ -99,6 +99,9 @@ class UpdateLayout(RobotBehaviour):
         self._bb.set(Keys.PLACEMENTS, placements)
         self._bb.set(Keys.LAYOUT, layout)
         self._bb.set(Keys.SLOT, None)
+        # The task succeeded: failures it recovered from are no longer pending.
+        self._mission.set(Keys.FAILURE, None)
+        self._mission.set(Keys.FAILURE_MESSAGE, None)
         text = (f"placed {object_id} in slot {slot.slot_id} (error {record['trans_error_m']:.3f} m, "
                 f"{record['yaw_error_deg']:.1f} deg); {len(layout)} slots left")
         self.emit(text)

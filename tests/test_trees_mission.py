@@ -163,3 +163,14 @@ def test_anticipation_mission_with_a_guiding_person_is_faster_than_alone():
         assert result.placements[0]["trans_error_m"] < 0.05, "the robot places precisely on its own"
         durations[guide] = result.sim_time
     assert durations[True] < durations[False]
+
+
+def test_a_failed_task_ends_the_mission_with_its_own_reason():
+    """With nothing else to do after a failed table task, the mission reports the task's named
+    failure, not the fallback's ``no_object_for_slot``."""
+    cfg = Config()
+    robot, bb = lab_world(cfg, with_chair=False)
+    robot.script_failure("navigate", "goal_in_collision", count=100)
+    runner = MissionRunner(create_mission(cfg, perceive=scene_model_perception), robot, cfg, bb)
+    result = runner.run(120.0)
+    assert result.status == "goal_in_collision", result

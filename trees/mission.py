@@ -38,7 +38,7 @@ def create_mission(config: Config | None = None, anticipation: bool = True,
                 Selector (memory) Next slot
                   Sequence: table slot and a table in A_pick^table? -> table task
                   Sequence: chair slot and a chair in A_pick^chair? -> chair task
-                  Fail no_object_for_slot
+                  Fail no_object_for_slot        (or the failed task's own reason)
 
     Blackboard inputs: :func:`mission_blackboard`.
     """
@@ -54,7 +54,8 @@ def create_mission(config: Config | None = None, anticipation: bool = True,
     next_slot = Selector("Next slot", memory=True, children=[
         tables, chairs,
         Fail("Nothing to place", "no_object_for_slot",
-             "slots are left but no matching object is in a pickup area", cfg),
+             "slots are left but no matching object is in a pickup area", cfg,
+             defer_to_earlier=True),
     ])
     arrange = Selector("Arrange layout", memory=False, children=[
         LayoutEmpty("Layout empty?", cfg),
