@@ -19,7 +19,7 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, get_type_hints
+from typing import Any, get_args, get_origin, get_type_hints
 
 import yaml
 
@@ -41,6 +41,7 @@ __all__ = [
     "Config",
     "load_config",
     "apply_overrides",
+    "apply_dataclass_overrides",
     "config_to_dict",
 ]
 
@@ -458,13 +459,29 @@ def _coerce(value: Any, hint: Any, where: str, source: str) -> Any:
             raise ConfigError(f"{source}: {where}: must be finite, got {value!r}")
         return float(value)
     if hint is str:
-        if not isinstance(value, str):
-            raise ConfigError(f"{source}: {where}: expected a string, got {value!r}")
+        if not isinstance(value, str) or not value:
+            raise ConfigError(f"{source}: {where}: expected a non-empty string, got {value!r}")
         return value
+    origin = get_origin(hint)
+    if origin is list:
+        if not isinstance(value, list):
+            raise ConfigError(f"{source}: {where}: expected a list, got {value!r}")
+        (item,) = get_args(hint)
+        return [_coerce(v, item, f"{where}[{i}]", source) for i, v in enumerate(value)]
+    if origin is dict:
+        if not isinstance(value, dict):
+            raise ConfigError(f"{source}: {where}: expected a mapping, got {value!r}")
+        _, item = get_args(hint)
+        return {str(k): _coerce(v, item, f"{where}.{k}", source) for k, v in value.items()}
     return value
 
 
-def _apply(obj: Any, data: dict, prefix: str, source: str) -> Any:
+def apply_dataclass_overrides(obj: Any, data: Any, source: str, prefix: str = "") -> Any:
+    """A copy of the dataclass ``obj`` with the nested mapping ``data`` applied, type-checked.
+
+    Shared by this config and :mod:`anticipate.robot.ros2.config`. Unknown keys and values of the
+    wrong type raise :class:`ConfigError` naming ``source``, the dotted key and the problem.
+    """
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: {prefix or 'top level'}: expected a mapping, got {type(data).__name__}")
     hints = get_type_hints(type(obj))
@@ -477,7 +494,7 @@ def _apply(obj: Any, data: dict, prefix: str, source: str) -> Any:
             raise ConfigError(f"{source}: {where}: unknown key (known: {known})")
         current = getattr(obj, key)
         if dataclasses.is_dataclass(current):
-            changes[key] = _apply(current, value, where, source)
+            changes[key] = apply_dataclass_overrides(current, value, source, where)
         else:
             changes[key] = _coerce(value, hints[key], where, source)
     return dataclasses.replace(obj, **changes)
@@ -485,7 +502,7 @@ def _apply(obj: Any, data: dict, prefix: str, source: str) -> Any:
 
 def apply_overrides(config: Config, overrides: dict, source: str = "overrides") -> Config:
     """A new config with ``overrides`` (a nested mapping like the YAML file) applied."""
-    return _apply(config, overrides, "", source)
+    return apply_dataclass_overrides(config, overrides, source)
 
 
 def load_config(path: str | Path | None = None, base: Config | None = None) -> Config:

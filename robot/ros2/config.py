@@ -13,14 +13,12 @@ This module is pure Python: it imports no rclpy, so configs can be built and val
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, get_args, get_origin, get_type_hints
 
 import yaml
 
-from anticipate.config import ConfigError
+from anticipate.config import ConfigError, apply_dataclass_overrides
 
 __all__ = [
     "DEFAULTS_YAML",
@@ -194,57 +192,6 @@ class Ros2Config:
     """Laser scanner position in ``base_link`` (TIAGo base laser), m."""
 
 
-def _coerce(value: Any, hint: Any, where: str, source: str) -> Any:
-    origin = get_origin(hint)
-    if hint is bool:
-        if isinstance(value, bool):
-            return value
-        raise ConfigError(f"{source}: {where}: expected true or false, got {value!r}")
-    if hint is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{source}: {where}: expected an integer, got {value!r}")
-        return value
-    if hint is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                or not math.isfinite(float(value)):
-            raise ConfigError(f"{source}: {where}: expected a finite number, got {value!r}")
-        return float(value)
-    if hint is str:
-        if not isinstance(value, str) or not value:
-            raise ConfigError(f"{source}: {where}: expected a non-empty string, got {value!r}")
-        return value
-    if origin is list:
-        if not isinstance(value, list):
-            raise ConfigError(f"{source}: {where}: expected a list, got {value!r}")
-        (item,) = get_args(hint)
-        return [_coerce(v, item, f"{where}[{i}]", source) for i, v in enumerate(value)]
-    if origin is dict:
-        if not isinstance(value, dict):
-            raise ConfigError(f"{source}: {where}: expected a mapping, got {value!r}")
-        _, item = get_args(hint)
-        return {str(k): _coerce(v, item, f"{where}.{k}", source) for k, v in value.items()}
-    return value
-
-
-def _apply(obj: Any, data: Any, prefix: str, source: str) -> Any:
-    if not isinstance(data, dict):
-        raise ConfigError(f"{source}: {prefix or 'top level'}: expected a mapping, "
-                          f"got {type(data).__name__}")
-    hints = get_type_hints(type(obj))
-    names = {f.name for f in dataclasses.fields(obj)}
-    changes = {}
-    for key, value in data.items():
-        where = f"{prefix}.{key}" if prefix else str(key)
-        if key not in names:
-            raise ConfigError(f"{source}: {where}: unknown key (known: {', '.join(sorted(names))})")
-        current = getattr(obj, key)
-        if dataclasses.is_dataclass(current):
-            changes[key] = _apply(current, value, where, source)
-        else:
-            changes[key] = _coerce(value, hints[key], where, source)
-    return dataclasses.replace(obj, **changes)
-
-
 def _validate(ros: Ros2Config, source: str) -> Ros2Config:
     if ros.qos.sensor_reliability not in ("best_effort", "reliable"):
         raise ConfigError(f"{source}: qos.sensor_reliability: expected best_effort or reliable, "
@@ -266,7 +213,7 @@ def _validate(ros: Ros2Config, source: str) -> Ros2Config:
 
 def apply_ros2_overrides(ros: Ros2Config, overrides: dict, source: str = "overrides") -> Ros2Config:
     """A new config with ``overrides`` (a nested mapping like the YAML file) applied."""
-    return _validate(_apply(ros, overrides, "", source), source)
+    return _validate(apply_dataclass_overrides(ros, overrides, source), source)
 
 
 def load_ros2_config(path: str | Path | None = None, base: Ros2Config | None = None) -> Ros2Config:
