@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import math
-import os
-import threading
 import time
 
 import numpy as np
 import pytest
+
+from _ros_env import loopback_domain
 
 pytest.importorskip("rclpy")
 pytestmark = pytest.mark.ros2
@@ -19,18 +19,8 @@ DOMAIN_ID = 71
 @pytest.fixture(scope="module", autouse=True)
 def ros_env():
     """Loopback-only discovery on a domain of this module's own, set before any rclpy.init."""
-    saved = {k: os.environ.get(k) for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID")}
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    os.environ["ROS_DOMAIN_ID"] = str(DOMAIN_ID)
-    threads_before = threading.active_count()
-    yield
-    for k, v in saved.items():
-        if v is None:
-            os.environ.pop(k, None)
-        else:
-            os.environ[k] = v
-    # every robot and peer is closed: no spin threads left behind
-    assert threading.active_count() <= threads_before
+    with loopback_domain(DOMAIN_ID):
+        yield
 
 
 import rclpy  # noqa: E402

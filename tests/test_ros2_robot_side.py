@@ -7,12 +7,12 @@ states, as a simulator bridge would.
 from __future__ import annotations
 
 import math
-import os
-import threading
 import time
 
 import numpy as np
 import pytest
+
+from _ros_env import loopback_domain
 
 pytest.importorskip("rclpy")
 pytestmark = pytest.mark.ros2
@@ -23,17 +23,8 @@ DOMAIN_ID = 73
 @pytest.fixture(scope="module", autouse=True)
 def ros_env():
     """Loopback-only discovery on a domain of this module's own, set before any rclpy.init."""
-    saved = {k: os.environ.get(k) for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID")}
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    os.environ["ROS_DOMAIN_ID"] = str(DOMAIN_ID)
-    threads_before = threading.active_count()
-    yield
-    for k, v in saved.items():
-        if v is None:
-            os.environ.pop(k, None)
-        else:
-            os.environ[k] = v
-    assert threading.active_count() <= threads_before
+    with loopback_domain(DOMAIN_ID):
+        yield
 
 
 from anticipate.config import Config  # noqa: E402
