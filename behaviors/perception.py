@@ -51,6 +51,8 @@ class PerceivedObject:
 
 
 Perceiver = Callable[..., Union[PerceivedObject, str]]
+"""``(robot, target, config, not_before=None) -> PerceivedObject | str`` (a reason when not
+perceived); ``not_before``: the earliest acceptable sensor stamp."""
 
 
 def grasp_frame(position, approach_yaw: float) -> np.ndarray:
@@ -100,8 +102,12 @@ def box_grasp_poses(pose_in_base, size, cls: ObjectClass | str, arms=("left", "r
     return poses
 
 
-def scene_model_perception(robot, target: SceneObject, config: Config) -> PerceivedObject | str:
-    """The object as the sensor network's scene model has it, with :func:`box_grasp_poses`."""
+def scene_model_perception(robot, target: SceneObject, config: Config,
+                           not_before: float | None = None) -> PerceivedObject | str:
+    """The object as the sensor network's scene model has it, with :func:`box_grasp_poses`.
+
+    ``not_before`` is accepted for the :data:`Perceiver` signature; the scene model is always
+    current."""
     obj = robot.scene_model().object(target.object_id)
     if obj is None:
         return f"{target.object_id} is not in the scene model"
@@ -114,12 +120,26 @@ def scene_model_perception(robot, target: SceneObject, config: Config) -> Percei
                            robot.now())
 
 
-def onboard_perception(robot, target: SceneObject, config: Config) -> PerceivedObject | str:
+def onboard_perception(robot, target: SceneObject, config: Config,
+                       not_before: float | None = None) -> PerceivedObject | str:
     """The paper's onboard perception: the head camera's RGB-D frame through
-    :mod:`anticipate.perception.grasp` (object pose in ``base_link`` and two grasp poses)."""
+    :mod:`anticipate.perception.grasp` (object pose in ``base_link`` and two grasp poses).
+
+    Args:
+        robot: The robot interface.
+        target: The object to perceive (id, class, size).
+        config: Config.
+        not_before: Frames stamped before this time are refused: the object pose is returned in
+            ``base_link`` *now*, so a frame taken before the base or head last moved (a camera
+            driver delivers frames with latency, or only when the robot stands still) would put
+            the object where it was relative to an older standpoint.
+    """
     frame = robot.rgbd()
     if frame is None:
         return "no head camera frame"
+    if not_before is not None and frame.stamp < not_before - 1e-6:
+        return f"waiting for a head camera frame taken after t = {not_before:.2f} s " \
+               f"(newest at {frame.stamp:.2f} s)"
     try:
         from anticipate.perception import grasp as grasp_perception
     except ImportError:
@@ -195,7 +215,8 @@ class AlignAndPerceive(RobotBehaviour):
         target = self.robot.scene_model().object(object_id) if object_id else None
         if target is None:
             return f"object {object_id!r} is not in the scene model"
-        return self.perceive(self.robot, target, self.config)
+        # the standpoint is fixed from the phase's start (the base was stopped for it)
+        return self.perceive(self.robot, target, self.config, not_before=self._phase_start)
 
     def update(self) -> Status:
         now = self.now()

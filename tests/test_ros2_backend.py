@@ -382,6 +382,12 @@ def test_arm_head_gripper_trajectories_and_their_handles(pair):
     assert g.status().state is ActionState.SUCCEEDED, g.status()
     assert "stopped" in g.status().message
     assert robot.grasp_detected("left") and not robot.grasp_detected("right")
+    # a held object shakes the fingers while the base pushes it: still held
+    shaking = {n: 0.05 for n in ROS.joints.grippers["left"]}
+    assert pump(robot, peer, 0.5, every=lambda: peer.joints(held, {**{n: 0.0 for n in joints},
+                                                                   **shaking}))
+    assert robot._joint_speed(ROS.joints.grippers["left"][0]) > ROS.behaviour.grasp_stall_velocity
+    assert robot.grasp_detected("left")
     empty = dict(held)
     empty.update({n: 0.0 for n in ROS.joints.grippers["left"]})
     pump(robot, peer, 0.6, every=lambda: peer.joints(empty))
@@ -468,6 +474,11 @@ def test_sensors_rgbd_laser_and_latched_map(pair):
     frame = robot.rgbd()
     assert np.array_equal(frame.rgb, rgb) and np.allclose(frame.depth, 2.0)
     assert frame.intrinsics == intr and frame.frame_id == "base_link" and frame.stamp == 3.0
+    # a depth image of another instant (its colour image lost): no RGB-D frame from the pair
+    peer.pub["depth"].publish(m.numpy_to_image(depth, "32FC1", "cam", 3.5))
+    assert pump(robot, peer, 2.0, until=lambda: robot.rgbd() is None)
+    assert any("not of the same instant" in w for w in robot.warnings)
+    assert pump(robot, peer, 2.0, every=sensors, until=lambda: robot.rgbd() is not None)
     # head at zero: the optical axis (z) points along base_link x
     assert np.allclose(frame.camera_pose[:3, 2], (1.0, 0.0, 0.0))
     assert np.allclose(robot.laser_scan().points(), np.array([[1.202, 0.0], [2.202, 0.0]])

@@ -88,6 +88,28 @@ def test_playback_trajectory_interpolates_from_the_current_position():
         PlaybackTrajectory(["a"], np.zeros(1), np.zeros((2, 1)), np.array([1.0]))
 
 
+def test_sim_time_spin_raises_when_the_clock_stops():
+    """A simulator that died leaves /clock frozen: the runner's spin names it instead of hanging."""
+    from anticipate.commands.run import sim_time_spin
+    from anticipate.robot.ros2.backend import Ros2TimeoutError
+
+    clock = {"t": 10.0, "advancing": True}
+
+    def original(duration: float) -> None:
+        time.sleep(duration)
+        if clock["advancing"]:
+            clock["t"] += duration
+
+    fake = SimpleNamespace(now=lambda: clock["t"], spin=original)
+    spin = sim_time_spin(fake, wall_factor=2.0, poll=0.01, clock_timeout=0.3)
+    spin(0.05)
+    assert clock["t"] >= 10.05
+    clock["advancing"] = False
+    with pytest.raises(Ros2TimeoutError, match="/clock has not advanced"):
+        for _ in range(100):
+            spin(0.05)
+
+
 def test_ground_truth_codec_rejects_bad_messages():
     from anticipate.robot.ros2.bridge import parse_ground_truth
 

@@ -296,13 +296,22 @@ def wait_for_fresh_state(robot, timeout: float, max_age: float = 0.2) -> bool:
         robot.spin(0.02)
 
 
-def sim_time_spin(robot, wall_factor: float = 20.0, poll: float = 0.005):
+def sim_time_spin(robot, wall_factor: float = 20.0, poll: float = 0.005, clock_timeout: float = 15.0):
     """A ``spin(duration)`` for ``robot`` that runs its executor until ``duration`` seconds of the
     robot's (simulated) clock passed, as the robot interface defines ``spin``; the backend's own
     ``spin`` counts wall seconds, which at a real-time factor other than 1 would tick the tree at
     another rate of simulated time. Bounded by ``wall_factor * duration`` wall seconds (at least
-    0.5 s) so a stopped simulator cannot hang the runner."""
+    0.5 s) so a stopped simulator cannot hang one call.
+
+    Raises:
+        Ros2TimeoutError: ``/clock`` has not advanced for ``clock_timeout`` wall seconds (the
+            simulator stopped or died): on a frozen clock every state looks fresh and no
+            timeout of the tree would ever fire.
+    """
+    from anticipate.robot.ros2.backend import Ros2TimeoutError
+
     original = robot.spin
+    progress = {"clock": robot.now(), "wall": time.monotonic()}
 
     def spin(duration: float) -> None:
         if not (duration > 0 and math.isfinite(duration)):
@@ -311,6 +320,12 @@ def sim_time_spin(robot, wall_factor: float = 20.0, poll: float = 0.005):
         wall_end = time.monotonic() + max(wall_factor * duration, 0.5)
         while robot.now() < end and time.monotonic() < wall_end:
             original(poll)
+        now, wall = robot.now(), time.monotonic()
+        if now > progress["clock"]:
+            progress.update(clock=now, wall=wall)
+        elif wall - progress["wall"] > clock_timeout:
+            raise Ros2TimeoutError(f"/clock has not advanced for {wall - progress['wall']:.0f} s "
+                                   f"(stuck at {now:.2f} s): is the simulator still running?")
 
     return spin
 

@@ -372,6 +372,7 @@ class Ros2Robot(RobotInterface):
         self._virtual_points = np.zeros((0, 3))
         self._virtual_time = -math.inf
         self._gripper_closed: dict[str, float | None] = {arm: None for arm in self.arms}
+        self._holding: dict[str, bool] = {arm: False for arm in self.arms}
         self._compliance = False
         self._compliance_request: ActionHandle | None = None
 
@@ -925,6 +926,7 @@ class Ros2Robot(RobotInterface):
             sends.append((self.ros.topics.gripper_trajectory[arm], names))
             with self._lock:
                 self._gripper_closed[arm] = self.now() if closed else None
+                self._holding[arm] = False
         dur = self.ros.behaviour.gripper_duration
         for topic, names in sends:
             self._send_trajectory(topic, names, [[target] * len(names)], [dur])
@@ -933,7 +935,13 @@ class Ros2Robot(RobotInterface):
                                 tolerance=self.ros.behaviour.gripper_tolerance)
 
     def grasp_detected(self, arm: str) -> bool:
-        """Closing was commanded and the fingers stopped before closing fully."""
+        """Closing was commanded and the fingers stopped before closing fully; from then on the
+        grasp holds while the fingers stay apart.
+
+        The stall is asked for only once: a held object shakes the fingers while the base pushes
+        or turns it (finger velocities of a few mm/s), which is not a lost grasp; fingers that
+        close past ``grasp_min_opening`` are.
+        """
         with self._lock:
             since = self._gripper_closed.get(arm)
             names = self.ros.joints.grippers.get(arm, [])
@@ -942,8 +950,12 @@ class Ros2Robot(RobotInterface):
             if not all(n in self._joint_pos for n in names):
                 return False
             opening = min(self._joint_pos[n] for n in names)
-            return (opening - self.ros.joints.gripper_closed > self.ros.behaviour.grasp_min_opening
-                    and self._joints_stalled(names))
+            apart = opening - self.ros.joints.gripper_closed > self.ros.behaviour.grasp_min_opening
+            if not apart:
+                self._holding[arm] = False
+            elif not self._holding[arm]:
+                self._holding[arm] = self._joints_stalled(names)
+            return self._holding[arm]
 
     def set_compliance(self, enabled: bool, payload_kg: float = 0.0) -> None:
         """Publishes the payload, then calls the SetBool service asynchronously;
@@ -1037,6 +1049,16 @@ class Ros2Robot(RobotInterface):
         with self._lock:
             rgb_msg, depth_msg, info = self._rgb, self._depth, self._camera_info
         if rgb_msg is None or depth_msg is None or info is None:
+            missing = [name for name, msg in (("colour image", rgb_msg), ("depth image", depth_msg),
+                                              ("camera info", info)) if msg is None]
+            self._warn("rgbd", f"no head camera frame yet: no {', '.join(missing)} received")
+            return None
+        rgb_stamp, depth_stamp = stamp_to_sec(rgb_msg.header.stamp), stamp_to_sec(depth_msg.header.stamp)
+        if abs(rgb_stamp - depth_stamp) > self.ros.behaviour.rgbd_sync_tolerance:
+            # one image of a pair lost or late: a colour image of one instant with the depth of
+            # another would place the object where neither saw it
+            self._warn("rgbd", f"colour ({rgb_stamp:.3f} s) and depth ({depth_stamp:.3f} s) images "
+                       "are not of the same instant: no RGB-D frame yet")
             return None
         try:
             rgb, depth = image_to_rgb(rgb_msg), image_to_depth(depth_msg)

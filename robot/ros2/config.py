@@ -169,6 +169,8 @@ class BehaviourConfig:
     """``wait_for_state`` default timeout, s."""
     warn_throttle: float = 2.0
     """Repeated warnings of one kind are printed at most this often, s."""
+    rgbd_sync_tolerance: float = 0.02
+    """Colour and depth images whose stamps differ by more than this are not one RGB-D frame, s."""
     odom_history: float = 3.0
     """Odometry kept to dead-reckon from the last map pose, s."""
     use_odom_as_map: bool = False

@@ -10,17 +10,14 @@ same :class:`~anticipate.robot.ros2.config.Ros2Config`, so both halves always ma
 
 from __future__ import annotations
 
-import time
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
 import anticipate.robot.ros2  # noqa: F401  (DDS environment defaults)
-import rclpy
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, Twist, TwistStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image, JointState, LaserScan as LaserScanMsg, PointCloud2
 from std_msgs.msg import Float64
@@ -28,6 +25,7 @@ from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory
 
 from anticipate.robot.interface import LaserScan, RGBDFrame
+from anticipate.robot.ros2.node_base import HostedNode
 from anticipate.robot.ros2.config import Ros2Config
 from anticipate.robot.ros2.messages import (MalformedMessage, cloud_to_xyz,
                                             intrinsics_to_camera_info, laser_scan_to_msg,
@@ -43,7 +41,7 @@ TrajectoryCallback = Callable[[str, list[str], np.ndarray, np.ndarray], None]
 """``(controller topic, joint names, positions (P, J), times from start (P,))``."""
 
 
-class RobotSideNode:
+class RobotSideNode(HostedNode):
     """Publishes the robot's state and receives the backend's commands.
 
     Args:
@@ -69,17 +67,7 @@ class RobotSideNode:
         self.payload_kg = 0.0
         self.rejected = 0
         """Received commands that were malformed and ignored."""
-        self._owns_context = context is None
-        if context is None:
-            context = Context()
-            rclpy.init(context=context, domain_id=domain_id)
-        self.context = context
-        self.node = rclpy.create_node(node_name, context=context)
-        self.executor: SingleThreadedExecutor | None = None
-        if self._owns_context:
-            self.executor = SingleThreadedExecutor(context=context)
-            self.executor.add_node(self.node)
-        self._closed = False
+        super().__init__(node_name, context, domain_id)
 
         t, depth, node = self.ros.topics, self.ros.qos.depth, self.node
         reliable = QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
@@ -186,24 +174,3 @@ class RobotSideNode:
     def _t(self, stamp: float | None) -> float:
         return self.now() if stamp is None else float(stamp)
 
-    # ---- life cycle ---------------------------------------------------------------------
-    def spin(self, duration: float) -> None:
-        """Processes callbacks for ``duration`` s (only when the node owns its context)."""
-        if self.executor is None:
-            raise RuntimeError("RobotSideNode: spin the executor of the context you passed")
-        end = time.monotonic() + max(duration, 0.0)
-        while not self._closed:
-            remaining = end - time.monotonic()
-            self.executor.spin_once(timeout_sec=max(remaining, 0.0))
-            if remaining <= 0:
-                return
-
-    def close(self) -> None:
-        if self._closed:
-            return
-        self._closed = True
-        if self.executor is not None:
-            self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        if self._owns_context:
-            self.context.try_shutdown()

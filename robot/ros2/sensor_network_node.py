@@ -25,16 +25,15 @@ from typing import Callable, Sequence
 import numpy as np
 
 import anticipate.robot.ros2  # noqa: F401  (DDS environment defaults)
-import rclpy
 from geometry_msgs.msg import PoseArray, PoseStamped, PoseWithCovarianceStamped
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from anticipate.config import Config
+from anticipate.robot.ros2.node_base import HostedNode
 from anticipate.robot.ros2.config import Ros2Config
 from anticipate.robot.ros2.scene_codec import (encode_goal, encode_objects, encode_persons,
                                                encode_robot_estimate, encode_virtual_cloud,
@@ -44,7 +43,7 @@ from anticipate.scene import Layout, SceneModel
 __all__ = ["SensorNetworkNode"]
 
 
-class SensorNetworkNode:
+class SensorNetworkNode(HostedNode):
     """Publishes a scene model source over ROS 2.
 
     Args:
@@ -81,17 +80,7 @@ class SensorNetworkNode:
         self.published: dict[str, int] = {}
         """Messages published, by topic."""
         self._last_warn: dict[str, float] = {}
-        self._owns_context = context is None
-        if context is None:
-            context = Context()
-            rclpy.init(context=context, domain_id=domain_id)
-        self.context = context
-        self.node = rclpy.create_node(node_name, context=context)
-        self.executor: SingleThreadedExecutor | None = None
-        if self._owns_context:
-            self.executor = SingleThreadedExecutor(context=context)
-            self.executor.add_node(self.node)
-        self._closed = False
+        super().__init__(node_name, context, domain_id)
 
         t, p = self.ros.topics, self.config.perception
         qos = QoSProfile(depth=self.ros.qos.depth, history=HistoryPolicy.KEEP_LAST,
@@ -191,24 +180,3 @@ class SensorNetworkNode:
         self.publish_robot(model)
         self.publish_markers(model)
 
-    # ---- life cycle ---------------------------------------------------------------------
-    def spin(self, duration: float) -> None:
-        """Processes timers for ``duration`` s (only when the node owns its context)."""
-        if self.executor is None:
-            raise RuntimeError("SensorNetworkNode: spin the executor of the context you passed")
-        end = time.monotonic() + max(duration, 0.0)
-        while not self._closed:
-            remaining = end - time.monotonic()
-            self.executor.spin_once(timeout_sec=max(remaining, 0.0))
-            if remaining <= 0:
-                return
-
-    def close(self) -> None:
-        if self._closed:
-            return
-        self._closed = True
-        if self.executor is not None:
-            self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        if self._owns_context:
-            self.context.try_shutdown()

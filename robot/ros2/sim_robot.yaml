@@ -8,3 +8,7 @@ head:
   pan_limits: [-1.24, 1.24]
   tilt_limits: [-0.98, 1.2]
 laser_origin: [0.2, 0.0, 0.1]
+# The bridge publishes reliably; on loopback a best-effort subscription loses whole 1.2 MB depth
+# images when one UDP fragment is dropped (seen under load), and a frame is only rendered when
+# the robot stands still: take the sensors reliably.
+qos: {sensor_reliability: reliable}
