@@ -136,11 +136,18 @@ class CarryConfig:
     """Height of the head's look-at point above the goal (table top), m."""
     partner_hand_distance: float = 0.5
     """A person's wrist within this of the far end edge of the carried table holds it, m."""
+    partner_body_distance: float = 0.8
+    """A person standing this close to the far end edge whose wrists the cameras do not see
+    (hidden by the table or the robot) still holds it, m."""
     partner_done_time: float = 1.0
     """A partner's hands away from the table this long with the table at its slot: it set its
     end down (stop and place), s."""
     table_length: float = 1.6
     """Length of a carried table when perception gives no size, m."""
+    approach_half_width: float = 1.6
+    """Half-width of the band a carried table sweeps on its way from the pickup area to a slot
+    (half its length plus the person or the robot at its end): a free slot inside another free
+    slot's band is anticipated after it (``placement.fillable_slots``), m."""
     edge_offset_max_jump: float = 0.3
     """The carried table's pose from its near edge replaces the perceived centre unless they
     differ by more than this (then the edge fit is suspect), m."""
@@ -193,6 +200,45 @@ class ChairConfig:
     """Linear speed limit of the final approach, m/s."""
     min_lin: float = 0.01
     """Speed floor outside tau_goal so friction cannot stall the last millimetres, m/s."""
+    reapproach_distance: float = 0.03
+    """After stopping at the goal: a robot pose estimate that settles farther than this from
+    the goal (it lags behind a base that turned the chair round) drives the base again, m."""
+    reapproach_yaw: float = math.radians(2.0)
+    """... or with a larger yaw error, rad."""
+    max_reapproaches: int = 4
+    """Re-approaches after stopping before the chair is judged where it stands."""
+    place_tolerance: float = 0.02
+    """Final check: the chair, re-perceived by the scene model once the base stopped, within this
+    of its slot is placed; farther, the robot corrects its goal from that perception, m."""
+    place_yaw_tolerance: float = math.radians(1.5)
+    """Final check: yaw tolerance of the re-perceived chair, rad."""
+    max_corrections: int = 3
+    """Corrective pushes after re-perceiving the chair (it slides in the grasp while the base
+    turns it); after the last one the chair is placed where it stands."""
+    perception_settle: float = 0.6
+    """Final check: wait for a chair estimate stamped this long after the base stopped, s."""
+    perception_timeout: float = 6.0
+    """Final check: without a settled estimate this long after the stop, the chair is placed
+    as it stands (no correction on an unsettled estimate), s."""
+    max_correction: float = 0.25
+    """Final check: a re-perceived chair farther than this from its slot did not slide that far
+    in the grasp (slides measured in simulation: up to about 10 cm and 5 deg, plus a robot pose
+    belief up to about 10 cm off at the stop: full demo chairs ended 10-18 cm off, seen so by
+    the scene model; farther, the estimate is wrong): it is placed without a correction, m."""
+    max_correction_yaw: float = math.radians(8.0)
+    """Final check: ... or with a larger yaw error, rad."""
+    perception_agreement: float = 0.01
+    """Final check: an estimate counts once two successive ones (different stamps) agree within
+    this (the track's filter is still converging after the motion), m."""
+    perception_yaw_agreement: float = math.radians(0.5)
+    """Final check: ... and within this yaw, rad."""
+    perception_fallback_spread: float = 0.04
+    """Final check, no settled estimate by ``perception_timeout``: the estimates stamped after
+    the stop that lie within this of their mean still locate a chair that ended farther off its
+    slot than ``place_tolerance`` plus their spread (a slide in the grasp, or a robot pose belief
+    off near the slot, of 10-18 cm): their mean is acted on, m."""
+    perception_fallback_yaw_spread: float = math.radians(2.0)
+    """Final check: ... and within this yaw of their mean, rad."""
 
 
 @dataclass
@@ -329,6 +375,45 @@ class PerceptionConfig:
     """Simulated odometry drift: std of scale error per metre travelled."""
     odom_drift_rot: float = 0.005
     """Simulated odometry yaw drift per radian turned."""
+    odom_yaw_drift: float = 0.003
+    """Simulated odometry yaw bias: std of the per-run heading drift per metre driven forward
+    (a wheel-radius mismatch of ~0.1 % on a 0.4 m track), rad/m."""
+    robot_fit_outlier_px: float = 8.0
+    """A view whose RMS reprojection residual of the robot's keypoints exceeds this (and 3x the
+    views' median) is dropped from the external robot pose fit, px."""
+    robot_track_accel_noise: float = 0.3
+    """Process noise of the external robot pose filter's position (constant velocity),
+    (m/s^2)^2/Hz."""
+    robot_track_yaw_accel_noise: float = 0.02
+    """Process noise of the external robot pose filter's yaw, (rad/s^2)^2/Hz: the base turns
+    smoothly, and a per-fit yaw std of 2-3 deg (far cameras) needs the smoothing."""
+    robot_track_gate: float = 16.3
+    """Chi-square (3 DoF) gate of an external robot pose fit against its filter; a fit outside
+    is rejected as an outlier (16.3: 0.1 % false rejections)."""
+    localization_odom_noise_lin: float = 0.03
+    """Localization filter: odometry translation noise, std per metre driven (fraction)."""
+    localization_odom_noise_rot: float = 0.05
+    """Localization filter: odometry rotation noise, std per radian turned (fraction)."""
+    localization_odom_noise_yaw_per_m: float = 0.03
+    """Localization filter: odometry heading noise per metre driven, rad/m."""
+    localization_time_noise_lin: float = 0.003
+    """Localization filter: position random walk regardless of motion (slip, pushes), m/sqrt(s)."""
+    localization_time_noise_yaw: float = 0.002
+    """Localization filter: heading random walk regardless of motion, rad/sqrt(s)."""
+    localization_initial_std_lin: float = 0.05
+    """Localization filter: position std of the initial belief (the start pose), m."""
+    localization_initial_std_yaw: float = 0.03
+    """Localization filter: heading std of the initial belief, rad."""
+    localization_max_step_lin: float = 0.02
+    """Largest change of the robot's believed position per external correction, m: a larger
+    correction is spread over the next updates, so navigation never sees a jump."""
+    localization_max_step_yaw: float = math.radians(0.5)
+    """Largest change of the robot's believed heading per external correction, rad."""
+    localization_gate: float = 16.3
+    """Chi-square (3 DoF) gate of an external fix against the localization filter."""
+    localization_reset_after: int = 25
+    """After this many consecutive gated-out fixes the filter re-initialises on the fix (the
+    belief is lost rather than the fixes wrong)."""
     table_length: float = 1.6
     """Known tabletop length (model prior for PnP, outlier test and ICP) when the scene gives none, m."""
     table_width: float = 0.8
@@ -337,6 +422,10 @@ class PerceptionConfig:
     """Known height of the tabletop's top surface above the floor, m."""
     table_top_thickness: float = 0.04
     """Tabletop slab thickness: its side faces are part of the tabletop mask, m (0: a flat top)."""
+    table_height_tolerance: float = 0.02
+    """The tabletop height measured from the instance's depth points replaces the known resting
+    height when they differ by more than this (a carried table is lifted), m (0: always the
+    known height)."""
     table_min_iou: float = 0.85
     """A table mask whose best 4-point quadrilateral has a lower IoU is rejected (merged blobs)."""
     table_max_reproj_px: float = 6.0
@@ -361,18 +450,24 @@ class PerceptionConfig:
     object_gate: float = 0.5
     """Association gate of object observations (across views and to tracks), m."""
     render_near_distance: float = 2.0
-    """A camera's object view is re-rendered only while a person or the robot is this close to a
-    tracked object it sees, m."""
-    render_moved_distance: float = 0.5
-    """... or when a person or the robot in its view moved this far since its last render, m
-    (furniture may have been carried in or out of view)."""
-    carrier_memory: float = 60.0
-    """A person or the robot counts as possibly carrying furniture for this long after it was
-    within ``render_near_distance`` of a tracked object, s."""
+    """A tracked object with a person or the robot this close counts as possibly moving (the
+    object tracker's process noise of a carried object), m."""
+    render_contact_distance: float = 0.8
+    """A person or the robot whose centre is this close to a tracked object's footprint is in
+    contact with it and may carry or push it: its views are re-rendered while it moves, m."""
+    render_moved_distance: float = 0.1
+    """A person or the robot in contact with an object has moved when it travelled this far
+    (plus 0.5 m per radian of the robot's turn) since a view's last render, m."""
+    render_settle_period: float = 2.0
+    """An object that moved is re-rendered at full resolution once the movers in contact with it
+    stand still, and retried after this long (then 2, 4 and 8 times as long) until it is seen
+    there or its track is dropped, s."""
     object_motion_render_scale: float = 0.5
-    """Resolution scale of the object views re-rendered because someone is near an object (the
-    start-up views and views with unconfirmed tracks render at full resolution); 0.5 renders 4x
-    faster at about twice the per-view error (~2 cm instead of ~1 cm for a table)."""
+    """Resolution scale of the views re-rendered while furniture moves (start-up views, views of
+    unconfirmed tracks and the settle views of moved objects render at full resolution); 0.5
+    renders 4x faster at about twice the per-view error (~2 cm instead of ~1 cm for a table).
+    A view in which the object would be too small at this scale (a chair, a far table) renders
+    at full resolution."""
     object_max_views_per_update: int = 1
     """At most this many motion-triggered object views per object update, least recently
     rendered first (0: all that are due); bounds the rendering cost while people move furniture."""

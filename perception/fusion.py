@@ -8,7 +8,10 @@ with the 180 degree fold for tables). :class:`ObjectTracker` keeps one Kalman fi
 F and H built here) with track
 management: tentative, confirmed after ``track_confirm_hits`` hits, dropped after
 ``track_lost_after`` seconds of misses *while the object's place was looked at* (objects nobody
-re-observes keep their track: the sensor network renders sparsely).
+re-observes keep their track: the sensor network renders sparsely). Identity survives moves
+faster than the renders: an observation outside the gate that names (detector hint) a confirmed
+track's object re-seeds that track when the caller says the object may have been moved, and a new
+track named after an object confirmed before is confirmed at once (re-identified).
 """
 
 from __future__ import annotations
@@ -224,6 +227,8 @@ class ObjectTracker:
         self.tracks: list[ObjectTrack] = []
         self._next_id = 1
         self._last_time: float | None = None
+        self._known: set[str] = set()
+        """Names of the objects whose tracks were confirmed (hint names only)."""
 
     def _new_track(self, o: ObjectObservation, now: float) -> ObjectTrack:
         kf = KalmanFilter(dim_x=3, dim_z=3)
@@ -238,7 +243,9 @@ class ObjectTracker:
                         confidence=o.confidence)
         if o.object_hint:
             t.hints[o.object_hint] += 1
-        t.confirmed = t.hits >= self.cfg.track_confirm_hits
+        # re-identified: a track named after an object confirmed before (its old track was
+        # dropped while it was carried out of sight) needs no new confirmation
+        t.confirmed = t.hits >= self.cfg.track_confirm_hits or oid in self._known
         self._next_id += 1
         return t
 
@@ -270,17 +277,45 @@ class ObjectTracker:
         if t.hits >= self.cfg.track_confirm_hits:
             t.confirmed = True
 
+    def _relocate(self, t: ObjectTrack, o: ObjectObservation, now: float) -> None:
+        """Re-seeds a confirmed track at an observation of its object found outside its gate
+        (the object was carried or pushed farther than the gate between two sightings): the
+        track keeps its identity and confirmation, its state restarts at the observation."""
+        t.kf.x = np.array([o.pose[0], o.pose[1], o.pose[2]], dtype=float).reshape(3, 1)
+        t.kf.P = np.diag([o.sigma ** 2, o.sigma ** 2, o.sigma_yaw ** 2])
+        t.hits += max(1, o.n_views)
+        t.last_update = now
+        t.last_predict = now
+        t.unseen_time = 0.0
+        t.confidence = o.confidence
+        if o.object_hint:
+            t.hints[o.object_hint] += 1
+
+    @staticmethod
+    def _identity(t: ObjectTrack) -> str:
+        """The name the track's observations give its object (its most common hint), else its id."""
+        if t.hints:
+            return max(sorted(t.hints), key=lambda h: t.hints[h])
+        return t.object_id
+
     def update(self, observations: list[ObjectObservation], now: float,
                looked_at: Callable[[ObjectTrack], bool] | None = None,
-               mobile: Callable[[ObjectTrack], bool] | None = None) -> None:
+               mobile: Callable[[ObjectTrack], bool] | None = None,
+               relocatable: Callable[[ObjectTrack], bool] | None = None) -> None:
         """One tracking step at time ``now`` with fused observations.
 
         Tracks and observations of the same class are matched by the Hungarian method on the
         distance between the predicted and observed positions, gated by ``cfg.object_gate``.
-        Unmatched observations start tentative tracks. An unmatched track accumulates unseen
-        time only if ``looked_at(track)`` says a camera that should see it was processed
-        (default: always); past ``cfg.track_lost_after`` it is dropped. ``mobile(track)`` tells
-        whether someone may be moving the object (default: always, the cautious model).
+        An unmatched observation that names (by its detector hint, the stand-in for
+        re-identification by appearance) the object of an unmatched confirmed track of its class
+        for which ``relocatable(track)`` holds (someone was moving that object) moves that track
+        there (:meth:`_relocate`): identity and confirmation survive a carry or push faster than
+        the renders (default: no relocation). Other unmatched observations start tentative
+        tracks. An unmatched track accumulates unseen time (since the previous update, at most
+        one ``cfg.object_rate`` period) only if ``looked_at(track)`` says a
+        camera that should see it was processed (default: always); past
+        ``cfg.track_lost_after`` it is dropped. ``mobile(track)`` tells whether someone may be
+        moving the object (default: always, the cautious model).
         """
         self._mobile = mobile
         for t in self.tracks:
@@ -304,7 +339,22 @@ class ObjectTracker:
                     self._update(self.tracks[i], obs[j], now)
                     matched_t.add(i)
                     matched_o.add(j)
+        if relocatable is not None:
+            for j, o in enumerate(obs):
+                if j in matched_o or not o.object_hint:
+                    continue
+                for i, t in enumerate(self.tracks):
+                    if (i not in matched_t and t.confirmed and t.cls == o.cls
+                            and self._identity(t) == o.object_hint and relocatable(t)):
+                        self._relocate(t, o, now)
+                        matched_t.add(i)
+                        matched_o.add(j)
+                        break
         step = 0.0 if self._last_time is None else max(0.0, now - self._last_time)
+        if self.cfg.object_rate > 0:
+            # a miss counts one update period at most: after a long pause without renders (the
+            # sensor network renders sparsely) a single miss must not drop a track at once
+            step = min(step, 1.0 / self.cfg.object_rate)
         self._last_time = now
         keep: list[ObjectTrack] = []
         for i, t in enumerate(self.tracks):
@@ -316,6 +366,8 @@ class ObjectTracker:
         for j, o in enumerate(obs):
             if j not in matched_o:
                 self.tracks.append(self._new_track(o, now))
+        self._known.update(t.object_id for t in self.tracks
+                           if t.confirmed and t.hints and t.object_id in t.hints)
 
     def objects(self, stamp: float | None = None, include_tentative: bool = False) -> list[SceneObject]:
         """Scene objects of the confirmed tracks (and tentative ones if asked)."""

@@ -17,7 +17,9 @@ keypoints (NaN where not detected) and the depth at those pixels. The backend he
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from filterpy.kalman import KalmanFilter
@@ -25,8 +27,8 @@ from scipy.optimize import linear_sum_assignment
 
 from anticipate.config import Alg1Config, Config, PerceptionConfig
 from anticipate.robot.interface import CameraIntrinsics
-from anticipate.scene import NUM_KEYPOINTS, Person, person_root
-from anticipate.perception.pointcloud import pixel_rays, projection_matrix
+from anticipate.scene import NUM_KEYPOINTS, ROOT_KEYPOINTS, Person, person_root
+from anticipate.perception.pointcloud import projection_matrix
 from anticipate.perception.tracking import cv_measurement, cv_process_noise, cv_transition
 
 __all__ = [
@@ -70,28 +72,64 @@ class KeypointView:
         return np.all(np.isfinite(self.keypoints_px), axis=1)
 
 
-def backproject_keypoints(view: KeypointView) -> np.ndarray:
+_PROJECTION_CACHE: dict[tuple, np.ndarray] = {}
+_PROJECTION_CACHE_SIZE = 256
+
+
+def _projection(view: KeypointView) -> np.ndarray:
+    """The view's ``(3, 4)`` projection matrix, cached per camera pose and intrinsics (the
+    external cameras do not move: the same few matrices serve every update)."""
+    T = np.asarray(view.camera_pose, dtype=float)
+    i = view.intrinsics
+    key = (T.tobytes(), i.fx, i.fy, i.cx, i.cy)
+    P = _PROJECTION_CACHE.get(key)
+    if P is None:
+        if len(_PROJECTION_CACHE) >= _PROJECTION_CACHE_SIZE:
+            _PROJECTION_CACHE.clear()
+        P = projection_matrix(i, T)
+        _PROJECTION_CACHE[key] = P
+    return P
+
+
+def backproject_keypoints(view: KeypointView, rows: np.ndarray | None = None) -> np.ndarray:
     """``(K, 3)`` keypoints in ``map`` from the pixels and the depth at them (NaN where unknown).
 
     The depth image measures the body's surface, a few centimetres in front of the joint; callers
     treat these points as less certain than triangulated ones.
+
+    Args:
+        view: The detection.
+        rows: Only these keypoint indices are back-projected (the others stay NaN); all by
+            default.
     """
     px = np.asarray(view.keypoints_px, dtype=float)
     d = np.asarray(view.depth, dtype=float)
     out = np.full((len(px), 3), np.nan)
-    ok = np.all(np.isfinite(px), axis=1) & np.isfinite(d) & (d > 0)
+    with np.errstate(invalid="ignore"):
+        ok = np.isfinite(px[:, 0]) & np.isfinite(px[:, 1]) & np.isfinite(d) & (d > 0)
+    if rows is not None:
+        sel = np.zeros(len(px), bool)
+        sel[np.asarray(rows, int)] = True
+        ok &= sel
     if not ok.any():
         return out
-    origin, rays = pixel_rays(px[ok], view.intrinsics, view.camera_pose)
-    # rays are unit vectors; depth is along the optical axis
-    axis = np.asarray(view.camera_pose, float)[:3, 2]
-    along = rays @ axis
-    out[ok] = origin + rays * (d[ok] / along)[:, None]
+    i = view.intrinsics
+    T = np.asarray(view.camera_pose, dtype=float)
+    # depth is along the optical axis: the optical-frame point is (x/z, y/z, 1) * depth
+    dz = d[ok]
+    local = np.stack([(px[ok, 0] - i.cx) / i.fx * dz, (px[ok, 1] - i.cy) / i.fy * dz, dz], axis=1)
+    out[ok] = local @ T[:3, :3].T + T[:3, 3]
     return out
 
 
 def triangulate_keypoints(views: list[KeypointView]) -> tuple[np.ndarray, np.ndarray]:
     """Multi-view keypoints: DLT over the views seeing each keypoint, depth for single views.
+
+    Per keypoint seen by two or more views, the linear triangulation ``u P3 - P1, v P3 - P2``
+    rows of those views are solved in the least-squares sense for the inhomogeneous point,
+    iteratively reweighted by each view's depth of the current estimate, which turns the
+    algebraic error into the pixel reprojection error (Hartley & Sturm); all keypoints are
+    solved at once through their 3x3 normal equations.
 
     Returns:
         ``(points (K, 3), n_views (K,))``; NaN rows where no view (with depth) saw a keypoint.
@@ -99,81 +137,103 @@ def triangulate_keypoints(views: list[KeypointView]) -> tuple[np.ndarray, np.nda
     if not views:
         return np.full((NUM_KEYPOINTS, 3), np.nan), np.zeros(NUM_KEYPOINTS, int)
     K = len(views[0].keypoints_px)
-    P = [projection_matrix(v.intrinsics, v.camera_pose) for v in views]
+    Ps = np.stack([_projection(v) for v in views])  # (V, 3, 4)
     px = np.stack([np.asarray(v.keypoints_px, float) for v in views])  # (V, K, 2)
-    seen = np.all(np.isfinite(px), axis=2)  # (V, K)
+    seen = np.isfinite(px[..., 0]) & np.isfinite(px[..., 1])  # (V, K)
     n_views = seen.sum(axis=0)
     out = np.full((K, 3), np.nan)
     multi = np.flatnonzero(n_views >= 2)
     if len(multi):
-        Ps = np.stack(P)  # (V, 3, 4)
-        uv = px[:, multi]  # (V, M, 2)
-        vis = seen[:, multi].T  # (M, V)
-        # rows u P3 - P1 and v P3 - P2 per view; views that miss a keypoint get zero rows
-        ru = uv[..., 0:1] * Ps[:, None, 2, :] - Ps[:, None, 0, :]  # (V, M, 4)
-        rv = uv[..., 1:2] * Ps[:, None, 2, :] - Ps[:, None, 1, :]
-        A0 = np.stack([ru, rv], axis=2).transpose(1, 0, 2, 3)  # (M, V, 2, 4)
-        A0 = np.where(vis[:, :, None, None], np.nan_to_num(A0), 0.0)
-        # Iteratively reweighted DLT: each view's rows divided by its depth of the current
-        # estimate turn the algebraic error into the pixel error (Hartley & Sturm).
-        w = np.ones(vis.shape)
+        uv = np.nan_to_num(px[:, multi])  # (V, M, 2)
+        vis = seen[:, multi]  # (V, M)
+        # rows u P3 - P1 and v P3 - P2 per view: (V, M, 2, 4); views that miss get zero rows
+        A = uv[..., None] * Ps[:, None, None, 2, :] - Ps[:, None, :2, :]
+        A = A.transpose(1, 0, 2, 3).reshape(len(multi), -1, 4)  # (M, 2V, 4)
+        vis_m = vis.T  # (M, V)
+        w = np.repeat(vis_m, 2, axis=1).astype(float)  # rows of views that miss weigh 0
         X = np.full((len(multi), 3), np.nan)
         for _ in range(3):
-            A = (A0 / w[:, :, None, None]).reshape(len(multi), -1, 4)
-            A = A / np.maximum(np.abs(A).max(axis=(1, 2), keepdims=True), 1e-12)
-            _, _, vt = np.linalg.svd(A)
-            Xh = vt[:, -1, :]
-            ok = np.abs(Xh[:, 3]) > 1e-12
-            X = np.where(ok[:, None], Xh[:, :3] / np.where(ok, Xh[:, 3], 1.0)[:, None], np.nan)
-            depth = np.einsum("vj,mj->mv", Ps[:, 2, :3], X) + Ps[:, 2, 3][None, :]
-            if not np.all(np.isfinite(depth[vis])) or np.any(depth[vis] <= 1e-6):
+            Aw = A * w[:, :, None]
+            M3 = Aw[:, :, :3]
+            N = np.matmul(M3.transpose(0, 2, 1), M3)
+            b = -np.matmul(M3.transpose(0, 2, 1), Aw[:, :, 3:])
+            try:
+                X = np.linalg.solve(N, b)[:, :, 0]
+            except np.linalg.LinAlgError:  # a degenerate keypoint (parallel rays): least squares
+                X = np.matmul(np.linalg.pinv(N), b)[:, :, 0]
+            depth = X @ Ps[:, 2, :3].T + Ps[:, 2, 3][None, :]  # (M, V)
+            dv = depth[vis_m]
+            if not np.all(np.isfinite(dv)) or np.any(dv <= 1e-6):
                 break
-            w = np.where(vis, depth, 1.0)
+            w = np.repeat(np.where(vis_m, 1.0 / np.where(vis_m, depth, 1.0), 0.0), 2, axis=1)
         out[multi] = X
     single = np.flatnonzero(n_views == 1)
     if len(single):
         for vi, v in enumerate(views):
             ks = single[seen[vi, single]]
             if len(ks):
-                bp = backproject_keypoints(v)
-                out[ks] = bp[ks]
+                out[ks] = backproject_keypoints(v, ks)[ks]
     n_views = np.where(np.all(np.isfinite(out), axis=1), n_views, 0)
     return out, n_views
 
 
+_HIPS = np.array(ROOT_KEYPOINTS)
+
+
 def _view_root(view: KeypointView) -> np.ndarray:
+    """The view's rough 3D root from its depth: the hips when both have depth, else the mean
+    of every keypoint with depth (as :func:`person_root` of the full back-projection)."""
+    px = np.asarray(view.keypoints_px, dtype=float)
+    d = np.asarray(view.depth, dtype=float)
+    if px.ndim == 2 and len(px) > _HIPS.max() and d.shape == px.shape[:1]:
+        (u1, v1), (u2, v2) = px[_HIPS[0]], px[_HIPS[1]]
+        d1, d2 = float(d[_HIPS[0]]), float(d[_HIPS[1]])
+        if d1 > 0 and d2 > 0 and math.isfinite(u1 + v1 + u2 + v2 + d1 + d2):
+            i = view.intrinsics
+            T = np.asarray(view.camera_pose, dtype=float)
+            local = np.array([0.5 * ((u1 - i.cx) * d1 + (u2 - i.cx) * d2) / i.fx,
+                              0.5 * ((v1 - i.cy) * d1 + (v2 - i.cy) * d2) / i.fy,
+                              0.5 * (d1 + d2)])
+            return T[:3, :3] @ local + T[:3, 3]
     return person_root(backproject_keypoints(view))
 
 
 def cluster_views(views: list[KeypointView], gate: float = 0.6) -> list[list[KeypointView]]:
     """Groups one person's views across cameras by their depth-based 3D roots.
 
-    Greedy: each view joins the nearest cluster within ``gate`` that has no view of the same
-    camera yet, else starts a cluster. Views without any keypoint depth cannot be placed and are
-    dropped.
+    Greedy: each view joins the nearest cluster within ``gate`` (distance on the ground plane to
+    the mean root of its views) that has no view of the same camera yet, else starts a cluster.
+    Views without any keypoint depth cannot be placed and are dropped.
     """
-    clusters: list[tuple[list[KeypointView], list[np.ndarray]]] = []
     items = []
     for v in views:
-        if v is None or not np.any(v.valid):
+        if v is None:
+            continue
+        n_valid = int(np.count_nonzero(v.valid))
+        if n_valid == 0:
             continue
         r = _view_root(v)
         if np.all(np.isfinite(r)):
-            items.append((int(v.valid.sum()), v, r))
+            items.append((n_valid, v, float(r[0]), float(r[1])))
     items.sort(key=lambda t: -t[0])
-    for _, v, r in items:
+    # per cluster: [views, sum x, sum y, cameras]
+    clusters: list[list] = []
+    for _, v, x, y in items:
         best, best_d = None, gate
         for cl in clusters:
-            if any(m.camera == v.camera for m in cl[0]):
+            if v.camera in cl[3]:
                 continue
-            d = float(np.linalg.norm(np.mean(cl[1], axis=0)[:2] - r[:2]))
+            n = len(cl[0])
+            d = math.hypot(cl[1] / n - x, cl[2] / n - y)
             if d <= best_d:
                 best, best_d = cl, d
         if best is None:
-            clusters.append(([v], [r]))
+            clusters.append([[v], x, y, {v.camera}])
         else:
             best[0].append(v)
-            best[1].append(r)
+            best[1] += x
+            best[2] += y
+            best[3].add(v.camera)
     return [c[0] for c in clusters]
 
 
@@ -195,11 +255,12 @@ class TriangulatedPerson:
     hint: str | None = None
     sigma: float = float("nan")
 
-    @property
+    @cached_property
     def root(self) -> np.ndarray:
+        """The hip centre (computed once: the keypoints are not changed after triangulation)."""
         return person_root(self.keypoints)
 
-    @property
+    @cached_property
     def track_point(self) -> np.ndarray:
         """The point the Kalman filter measures: the root (hip centre) height, and on the ground
         plane the mean of the hip and shoulder centres - an upright torso's centre line, half
@@ -271,12 +332,19 @@ class PersonTracker:
         self.sigma_single = sigma_single
         self.tracks: list[PersonTrack] = []
         self._next_id = 1
+        self._models: dict[float, tuple[np.ndarray, np.ndarray]] = {}
 
     def _predict(self, t: PersonTrack, now: float) -> None:
         dt = now - t.last_predict
         if dt <= 0:
             return
-        t.kf.F, t.kf.Q = cv_transition(3, dt), cv_process_noise(3, dt, self.accel_noise)
+        key = round(dt, 9)
+        model = self._models.get(key)
+        if model is None:  # the person rate is fixed: a few step lengths cover every update
+            if len(self._models) > 64:
+                self._models.clear()
+            model = self._models[key] = (cv_transition(3, dt), cv_process_noise(3, dt, self.accel_noise))
+        t.kf.F, t.kf.Q = model
         t.kf.predict()
         t.last_predict = now
 
@@ -305,12 +373,13 @@ class PersonTracker:
         """Std of a triangulated torso point: per view ``noise_px * distance / f``, combined over
         the views (the depth direction is worse conditioned than the lateral ones; averaging the
         four torso keypoints does not make up for it, so no further reduction)."""
-        inv = 0.0
-        for v in views:
-            d = float(np.linalg.norm(point - np.asarray(v.camera_pose, float)[:3, 3]))
-            s = self.pixel_noise * d / max(1e-6, 0.5 * (v.intrinsics.fx + v.intrinsics.fy))
-            inv += 1.0 / max(s, 1e-4) ** 2
-        return 1.0 / np.sqrt(inv) if inv > 0 else float("nan")
+        if not views:
+            return float("nan")
+        centres = np.array([np.asarray(v.camera_pose, float)[:3, 3] for v in views])
+        focal = np.array([max(1e-6, 0.5 * (v.intrinsics.fx + v.intrinsics.fy)) for v in views])
+        s = self.pixel_noise * np.linalg.norm(centres - point, axis=1) / focal
+        inv = float(np.sum(1.0 / np.maximum(s, 1e-4) ** 2))
+        return 1.0 / math.sqrt(inv) if inv > 0 else float("nan")
 
     def update(self, views: list[KeypointView], now: float) -> list[TriangulatedPerson]:
         """One step: cluster views, triangulate, associate, filter; drops tracks unseen too long.

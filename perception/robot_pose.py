@@ -6,8 +6,15 @@ in ``base_link`` come from the robot's kinematic model at the joint configuratio
 reports: fixed ones on the base and articulated ones (torso top, head) that move with the joints
 (the paper's extension of Bultmann et al. 2023). :func:`robot_pose_from_keypoints` fits the SE(2)
 pose by weighted 2D Procrustes of the reference points onto the triangulated ones, with a
-covariance from the residuals; :class:`RobotPoseTracker` filters it (constant velocity) into a
-:class:`anticipate.scene.RobotModelState`.
+covariance from the residuals, :func:`refine_pose_multiview` refines it on the pixels of every
+view (Huber-weighted) and :func:`robot_pose_from_views` drops views that do not agree with the
+others (:func:`view_residuals_px`). :class:`RobotPoseTracker` filters the fits (constant velocity,
+chi-square gate against outliers) into a :class:`anticipate.scene.RobotModelState`.
+
+:class:`LocalizationFilter` is the robot side: an EKF on the robot's ``(x, y, theta)`` in ``map``
+predicted by odometry increments (whose noise grows with the distance driven and the angle
+turned) and updated by the external fixes weighted by their covariance, with a chi-square gate;
+it drives the bounded localization correction of :class:`anticipate.sim.lab.LocalizationCorrector`.
 """
 
 from __future__ import annotations
@@ -18,14 +25,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from anticipate.config import PerceptionConfig
-from anticipate.geometry import wrap_angle
+from anticipate.geometry import se2_compose, wrap_angle
 from anticipate.scene import RobotModelState
 from anticipate.perception.icp import rigid_fit_2d
 from anticipate.perception.persons import KeypointView, triangulate_keypoints
 from anticipate.perception.tracking import cv_process_noise, cv_transition, make_cv_filter
 
-__all__ = ["RobotPoseFit", "robot_pose_from_keypoints", "refine_pose_multiview", "robot_pose_from_views",
-           "RobotPoseTracker"]
+__all__ = ["RobotPoseFit", "robot_pose_from_keypoints", "refine_pose_multiview", "view_residuals_px",
+           "robot_pose_from_views", "RobotPoseTracker", "LocalizationFilter"]
 
 
 @dataclass
@@ -37,12 +44,16 @@ class RobotPoseFit:
         covariance: ``(3, 3)``.
         n_keypoints: Keypoints used.
         rms: RMS ground-plane residual, m.
+        n_views: Views used (0 for a fit from 3D points alone).
+        rejected_views: Views dropped as outliers.
     """
 
     pose: np.ndarray
     covariance: np.ndarray
     n_keypoints: int
     rms: float
+    n_views: int = 0
+    rejected_views: tuple[str, ...] = ()
 
 
 def robot_pose_from_keypoints(observed: np.ndarray, reference: np.ndarray,
@@ -97,75 +108,128 @@ def robot_pose_from_keypoints(observed: np.ndarray, reference: np.ndarray,
     return RobotPoseFit(pose, cov, int(n), float(np.sqrt(np.mean(np.sum(res ** 2, axis=1)))))
 
 
+def _view_observations(views: list[KeypointView], reference: np.ndarray) -> list[tuple]:
+    """Per view that sees any keypoint: ``(R, t, intrinsics, keypoint indices, pixels)``."""
+    ref = np.asarray(reference, float)
+    obs = []
+    for v in views:
+        px = np.asarray(v.keypoints_px, float)
+        if px.shape != (len(ref), 2):
+            continue
+        ok = np.all(np.isfinite(px), axis=1) & np.all(np.isfinite(ref), axis=1)
+        if ok.any():
+            T = np.asarray(v.camera_pose, float)
+            R, t = T[:3, :3].T, -T[:3, :3].T @ T[:3, 3]
+            obs.append((R, t, v.intrinsics, np.flatnonzero(ok), px[ok]))
+    return obs
+
+
+def _project_reference(x: np.ndarray, ref: np.ndarray, R: np.ndarray, t: np.ndarray, K):
+    """Pixels ``(N, 2)`` of the reference points at pose ``x`` and their Jacobian ``(N, 2, 3)``
+    w.r.t. ``(x, y, theta)``; None when a point is behind the camera."""
+    c, s = math.cos(x[2]), math.sin(x[2])
+    pw = np.column_stack([x[0] + c * ref[:, 0] - s * ref[:, 1],
+                          x[1] + s * ref[:, 0] + c * ref[:, 1], ref[:, 2]])
+    dpw = np.zeros((len(ref), 3, 3))  # d(world point)/d(x, y, theta)
+    dpw[:, 0, 0] = 1.0
+    dpw[:, 1, 1] = 1.0
+    dpw[:, 0, 2] = -s * ref[:, 0] - c * ref[:, 1]
+    dpw[:, 1, 2] = c * ref[:, 0] - s * ref[:, 1]
+    pc = pw @ R.T + t
+    dpc = np.einsum("ij,njk->nik", R, dpw)
+    z = pc[:, 2]
+    if np.any(z <= 1e-6):
+        return None
+    uv = np.column_stack([K.fx * pc[:, 0] / z + K.cx, K.fy * pc[:, 1] / z + K.cy])
+    du = K.fx * (dpc[:, 0, :] / z[:, None] - pc[:, 0:1] * dpc[:, 2, :] / z[:, None] ** 2)
+    dv = K.fy * (dpc[:, 1, :] / z[:, None] - pc[:, 1:2] * dpc[:, 2, :] / z[:, None] ** 2)
+    return uv, np.stack([du, dv], axis=1)
+
+
+def view_residuals_px(pose: np.ndarray, views: list[KeypointView], reference: np.ndarray) -> np.ndarray:
+    """RMS pixel reprojection residual of the reference keypoints at ``pose`` per view.
+
+    Returns:
+        ``(V,)`` one value per entry of ``views``: NaN for a view that sees none of the keypoints
+        (or sees them behind its camera).
+    """
+    ref = np.asarray(reference, float)
+    x = np.asarray(pose, float)
+    out = np.full(len(views), np.nan)
+    for i, v in enumerate(views):
+        obs = _view_observations([v], ref)
+        if not obs:
+            continue
+        R, t, K, idx, uv = obs[0]
+        proj = _project_reference(x, ref[idx], R, t, K)
+        if proj is not None:
+            out[i] = float(np.sqrt(np.mean(np.sum((proj[0] - uv) ** 2, axis=1))))
+    return out
+
+
 def refine_pose_multiview(pose: np.ndarray, views: list[KeypointView], reference: np.ndarray,
-                          iterations: int = 8) -> tuple[np.ndarray, np.ndarray, float, int] | None:
+                          iterations: int = 8, huber_px: float | None = 4.0
+                          ) -> tuple[np.ndarray, np.ndarray, float, int] | None:
     """Multi-view 3-DoF PnP: ``(x, y, theta)`` minimising the pixel reprojection error of the
     reference keypoints (``base_link``, heights known) over every view that sees them.
 
-    Gauss-Newton with an analytic Jacobian (rigid body on the ground plane); the covariance is
-    ``sigma^2 (J^T J)^-1`` with ``sigma`` the RMS pixel residual.
+    Gauss-Newton with an analytic Jacobian (rigid body on the ground plane), iteratively
+    reweighted with Huber weights on each keypoint's pixel residual (``huber_px``; None: plain
+    least squares) so that a single wrong detection pulls the pose only linearly; the covariance
+    is ``sigma^2 (J^T W J)^-1`` with ``sigma`` the weighted RMS pixel residual (at least 0.5 px).
 
     Returns:
         ``(pose, covariance, rms_px, n_observations)`` or None with fewer than 3 observations.
     """
     ref = np.asarray(reference, float)
-    obs = []
-    for v in views:
-        ok = v.valid & np.all(np.isfinite(ref), axis=1)
-        if ok.any():
-            T = np.asarray(v.camera_pose, float)
-            R, t = T[:3, :3].T, -T[:3, :3].T @ T[:3, 3]
-            obs.append((R, t, v.intrinsics, np.flatnonzero(ok), np.asarray(v.keypoints_px, float)[ok]))
+    obs = _view_observations(views, ref)
     n_obs = sum(len(o[3]) for o in obs)
     if n_obs < 3:
         return None
     x = np.asarray(pose, float).copy()
 
     def linearise(x):
-        c, s = math.cos(x[2]), math.sin(x[2])
         rs, Js = [], []
         for R, t, K, idx, uv in obs:
-            loc = ref[idx]
-            pw = np.column_stack([x[0] + c * loc[:, 0] - s * loc[:, 1],
-                                  x[1] + s * loc[:, 0] + c * loc[:, 1], loc[:, 2]])
-            dpw = np.zeros((len(idx), 3, 3))  # d(world point)/d(x, y, theta)
-            dpw[:, 0, 0] = 1.0
-            dpw[:, 1, 1] = 1.0
-            dpw[:, 0, 2] = -s * loc[:, 0] - c * loc[:, 1]
-            dpw[:, 1, 2] = c * loc[:, 0] - s * loc[:, 1]
-            pc = pw @ R.T + t
-            dpc = np.einsum("ij,njk->nik", R, dpw)
-            z = pc[:, 2]
-            if np.any(z <= 1e-6):
+            proj = _project_reference(x, ref[idx], R, t, K)
+            if proj is None:
                 return None, None
-            u = K.fx * pc[:, 0] / z + K.cx
-            v = K.fy * pc[:, 1] / z + K.cy
-            du = K.fx * (dpc[:, 0, :] / z[:, None] - pc[:, 0:1] * dpc[:, 2, :] / z[:, None] ** 2)
-            dv = K.fy * (dpc[:, 1, :] / z[:, None] - pc[:, 1:2] * dpc[:, 2, :] / z[:, None] ** 2)
-            rs.append(np.column_stack([u - uv[:, 0], v - uv[:, 1]]).ravel())
-            Js.append(np.stack([du, dv], axis=1).reshape(-1, 3))
+            rs.append((proj[0] - uv).ravel())
+            Js.append(proj[1].reshape(-1, 3))
         return np.concatenate(rs), np.vstack(Js)
+
+    def weights(r):
+        if huber_px is None:
+            return np.ones(len(r))
+        norm = np.repeat(np.hypot(r[0::2], r[1::2]), 2)  # per keypoint, both pixel axes
+        return np.minimum(1.0, huber_px / np.maximum(norm, 1e-12))
+
+    def cost(r, w):
+        return float(np.sum(w * r ** 2))
 
     r, J = linearise(x)
     if r is None:
         return None
+    w = weights(r)
     for _ in range(iterations):
+        JtW = J.T * w
         try:
-            delta = -np.linalg.solve(J.T @ J + 1e-9 * np.eye(3), J.T @ r)
+            delta = -np.linalg.solve(JtW @ J + 1e-9 * np.eye(3), JtW @ r)
         except np.linalg.LinAlgError:
             return None
         x_new = x + delta
         r_new, J_new = linearise(x_new)
-        if r_new is None or r_new @ r_new > r @ r:
+        if r_new is None or cost(r_new, w) > cost(r, w):
             break
         x, r, J = x_new, r_new, J_new
+        w = weights(r)
         if np.abs(delta).max() < 1e-8:
             break
     rms = float(np.sqrt(np.mean(r ** 2)))
     dof = max(1, len(r) - 3)
-    sigma2 = max(float(r @ r) / dof, 0.25)
+    sigma2 = max(cost(r, w) / dof, 0.25)
     try:
-        cov = sigma2 * np.linalg.inv(J.T @ J)
+        cov = sigma2 * np.linalg.inv((J.T * w) @ J)
     except np.linalg.LinAlgError:
         return None
     x[2] = wrap_angle(x[2])
@@ -173,13 +237,16 @@ def refine_pose_multiview(pose: np.ndarray, views: list[KeypointView], reference
 
 
 def robot_pose_from_views(views: list[KeypointView], reference: np.ndarray,
-                          min_keypoints: int = 3) -> RobotPoseFit | None:
+                          min_keypoints: int = 3, outlier_px: float = 8.0) -> RobotPoseFit | None:
     """The robot's SE(2) pose from its keypoint detections in the external views.
 
     Triangulates the keypoints (:func:`triangulate_keypoints`) for a start by 2D Procrustes
     (:func:`robot_pose_from_keypoints`, keypoints seen by two or more views weigh four times a
     single-view one), then refines by :func:`refine_pose_multiview` on the pixels of all views
-    (far, noisy views no longer spoil the triangulated points' geometry).
+    (far, noisy views no longer spoil the triangulated points' geometry). With three or more
+    views, a view whose RMS residual at the refined pose exceeds both ``outlier_px`` and three
+    times the views' median (a wrong detection, another body taken for the robot) is dropped
+    and the pose refined again without it.
     """
     views = [v for v in views if v is not None and np.any(v.valid)]
     if not views:
@@ -189,32 +256,59 @@ def robot_pose_from_views(views: list[KeypointView], reference: np.ndarray,
     init = robot_pose_from_keypoints(pts, reference, w, min_keypoints)
     if init is None:
         return None
+    init.n_views = len(views)
     ref = refine_pose_multiview(init.pose, views, reference)
     if ref is None:
         return init
+    rejected: tuple[str, ...] = ()
+    if len(views) >= 3:
+        res = view_residuals_px(ref[0], views, reference)
+        med = float(np.nanmedian(res)) if np.any(np.isfinite(res)) else math.inf
+        bad = np.isfinite(res) & (res > outlier_px) & (res > 3.0 * med)
+        if bad.any() and (~bad).sum() >= 2:
+            kept = [v for v, b in zip(views, bad) if not b]
+            again = refine_pose_multiview(ref[0], kept, reference)
+            if again is not None:
+                ref = again
+                rejected = tuple(v.camera for v, b in zip(views, bad) if b)
+                views = kept
     pose, cov, rms, n_obs = ref
     if np.hypot(*(pose[:2] - init.pose[:2])) > 0.5:  # diverged: keep the closed-form start
         return init
-    return RobotPoseFit(pose, cov, init.n_keypoints, init.rms)
+    return RobotPoseFit(pose, cov, init.n_keypoints, init.rms, len(views), rejected)
 
 
 class RobotPoseTracker:
     """Constant-velocity Kalman filter on ``(x, y, theta)`` of the robot's external pose.
 
+    A fit whose innovation lies outside the chi-square gate (``cfg.robot_track_gate``) is
+    rejected as an outlier; after three rejections in a row the track restarts on the fit (the
+    robot was moved, not the fits wrong). The last valid fit is kept for the robot side's own
+    fusion with odometry (:meth:`latest_measurement`): the filtered state's errors are correlated
+    in time, the single fits' are not.
+
     Args:
-        cfg: ``track_lost_after``: without measurements for this long, no state is given.
-        accel_noise: Process noise, (m/s^2)^2 / Hz (yaw: (rad/s^2)^2 / Hz).
+        cfg: ``track_lost_after``: without measurements for this long, no state is given;
+            ``robot_track_gate``.
+        accel_noise: Process noise of the position, (m/s^2)^2 / Hz; None: the config's
+            ``robot_track_accel_noise`` (the yaw's is ``robot_track_yaw_accel_noise``).
         footprint_radius: Radius reported in the :class:`RobotModelState`.
     """
 
-    def __init__(self, cfg: PerceptionConfig, accel_noise: float = 0.3,
+    restart_after_rejections = 3
+
+    def __init__(self, cfg: PerceptionConfig, accel_noise: float | None = None,
                  footprint_radius: float = 0.27):
         self.cfg = cfg
-        self.accel_noise = accel_noise
+        q = float(cfg.robot_track_accel_noise if accel_noise is None else accel_noise)
+        self.accel_noise = np.array([q, q, float(cfg.robot_track_yaw_accel_noise)])
         self.footprint_radius = footprint_radius
         self.kf = None
         self.last_update = -math.inf
         self.last_predict = -math.inf
+        self.rejected = 0
+        self._rejected_in_row = 0
+        self._latest: tuple[RobotPoseFit, float] | None = None
 
     def _predict(self, now: float) -> None:
         dt = now - self.last_predict
@@ -225,21 +319,44 @@ class RobotPoseTracker:
         self.kf.predict()
         self.last_predict = now
 
+    def _start(self, fit: RobotPoseFit, now: float) -> None:
+        self.kf = make_cv_filter(fit.pose, np.diag(fit.covariance) + 1e-6, 0.25)
+        self.last_update = self.last_predict = now
+        self._rejected_in_row = 0
+
     def update(self, fit: RobotPoseFit | None, now: float) -> None:
         """Adds one measurement (None: only time passes)."""
-        if fit is None or not np.all(np.isfinite(fit.pose)):
+        if fit is None or not np.all(np.isfinite(fit.pose)) or not np.all(np.isfinite(fit.covariance)):
             return
+        self._latest = (fit, float(now))
         if self.kf is None or now - self.last_update > self.cfg.track_lost_after:
-            self.kf = make_cv_filter(fit.pose, np.diag(fit.covariance) + 1e-6, 0.25)
-            self.last_update = self.last_predict = now
+            self._start(fit, now)
             return
         self._predict(now)
         z = fit.pose.copy()
         z[2] = self.kf.x[2, 0] + wrap_angle(z[2] - self.kf.x[2, 0])
-        self.kf.R = fit.covariance + np.eye(3) * 1e-6
+        R = fit.covariance + np.eye(3) * 1e-6
+        innovation = z - self.kf.x[:3, 0]
+        S = self.kf.P[:3, :3] + R
+        try:
+            d2 = float(innovation @ np.linalg.solve(S, innovation))
+        except np.linalg.LinAlgError:
+            return
+        if d2 > self.cfg.robot_track_gate:
+            self.rejected += 1
+            self._rejected_in_row += 1
+            if self._rejected_in_row >= self.restart_after_rejections:
+                self._start(fit, now)
+            return
+        self._rejected_in_row = 0
+        self.kf.R = R
         self.kf.update(z.reshape(3, 1))
         self.kf.x[2, 0] = wrap_angle(self.kf.x[2, 0])
         self.last_update = now
+
+    def latest_measurement(self) -> tuple[RobotPoseFit, float] | None:
+        """The last valid fit given to :meth:`update` and its stamp (gated or not), or None."""
+        return self._latest
 
     def state(self, now: float) -> RobotModelState | None:
         """The filtered robot model (velocity in ``base_link``), None if unseen too long."""
@@ -252,3 +369,90 @@ class RobotPoseTracker:
         return RobotModelState(pose=np.array([x[0], x[1], wrap_angle(x[2])]), velocity=v_base,
                                stamp=now, covariance=np.array(self.kf.P[:3, :3]),
                                footprint_radius=self.footprint_radius)
+
+
+class LocalizationFilter:
+    """EKF of the robot's pose in ``map`` from odometry increments and external fixes.
+
+    The state is ``(x, y, theta)`` with covariance ``P``. :meth:`predict` composes an odometry
+    increment (``base_link`` of the previous pose) and adds process noise that grows with it:
+    position variance ``(noise_lin d)^2 + time_lin^2 dt``, heading variance
+    ``(noise_rot |dtheta|)^2 + (noise_yaw_per_m d)^2 + time_yaw^2 dt`` (``d`` the distance
+    driven, ``dt`` the time elapsed), propagated through the motion's Jacobian so that a heading
+    error turns into a position error as the robot drives on. :meth:`update` fuses an external
+    fix weighted by its covariance; a fix outside the chi-square gate is rejected, and after
+    ``localization_reset_after`` rejections in a row the filter restarts on the fix.
+
+    Args:
+        cfg: The ``perception`` config (``localization_*`` fields).
+        pose: Initial belief (the robot's start pose), ``(x, y, theta)``.
+        covariance: Initial covariance; default from ``localization_initial_std_*``.
+    """
+
+    def __init__(self, cfg: PerceptionConfig, pose, covariance: np.ndarray | None = None) -> None:
+        self.cfg = cfg
+        self.x = np.asarray(pose, float).reshape(3).copy()
+        if covariance is None:
+            covariance = np.diag([cfg.localization_initial_std_lin ** 2] * 2
+                                 + [cfg.localization_initial_std_yaw ** 2])
+        self.P = np.asarray(covariance, float).reshape(3, 3).copy()
+        self.accepted = 0
+        self.rejected = 0
+        self._rejected_in_row = 0
+        self.last_mahalanobis2 = math.nan
+
+    def predict(self, increment, dt: float = 0.0) -> None:
+        """Moves the belief by an odometry increment ``(dx, dy, dtheta)`` in the previous pose's
+        frame, over ``dt`` seconds."""
+        inc = np.asarray(increment, float).reshape(3)
+        if not np.all(np.isfinite(inc)):
+            return
+        dt = max(float(dt), 0.0) if math.isfinite(dt) else 0.0
+        c, s = math.cos(self.x[2]), math.sin(self.x[2])
+        dxm, dym = c * inc[0] - s * inc[1], s * inc[0] + c * inc[1]  # increment in map
+        F = np.array([[1.0, 0.0, -dym], [0.0, 1.0, dxm], [0.0, 0.0, 1.0]])
+        d = math.hypot(inc[0], inc[1])
+        cfg = self.cfg
+        var_lin = (cfg.localization_odom_noise_lin * d) ** 2 + cfg.localization_time_noise_lin ** 2 * dt
+        var_yaw = ((cfg.localization_odom_noise_rot * abs(inc[2])) ** 2
+                   + (cfg.localization_odom_noise_yaw_per_m * d) ** 2
+                   + cfg.localization_time_noise_yaw ** 2 * dt)
+        self.x = se2_compose(self.x, inc)
+        self.P = F @ self.P @ F.T + np.diag([var_lin, var_lin, var_yaw])
+
+    def update(self, pose, covariance) -> bool:
+        """Fuses an external fix ``(x, y, theta)`` with covariance ``(3, 3)``.
+
+        Returns:
+            True when the fix was used (fused, or the filter restarted on it), False when it
+            was invalid or gated out.
+        """
+        z = np.asarray(pose, float).reshape(-1)
+        R = np.asarray(covariance, float)
+        if z.shape != (3,) or R.shape != (3, 3) or not (np.all(np.isfinite(z)) and np.all(np.isfinite(R))):
+            return False
+        R = 0.5 * (R + R.T) + np.eye(3) * 1e-9
+        y = z - self.x
+        y[2] = wrap_angle(y[2])
+        S = self.P + R
+        try:
+            S_inv_y = np.linalg.solve(S, y)
+        except np.linalg.LinAlgError:
+            return False
+        self.last_mahalanobis2 = float(y @ S_inv_y)
+        if self.last_mahalanobis2 > self.cfg.localization_gate:
+            self.rejected += 1
+            self._rejected_in_row += 1
+            if self._rejected_in_row >= self.cfg.localization_reset_after:
+                self.x, self.P = z.copy(), R.copy()
+                self._rejected_in_row = 0
+                return True
+            return False
+        self._rejected_in_row = 0
+        K = np.linalg.solve(S, self.P).T  # P S^-1 (P and S symmetric)
+        self.x = self.x + K @ y
+        self.x[2] = wrap_angle(self.x[2])
+        I_K = np.eye(3) - K
+        self.P = I_K @ self.P @ I_K.T + K @ R @ K.T  # Joseph form: stays symmetric positive
+        self.accepted += 1
+        return True

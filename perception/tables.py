@@ -18,6 +18,9 @@ Pipeline, one named function per step (:func:`estimate_table_pose` chains them):
    the camera the silhouette is the slab's bottom edge); theta is folded into [0, pi).
 6. :func:`check_table_estimate` - outlier rejection: side lengths against the known size, RMS
    reprojection error, IoU of the quadrilateral (a merged blob of two tables fails here).
+   The tabletop height is the model's resting height unless :func:`estimate_tabletop_height`
+   finds the top surface elsewhere in the instance's depth points (a table being carried is
+   lifted): then PnP, the outlier test and ICP use the measured height.
 7. :func:`icp_refine_table` - 3-DoF ICP of the tabletop mesh (a trimesh box's top face) against
    the instance point cloud from depth.
 8. :func:`table_confidence` - a 0..1 confidence from the above.
@@ -63,6 +66,7 @@ __all__ = [
     "ground_plane_pnp",
     "check_table_estimate",
     "icp_refine_table",
+    "estimate_tabletop_height",
     "table_confidence",
     "estimate_table_pose",
     "detect_tables",
@@ -105,6 +109,9 @@ class TableDetection:
     object_hint: str | None = None
     size: tuple[float, float, float] = (1.6, 0.8, 0.75)
     side_error: float = 0.0
+    top_height: float = float("nan")
+    """Top-surface height used for PnP and ICP: the model's, or the measured one of a lifted
+    table, m."""
     notes: list[str] = field(default_factory=list)
 
     def to_observation(self, stamp: float) -> ObjectObservation:
@@ -674,6 +681,40 @@ def icp_refine_table(pose: np.ndarray, points_world: np.ndarray, length: float, 
     return np.array([res.pose[0], res.pose[1], fold_pi(res.pose[2])]), True, res.rms
 
 
+def estimate_tabletop_height(points_world: np.ndarray, nominal: float, thickness: float,
+                             tolerance: float, min_points: int = 30) -> float:
+    """The tabletop's top-surface height from the instance point cloud, or ``nominal``.
+
+    The mask holds the top surface and the slab's visible side faces (up to ``thickness``
+    lower); the points above the cloud's median minus the thickness are mostly the top, and
+    their median is its height (for a tilted, carried table: the height at about its centre).
+    A measured height within ``tolerance`` of ``nominal`` is the resting table: ``nominal`` is
+    returned so that depth noise does not perturb the resting case. Too few valid points also
+    give ``nominal``.
+
+    Args:
+        points_world: ``(N, 3)`` instance points in ``map`` (NaN rows ignored).
+        nominal: The model's resting top height, m.
+        thickness: Slab thickness, m.
+        tolerance: Deviation below which the nominal height stands, m.
+        min_points: Fewest valid points for a measurement.
+
+    Returns:
+        Height of the top surface, m.
+    """
+    pts = np.asarray(points_world, dtype=float).reshape(-1, 3)
+    z = pts[np.all(np.isfinite(pts), axis=1), 2]
+    if len(z) < min_points:
+        return float(nominal)
+    top = z[z >= float(np.median(z)) - max(thickness, 0.01)]
+    if len(top) < min_points:
+        return float(nominal)
+    measured = float(np.median(top))
+    if abs(measured - nominal) <= tolerance:
+        return float(nominal)
+    return measured
+
+
 def table_confidence(rms_px: float, iou: float, side_error: float, truncated: bool,
                      n_reliable: int, cfg: PerceptionConfig) -> float:
     """0..1 confidence of a view's estimate: reprojection, IoU and side-length agreement, and
@@ -732,7 +773,13 @@ def estimate_table_pose(mask: np.ndarray, frame: RGBDFrame, cfg: PerceptionConfi
     for k, ln in enumerate(lines):
         if ln.occluded:  # a corner on an occluded edge is where the occluder cuts the table
             rel[k] = rel[(k + 1) % 4] = False
-    fit = ground_plane_pnp(corners, frame.intrinsics, frame.camera_pose, L, W, H, reliable=rel,
+    cloud = None
+    top_h = H
+    if frame.depth is not None and cfg.table_height_tolerance > 0:
+        cloud = frame_point_cloud(frame, m > 0, stride=2)
+        top_h = estimate_tabletop_height(cloud, H, cfg.table_top_thickness,
+                                         cfg.table_height_tolerance)
+    fit = ground_plane_pnp(corners, frame.intrinsics, frame.camera_pose, L, W, top_h, reliable=rel,
                            edge_lines=lines, thickness=cfg.table_top_thickness)
     if fit is None:
         return None
@@ -743,13 +790,15 @@ def estimate_table_pose(mask: np.ndarray, frame: RGBDFrame, cfg: PerceptionConfi
         return None
     icp_applied, icp_rms = False, float("inf")
     if use_icp and not truncated and not occluded:
-        cloud = frame_point_cloud(frame, m > 0, stride=2)
-        pose, icp_applied, icp_rms = icp_refine_table(pose, cloud, L, W, H, cfg.icp_iters)
+        if cloud is None:
+            cloud = frame_point_cloud(frame, m > 0, stride=2)
+        pose, icp_applied, icp_rms = icp_refine_table(pose, cloud, L, W, top_h, cfg.icp_iters)
     conf = table_confidence(rms, iou, side_err, truncated or occluded, int(rel.sum()), cfg)
     return TableDetection(pose=pose, corners_px=corners, reliable=rel, confidence=conf,
                           reproj_rms_px=rms, iou=iou, truncated=truncated,
                           icp_applied=icp_applied, icp_rms=icp_rms, camera=frame.camera,
-                          object_hint=object_hint, size=(L, W, H), side_error=side_err)
+                          object_hint=object_hint, size=(L, W, H), side_error=side_err,
+                          top_height=top_h)
 
 
 def detect_tables(frame: RGBDFrame, detections: list[Detection], cfg: PerceptionConfig,

@@ -332,6 +332,7 @@ class PyBulletRobot(RobotInterface):
         self._control_period = 1.0 / max(self.config.robot.control_rate, 1.0)
         self._next_control = world.time
         self._rgbd: RGBDFrame | None = None
+        self._state_cache: tuple[tuple, RobotState] | None = None
         self._scan: LaserScan | None = None
         self._limits = MotionLimits.from_config(self.config.grasp)
         self._attach_to_world()
@@ -403,13 +404,24 @@ class PyBulletRobot(RobotInterface):
 
     # ---- state -----------------------------------------------------------------------------
     def state(self) -> RobotState:
-        joints = self.robot.joint_positions()
-        for name in ("base_x_joint", "base_y_joint", "base_yaw_joint"):
-            joints.pop(name, None)  # the base pose is the localization estimate, not an encoder
+        """The robot's state (see :class:`RobotState`); computed once per simulated instant
+        (behaviors, the navigator and the guards ask for it many times per step) and handed out
+        as a copy."""
         now = self.now()
-        return RobotState(pose=self.robot.estimated_pose(), velocity=self.robot.measured_velocity(),
-                          joint_positions=joints, ee_poses={a: self.robot.ee_pose(a) for a in self.arms},
-                          stamp=now, pose_stamp=self._pose_stamp)
+        key = (now, self.robot.time, self.robot.state_version, self._pose_stamp)
+        if self._state_cache is None or self._state_cache[0] != key:
+            joints = self.robot.joint_positions()
+            for name in ("base_x_joint", "base_y_joint", "base_yaw_joint"):
+                joints.pop(name, None)  # the base pose is the localization estimate, not an encoder
+            state = RobotState(pose=self.robot.estimated_pose(), velocity=self.robot.measured_velocity(),
+                               joint_positions=joints, ee_poses=self.robot.ee_poses(),
+                               stamp=now, pose_stamp=self._pose_stamp)
+            self._state_cache = (key, state)
+        st = self._state_cache[1]
+        return RobotState(pose=st.pose.copy(), velocity=st.velocity.copy(),
+                          joint_positions=dict(st.joint_positions),
+                          ee_poses={a: T.copy() for a, T in st.ee_poses.items()},
+                          stamp=st.stamp, pose_stamp=st.pose_stamp)
 
     def scene_model(self) -> SceneModel:
         if self.scene_source is None:

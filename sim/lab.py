@@ -14,8 +14,9 @@
   ``baseline.touchscreen_delay`` s after it stands at the table;
 * the navigator plans around the perceived furniture (:class:`FurnitureAwareNavigator`): the
   laser sees little of a table;
-* the cameras around the robot are re-rendered every few seconds (:class:`WorkspaceRefresh`) so
-  furniture moved away from its tracked pose is re-estimated.
+* moved furniture is re-estimated by the sensor network's render rule (its views are rendered
+  while someone in contact with it moves, and once more when it comes to rest: see
+  :mod:`anticipate.sim.sensor_network`).
 
 Ground truth (``lab.world.ground_truth()``, ``lab.robot.ground_truth_pose()``) remains for metrics.
 """
@@ -29,38 +30,82 @@ from typing import Any
 import numpy as np
 
 from anticipate.config import Config
-from anticipate.geometry import angle_diff, inverse_transform_points, rectangle_corners, wrap_angle
+from anticipate.geometry import angle_diff, inverse_transform_points, rectangle_corners, se2_between, wrap_angle
 from anticipate.scenario import Scenario, load_scenario
 
-__all__ = ["SimLab", "build_lab", "LocalizationCorrector", "FurnitureAwareNavigator", "WorkspaceRefresh"]
+__all__ = ["SimLab", "build_lab", "LocalizationCorrector", "FurnitureAwareNavigator"]
 
 
 class LocalizationCorrector:
-    """Blends the sensor network's external robot pose into the robot's localization.
+    """Fuses the sensor network's external robot pose into the robot's localization.
 
-    The external estimate is noisy but drift-free, odometry is smooth but drifts: at each new
-    external estimate the localization moves a fraction ``gain`` of the way toward it (a
-    complementary filter; on the real robot AMCL plays this part with ``initialpose``). Estimates
-    whose position std exceeds ``max_std`` are ignored.
+    The external fix is noisy (2-3 deg of yaw per fix from cameras 8-14 m away) but drift-free,
+    odometry is smooth but drifts. A :class:`~anticipate.perception.robot_pose.LocalizationFilter`
+    (EKF) is predicted by the odometry increments (read from the robot's own belief between two
+    corrections) and updated by each new external fix, weighted by its covariance, outliers
+    gated out. The robot's believed pose then moves toward the filter's estimate by at most
+    ``config.perception.localization_max_step_lin/yaw`` per fix, so navigation never sees a jump
+    (a larger offset is taken up over the following fixes). On the real robot AMCL plays this
+    part with ``initialpose``.
 
     Args:
-        robot: The :class:`~anticipate.sim.backend.PyBulletRobot`.
-        sensors: The :class:`~anticipate.sim.sensor_network.SensorNetwork`.
-        gain: Blend fraction per external estimate, 0..1.
-        max_std: Largest accepted position std of an estimate, m.
+        robot: The :class:`~anticipate.sim.backend.PyBulletRobot` (``state().pose``,
+            ``correct_localization``) or a :class:`~anticipate.sim.robot.SimRobot`
+            (``estimated_pose``, ``correct_localization``).
+        sensors: The :class:`~anticipate.sim.sensor_network.SensorNetwork`: its robot tracker's
+            latest single fix is used (else the scene model's robot estimate).
+        config: The typed config (default: the sensor network's, else defaults).
+
+    Attributes:
+        corrections: Fixes that moved the belief.
+        rejected: Fixes gated out.
+        max_step: Largest applied change of the belief, ``(m, rad)``.
     """
 
-    def __init__(self, robot, sensors, gain: float = 0.3, max_std: float = 0.05) -> None:
+    def __init__(self, robot, sensors, config: Config | None = None) -> None:
         self.robot = robot
         self.sensors = sensors
-        self.gain = gain
-        self.max_std = max_std
+        self.config = config or getattr(sensors, "config", None) or Config()
+        self.cfg = self.config.perception
+        self.filter = None
         self._last_stamp = -math.inf
         self._seen_updates = -1
+        self._belief_after: np.ndarray | None = None
+        self._time_after = math.nan
         self.corrections = 0
+        self.rejected = 0
+        self.max_step = np.zeros(2)
+
+    def _belief(self) -> np.ndarray:
+        if hasattr(self.robot, "estimated_pose"):
+            return np.asarray(self.robot.estimated_pose(), dtype=float)
+        return np.asarray(self.robot.state().pose, dtype=float)
+
+    def _latest_fix(self):
+        """``(pose, covariance, stamp)`` of the newest external estimate, or None."""
+        tracker = getattr(self.sensors, "robot_tracker", None)
+        latest = getattr(tracker, "latest_measurement", None)
+        if callable(latest):
+            m = latest()
+            return None if m is None else (m[0].pose, m[0].covariance, m[1])
+        est = self.sensors.scene_model().robot
+        return None if est is None else (est.pose, est.covariance, est.stamp)
+
+    @property
+    def estimate(self) -> np.ndarray | None:
+        """The filter's pose estimate (the belief converges to it), None before the first fix."""
+        return None if self.filter is None else self.filter.x.copy()
+
+    @property
+    def covariance(self) -> np.ndarray | None:
+        """The filter's ``(3, 3)`` covariance, None before the first fix."""
+        return None if self.filter is None else self.filter.P.copy()
 
     def update(self) -> None:
-        # Building the scene model costs far more than a physics step: look only when the sensor
+        """Call every physics step: acts only when the sensor network produced a new fix."""
+        from anticipate.perception.robot_pose import LocalizationFilter
+
+        # Building a scene model costs far more than a physics step: look only when the sensor
         # network produced a new robot estimate.
         stats = getattr(self.sensors, "stats", None)
         updates = getattr(stats, "robot_updates", None)
@@ -68,20 +113,34 @@ class LocalizationCorrector:
             if updates == self._seen_updates:
                 return
             self._seen_updates = updates
-        model = self.sensors.scene_model()
-        est = model.robot
-        if est is None or est.stamp <= self._last_stamp:
+        fix = self._latest_fix()
+        if fix is None or fix[2] <= self._last_stamp:
             return
-        self._last_stamp = est.stamp
-        cov = np.asarray(est.covariance, dtype=float)
-        if not np.all(np.isfinite(est.pose)) or math.sqrt(max(cov[0, 0], cov[1, 1])) > self.max_std:
+        pose, cov, stamp = fix
+        self._last_stamp = stamp
+        belief = self._belief()
+        if not np.all(np.isfinite(belief)):
             return
-        current = self.robot.state().pose
-        dxy = np.asarray(est.pose[:2]) - current[:2]
-        dth = angle_diff(est.pose[2], current[2])
-        blended = np.array([current[0] + self.gain * dxy[0], current[1] + self.gain * dxy[1],
-                            wrap_angle(current[2] + self.gain * dth)])
-        self.robot.correct_localization(blended)
+        if self.filter is None:
+            self.filter = LocalizationFilter(self.cfg, belief)
+        elif self._belief_after is not None:
+            # between two corrections the belief moved by odometry alone
+            dt = stamp - self._time_after if math.isfinite(self._time_after) else 0.0
+            self.filter.predict(se2_between(self._belief_after, belief), dt)
+        if not self.filter.update(pose, cov):
+            self.rejected += 1
+        target = self.filter.x
+        dxy = target[:2] - belief[:2]
+        dth = float(angle_diff(target[2], belief[2]))
+        dist = float(np.hypot(*dxy))
+        if dist > self.cfg.localization_max_step_lin:
+            dxy = dxy * (self.cfg.localization_max_step_lin / dist)
+        dth = float(np.clip(dth, -self.cfg.localization_max_step_yaw, self.cfg.localization_max_step_yaw))
+        applied = np.array([belief[0] + dxy[0], belief[1] + dxy[1], wrap_angle(belief[2] + dth)])
+        self.robot.correct_localization(applied)
+        self._belief_after = applied
+        self._time_after = stamp
+        self.max_step = np.maximum(self.max_step, [float(np.hypot(*dxy)), abs(dth)])
         self.corrections += 1
 
 
@@ -228,65 +287,6 @@ class FurnitureAwareNavigator:
         return self.inner.update(dt, state)
 
 
-class WorkspaceRefresh:
-    """Re-renders, every ``period`` s, the external cameras that see the robot's surroundings.
-
-    The sensor network re-renders an object's views while a person or the robot is near the
-    object's *tracked* pose; furniture carried away from it (or pushed) leaves that neighbourhood,
-    and its track would stay where it was. Where the robot works is where furniture moves, so the
-    cameras seeing the ground ``radius`` around the robot are rendered (at most ``max_views``, the
-    least recently rendered first) and the tracker sees the furniture's new poses; with them the
-    camera rendered longest ago (round robin over the room).
-
-    Args:
-        lab: The :class:`SimLab`.
-        period: Seconds between refreshes.
-        radius: Ground points this far around the robot must be in view, m.
-        max_views: Cameras rendered per refresh.
-    """
-
-    def __init__(self, lab: "SimLab", period: float = 3.0, radius: float = 1.0, max_views: int = 1) -> None:
-        self.lab = lab
-        self.period = float(period)
-        self.radius = float(radius)
-        self.max_views = int(max_views)
-        self._next = lab.world.time + self.period
-        self._last: dict[str, float] = {}
-        self.refreshes = 0
-
-    def _sees(self, cam, points: np.ndarray) -> bool:
-        from anticipate.perception.pointcloud import project_points
-
-        uv, d = project_points(points, cam.intrinsics, cam.pose)
-        ok = (np.all(np.isfinite(uv), axis=1) & (d > cam.near) & (d < cam.far)
-              & (uv[:, 0] >= 0) & (uv[:, 0] < cam.intrinsics.width)
-              & (uv[:, 1] >= 0) & (uv[:, 1] < cam.intrinsics.height))
-        return bool(ok.sum() >= 3)
-
-    def step(self, dt: float) -> None:
-        world = self.lab.world
-        if world.time + 1e-9 < self._next:
-            return
-        self._next = world.time + self.period
-        x, y, _ = self.lab.robot.state().pose
-        ring = np.array([[x + self.radius * math.cos(a), y + self.radius * math.sin(a), 0.4]
-                         for a in np.linspace(0.0, 2.0 * math.pi, 6, endpoint=False)])
-        names = [n for n, cam in world.cameras.items() if self._sees(cam, ring)]
-        names.sort(key=lambda n: self._last.get(n, -math.inf))
-        names = names[: self.max_views]
-        # and, round robin, the camera rendered longest ago: furniture carried away from where
-        # nobody works any more (a pickup area) loses its old track too
-        oldest = min(world.cameras, key=lambda n: self._last.get(n, -math.inf), default=None)
-        if oldest is not None and oldest not in names:
-            names.append(oldest)
-        if not names:
-            return
-        for n in names:
-            self._last[n] = world.time
-        self.lab.sensors.update_objects(world.time, cameras=names)
-        self.refreshes += 1
-
-
 @dataclass
 class SimLab:
     """The parts of a simulated run (see :func:`build_lab`)."""
@@ -314,8 +314,7 @@ class SimLab:
 def build_lab(scenario: Scenario | str, config: Config | None = None, *, seed: int | None = None,
               gui: bool = False, localization_correction: bool = True,
               cocarrier_mode: str = "anticipation", cocarrier_params: Any = None,
-              cocarrier: bool = True, furniture_obstacles: bool = True,
-              workspace_refresh: bool = True) -> SimLab:
+              cocarrier: bool = True, furniture_obstacles: bool = True) -> SimLab:
     """Builds the simulated lab of ``scenario``.
 
     Args:
@@ -331,8 +330,6 @@ def build_lab(scenario: Scenario | str, config: Config | None = None, *, seed: i
         cocarrier: Drive the scenario's co-carrier person (False leaves them idle).
         furniture_obstacles: Navigate around the perceived furniture
             (:class:`FurnitureAwareNavigator`).
-        workspace_refresh: Re-render the cameras around the robot periodically
-            (:class:`WorkspaceRefresh`), so moved furniture is re-estimated.
     """
     from anticipate.control.navigator import BackendNavigator
     from anticipate.sim.backend import PyBulletRobot
@@ -356,13 +353,9 @@ def build_lab(scenario: Scenario | str, config: Config | None = None, *, seed: i
     world.add_step_hook(sensors.step_hook)
     corrector = None
     if localization_correction:
-        corrector = LocalizationCorrector(robot, sensors)
+        corrector = LocalizationCorrector(robot, sensors, config)
         world.add_step_hook(lambda dt: corrector.update())
     lab = SimLab(scenario, config, world, robot, sensors, navigator, corrector=corrector)
-    if workspace_refresh:
-        refresh = WorkspaceRefresh(lab)
-        world.add_step_hook(refresh.step)
-        lab.extras["workspace_refresh"] = refresh
     if cocarrier:
         lab.cocarrier = _make_cocarrier(lab, cocarrier_mode, cocarrier_params)
     if lab.cocarrier is not None:

@@ -20,7 +20,8 @@ real robot's drivers would, and :meth:`SimRobot.step` must run once before every
 * Laser: ``rayTestBatch`` in the laser plane, starting outside the base so the robot does not see
   itself.
 * Odometry: integrates the measured base velocity with a per-run scale error
-  (``config.perception.odom_drift_lin/rot``); the believed pose is the odometry composed with a
+  (``config.perception.odom_drift_lin/rot``) and a heading bias per metre driven
+  (``odom_yaw_drift``); the believed pose is the odometry composed with a
   map->odom correction set by :meth:`SimRobot.correct_localization`.
 """
 
@@ -95,6 +96,17 @@ def _planar_matrix(pose: Sequence[float]) -> np.ndarray:
     return t
 
 
+def _planar_inverse(pose: Sequence[float]) -> np.ndarray:
+    """``(4, 4)`` inverse of :func:`_planar_matrix` (closed form: no matrix inversion)."""
+    x, y, th = (float(v) for v in pose)
+    c, s = math.cos(th), math.sin(th)
+    t = np.eye(4)
+    t[:2, :2] = [[c, s], [-s, c]]
+    t[0, 3] = -(c * x + s * y)
+    t[1, 3] = s * x - c * y
+    return t
+
+
 class ArmMotion:
     """A trajectory being executed on some arm joints (position targets or compliance setpoint).
 
@@ -150,6 +162,9 @@ class SimRobot:
         self.label_id = label_id
         self.dt = dt
         self.time = 0.0
+        self.state_version = 0
+        """Incremented whenever the state changes other than by a time step (a teleport of the
+        joints, a localization correction): caches of the robot's state key on it."""
         cid = {"physicsClientId": client}
         self._cid = cid
         self.body = p.loadURDF(str(self.spec.urdf), [0, 0, 0], [0, 0, 0, 1], useFixedBase=True, **cid)
@@ -242,10 +257,12 @@ class SimRobot:
             self._apply_gripper(arm)
         # --- motions
         self._motions: list[ArmMotion] = []
-        # --- odometry: a per-run scale error on translation and rotation
+        # --- odometry: a per-run scale error on translation and rotation and a heading bias per
+        # metre driven (wheel-radius mismatch)
         drift = self.config.perception
         self._odom_scale_lin = 1.0 + float(self.rng.normal(0.0, drift.odom_drift_lin))
         self._odom_scale_rot = 1.0 + float(self.rng.normal(0.0, drift.odom_drift_rot))
+        self._odom_yaw_per_m = float(self.rng.normal(0.0, drift.odom_yaw_drift)) if drift.odom_yaw_drift > 0 else 0.0
         self._odom = start.copy()
         self._map_from_odom = np.zeros(3)
         self._velocity = np.zeros(3)
@@ -332,13 +349,26 @@ class SimRobot:
         vx, vy = c * vxw + s * vyw, -s * vxw + c * vyw
         self._velocity = np.array([vx, vy, w])
         sx, sy = vx * self._odom_scale_lin * dt, vy * self._odom_scale_lin * dt
-        dth = w * self._odom_scale_rot * dt
+        dth = w * self._odom_scale_rot * dt + self._odom_yaw_per_m * sx
         # Midpoint integration of the body-frame increment.
         ox, oy, oth = self._odom
         mid = oth + 0.5 * dth
         c, s = math.cos(mid), math.sin(mid)
         self._odom = np.array([ox + c * sx - s * sy, oy + s * sx + c * sy,
                                math.remainder(oth + dth, 2.0 * math.pi)])
+
+    @property
+    def odometry_errors(self) -> tuple[float, float, float]:
+        """This run's odometry errors: ``(translation scale error, rotation scale error,
+        heading bias per metre driven forward in rad/m)`` (simulator only)."""
+        return self._odom_scale_lin - 1.0, self._odom_scale_rot - 1.0, self._odom_yaw_per_m
+
+    def set_odometry_errors(self, lin: float, rot: float, yaw_per_m: float) -> None:
+        """Replaces the sampled odometry errors (see :attr:`odometry_errors`), e.g. to drive a
+        benchmark at a fixed drift level."""
+        self._odom_scale_lin = 1.0 + float(lin)
+        self._odom_scale_rot = 1.0 + float(rot)
+        self._odom_yaw_per_m = float(yaw_per_m)
 
     def odometry_pose(self) -> np.ndarray:
         """Pose by odometry alone (in the odom frame, which starts equal to ``map``)."""
@@ -354,6 +384,7 @@ class SimRobot:
         if pose.shape != (3,) or not np.all(np.isfinite(pose)):
             return
         self._map_from_odom = se2_compose(pose, se2_inverse(self._odom))
+        self.state_version += 1
 
     def base_pose_matrix(self) -> np.ndarray:
         """``(4, 4)`` true pose of ``base_link`` in the world."""
@@ -382,15 +413,29 @@ class SimRobot:
         """``(4, 4)`` grasp frame of ``arm`` in ``base_link`` (from the joint encoders)."""
         return self.link_pose_in_base(self._grasp_link[arm])
 
+    def ee_poses(self) -> dict[str, np.ndarray]:
+        """:meth:`ee_pose` of every arm, by arm (one forward-kinematics call for all)."""
+        poses = self.link_poses_in_base([self._grasp_link[a] for a in self.arms])
+        return dict(zip(self.arms, poses))
+
     def link_pose_in_base(self, link: int) -> np.ndarray:
-        st = p.getLinkState(self.body, link, computeForwardKinematics=True, **self._cid)
-        world = pose_matrix(st[4], st[5])
-        return np.linalg.inv(self.base_pose_matrix()) @ world
+        """``(4, 4)`` pose of link ``link`` in ``base_link``."""
+        return self.link_poses_in_base([link])[0]
+
+    def link_poses_in_base(self, links: Sequence[int]) -> list[np.ndarray]:
+        """``(4, 4)`` poses of several links in ``base_link`` (one PyBullet call for all)."""
+        links = [int(j) for j in links]
+        if not links:
+            return []
+        states = p.getLinkStates(self.body, links, computeForwardKinematics=True, **self._cid)
+        base_inv = _planar_inverse(self.ground_truth_pose())
+        return [base_inv @ pose_matrix(st[4], st[5]) for st in states]
 
     def reset_joints(self, positions: Mapping[str, float]) -> None:
         """Teleports joints (scenario setup and tests) and holds them there."""
         for n, v in positions.items():
             p.resetJointState(self.body, self.joint_index[n], float(v), 0.0, **self._cid)
+        self.state_version += 1
         names = [n for n in positions if n not in ("base_x_joint", "base_y_joint", "base_yaw_joint")]
         self.set_joint_targets(names, [positions[n] for n in names])
         if "base_yaw_joint" in positions:

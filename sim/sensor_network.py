@@ -10,14 +10,52 @@
   torso, head, shoulders - placed by the joint configuration the robot reports) detected the
   same way, fused to an SE(2) pose (:mod:`anticipate.perception.robot_pose`);
 * objects (``object_rate``): rendered RGB-D frames -> :class:`SegmentationDetector` -> per-view
-  table and chair poses -> cross-view fusion -> Kalman tracks. Rendering is sparse: a camera is
-  re-rendered only while a tracked person or the robot is within ``render_near_distance`` of a
-  tracked object it sees (at ``object_motion_render_scale``, at most
-  ``object_max_views_per_update`` views per update, least recently rendered first), or at full
-  resolution while it has unconfirmed tracks or was never rendered; static
-  scenes keep their tracks without rendering. A track is dropped only after
-  ``track_lost_after`` seconds in which rendered views that should see it found nothing and no
-  person or robot stood at it (they hide it while carrying).
+  table and chair poses -> cross-view fusion -> Kalman tracks.
+
+Rendering is sparse, by one rule: *furniture moves only while something in contact with it moves*.
+A tracked person or the robot whose centre is within ``render_contact_distance`` of a tracked
+object's footprint is in contact with it (the person gripping a table's end, the robot grasping a
+table edge or a chair's backrest, anyone pushing), and stays so out to twice that distance while
+the track lags behind (the robot pulling a chair backwards). Which views are rendered at an object update:
+
+1. start-up, full resolution: a view never rendered, and the two best views (largest expected
+   image) of each unconfirmed track nobody is in contact with (a new object; one being moved is
+   rendered by rule 2);
+2. motion, ``object_motion_render_scale``: a view that shows an object with a mover in contact
+   (where the object is tracked, or where its movers are if the track lags behind them) when one
+   of those movers moved more than ``render_moved_distance`` since that view's last render (the
+   robot's turn counts 0.5 m per radian); of each object's two best views (largest expected
+   image) the one rendered longest ago, at most ``object_max_views_per_update`` views per update,
+   least recently rendered first; a view in which the object would be too small at that scale
+   (a chair, a far table) is rendered at full resolution instead, and when the track lags behind
+   its movers the views are ranked by the object's expected image where the movers are. Between
+   updates the track moves with the mean displacement of
+   two or more movers that stayed in contact and moved alike (a table carried between a person
+   and the robot goes where they go), so it stays in the association gate when a view misses it
+   (hidden by its carriers);
+3. settle, full resolution: an object that moved, once the movers in contact with it stand still
+   (it was set down, or they let go and left): its best view (largest expected image of its
+   top), retried after ``render_settle_period`` (then twice, four and eight times as long: its
+   movers may stand in the way) until that view sees it where it is tracked (or the track is
+   dropped), and once more after the next (backed-off) period while a mover is still in contact
+   (lowering it or letting go may nudge it), so the scene model holds an accurate pose of moved
+   furniture.
+
+4. search, full resolution: when the track of a moved object is dropped, the view nearest to
+   each mover last in contact with it (where the object went), every ``render_settle_period``
+   until a track of that object in contact with them is confirmed anew (at most 10 s).
+
+An object moved out of its track's association gate between two sightings (a fast push, a carry
+whose views were blocked) keeps its track: an observation naming the object (the detector's
+instance hint, standing in for re-identification by appearance) re-seeds the track of that name
+when someone was in contact with it (``ObjectTracker.update(relocatable=...)``). Should a new track
+start anyway, the confirmed track seen now whose observations carry the object's identity takes
+the identity back from a track of it not seen for a second (a ghost left behind, dropped).
+
+Static scenes, and people walking about without touching furniture, need no renders; their
+tracks stay. A track is dropped only after ``track_lost_after`` seconds in which rendered views
+that should see it found nothing and no person or robot stood at it (they hide it while
+carrying).
 
 Occlusion test of a keypoint: the depth the camera would read at its pixel, obtained by a ray
 cast from the optical centre toward the joint (what a full-resolution depth image reads there,
@@ -35,6 +73,7 @@ import math
 import time
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 import pybullet as p
 
@@ -70,9 +109,26 @@ _MIN_VISIBLE_KEYPOINTS = 3
 _MIN_OBJECT_AREA_PX = 1500.0
 """An object view counts (for re-rendering and for missed detections) when the object's top
 covers at least this many pixels at the render's resolution."""
+_MIN_MOTION_AREA_PX = 1500.0
+"""A motion view renders at ``object_motion_render_scale`` when the object covers at least this
+many pixels there, else at full resolution (in the demo, half-resolution views of tables covering
+600-700 px there were biased by ~5 cm, against ~0.5 cm at full resolution)."""
 _OCCLUDER_RADIUS = 1.2
 """A tracked object with a person or the robot this close is not counted as missed when a view
 that should see it finds nothing (they hide it), m."""
+_TURN_LEVER = 0.5
+_SEARCH_TIME = 10.0
+"""How long the views around the movers of a lost moved object are searched, s."""
+_CONTACT_HOLD = 2.0
+"""A mover in contact with an object stays in contact out to this many times
+``render_contact_distance`` (hysteresis: the object's track may lag behind it)."""
+_SETTLE_CHECKS = 2
+"""Settle views of a moved object while a mover is still in contact with it (one standing at a
+set-down table may still nudge it: lowering, letting go)."""
+_GHOST_AGE = 1.0
+"""A track not seen for this long while another track is seen now with its identity is a ghost
+left behind by its object, s."""
+"""Metres of motion a radian of the robot's turn counts for (what it holds swings about it)."""
 
 
 @dataclass
@@ -86,6 +142,22 @@ class SensorNetworkStats:
     table_ms: list[float] = field(default_factory=list)
     """Per table estimate, per view: table pipeline wall time, ms (rendering excluded)."""
     render_s: float = 0.0
+
+
+@dataclass
+class _TrackAt:
+    """Where a lagging track's object probably is (at its movers), for view selection."""
+
+    pose: np.ndarray
+    size: tuple
+    cls: str
+
+
+@dataclass
+class _Gone:
+    """A dropped track, known by its id only."""
+
+    track_id: int
 
 
 class SensorNetwork:
@@ -125,10 +197,21 @@ class SensorNetwork:
         self._next_object = -math.inf
         self._next_robot = -math.inf
         self._rendered: dict[str, float] = {}
-        self._movers_at_render: dict[str, list[np.ndarray]] = {}
-        self._carrier_until: dict[str, float] = {}
+        self._movers_at_render: dict[str, dict[str, np.ndarray]] = {}
+        self._movers_at_update: dict[str, np.ndarray] = {}
+        self._movers_cache: tuple[float, dict[str, np.ndarray]] | None = None
+        self._contacts_at_update: dict[int, list[str]] = {}
+        self._moved_tracks: set[int] = set()
+        self._settling: dict[int, str] = {}
+        self._next_settle: dict[int, float] = {}
+        self._settle_tries: dict[int, int] = {}
+        self._last_contacts: dict[int, list[str]] = {}
+        self._searches: list[dict] = []
+        self._track_names: dict[int, str] = {}
+        self._motion_scale: dict[str, float] = {}
         self._stamp = float(world.time)
         self._object_stamp = -math.inf
+        self._rig: dict | None = None
         self._robot_links = []
         if robot is not None:
             self._robot_links = [robot.link_index[n] for n in ROBOT_LINK_KEYPOINTS
@@ -167,18 +250,15 @@ class SensorNetwork:
         out: dict[str, list[KeypointView]] = {hint: [] for _, _, hint in points_by_body}
         ray_from, ray_to, meta = [], [], []
         projected = {}
+        rig = self._camera_rig(cams)
         for bi, (body, pts, hint) in enumerate(points_by_body):
+            uv_all, z_all, inside_all = self._project_all(rig, pts)
             for ci, cam in enumerate(cams):
-                uv, z = project_points(pts, cam.intrinsics, cam.pose)
-                intr = cam.intrinsics
-                with np.errstate(invalid="ignore"):
-                    inside = (np.all(np.isfinite(uv), axis=1) & (z > cam.near) & (z < cam.far)
-                              & (uv[:, 0] >= 0) & (uv[:, 0] <= intr.width - 1)
-                              & (uv[:, 1] >= 0) & (uv[:, 1] <= intr.height - 1))
+                inside = inside_all[ci]
                 if inside.sum() < _MIN_VISIBLE_KEYPOINTS:
                     continue
                 ks = np.flatnonzero(inside)
-                projected[(bi, ci)] = (uv, ks)
+                projected[(bi, ci)] = (uv_all[ci], ks)
                 ray_from.append(np.repeat(cam.position[None, :], len(ks), axis=0))
                 ray_to.append(pts[ks])
                 meta.append((bi, ci, ks))
@@ -222,6 +302,39 @@ class SensorNetwork:
                                           hint=hint))
         return out
 
+    def _camera_rig(self, cams) -> dict:
+        """The external cameras stacked for vectorised projection (they do not move: built once
+        per camera set)."""
+        key = tuple(id(c) for c in cams)
+        if self._rig is None or self._rig["key"] != key:
+            R = np.array([np.asarray(c.pose, float)[:3, :3] for c in cams]).reshape(-1, 3, 3)
+            t = np.array([np.asarray(c.pose, float)[:3, 3] for c in cams]).reshape(-1, 3)
+            intr = [c.intrinsics for c in cams]
+            self._rig = {
+                "key": key, "R": R, "t": t,
+                "f": np.array([[i.fx, i.fy] for i in intr], float).reshape(-1, 2),
+                "c": np.array([[i.cx, i.cy] for i in intr], float).reshape(-1, 2),
+                "size": np.array([[i.width - 1, i.height - 1] for i in intr], float).reshape(-1, 2),
+                "near": np.array([c.near for c in cams], float),
+                "far": np.array([c.far for c in cams], float),
+            }
+        return self._rig
+
+    @staticmethod
+    def _project_all(rig: dict, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(C, K, 2)`` pixels (NaN behind a camera), ``(C, K)`` depths and ``(C, K)`` "inside
+        the image between the clipping planes" of ``(K, 3)`` points in every camera of ``rig``
+        (the same as :func:`project_points` per camera)."""
+        local = np.einsum("ckj,cji->cki", pts[None, :, :] - rig["t"][:, None, :], rig["R"])
+        z = local[:, :, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uv = rig["f"][:, None, :] * local[:, :, :2] / z[:, :, None] + rig["c"][:, None, :]
+            uv[~(z > 1e-9)] = np.nan
+            inside = (np.all(np.isfinite(uv), axis=2) & (z > rig["near"][:, None])
+                      & (z < rig["far"][:, None]) & np.all(uv >= 0.0, axis=2)
+                      & np.all(uv <= rig["size"][:, None, :], axis=2))
+        return uv, z, inside
+
     # ---- persons -------------------------------------------------------------------------------
     def update_persons(self, now: float) -> None:
         """Simulated keypoint detections of every person -> person tracks."""
@@ -237,7 +350,7 @@ class SensorNetwork:
         """``(K, 3)`` the robot's keypoints in ``base_link`` at its reported joint configuration."""
         ref = [ROBOT_BASE_KEYPOINTS]
         if self._robot_links:
-            ref.append(np.array([self.robot.link_pose_in_base(j)[:3, 3] for j in self._robot_links]))
+            ref.append(np.array([T[:3, 3] for T in self.robot.link_poses_in_base(self._robot_links)]))
         return np.vstack(ref)
 
     def update_robot(self, now: float) -> None:
@@ -246,7 +359,7 @@ class SensorNetwork:
         T = self.robot.base_pose_matrix()  # the simulated detector sees the true robot
         world_pts = ref @ T[:3, :3].T + T[:3, 3]
         views = self._detect_keypoints([(self.robot.body, world_pts, "robot")], now).get("robot", [])
-        fit = robot_pose_from_views(views, ref)
+        fit = robot_pose_from_views(views, ref, outlier_px=self.cfg.robot_fit_outlier_px)
         self.robot_tracker.update(fit, now)
         self.stats.robot_updates += 1
 
@@ -254,105 +367,215 @@ class SensorNetwork:
     def _sees(self, cam, track: ObjectTrack) -> bool:
         x, y = track.pose[:2]
         z = track.size[2] if len(track.size) > 2 else 0.5
-        uv, d = project_points(np.array([[x, y, z]]), cam.intrinsics, cam.pose)
+        return self._sees_point(cam, np.array([x, y, z]))
+
+    @staticmethod
+    def _sees_point(cam, point: np.ndarray) -> bool:
+        uv, d = project_points(np.asarray(point, float)[None, :3], cam.intrinsics, cam.pose)
         u, v = uv[0]
         return bool(np.isfinite(u) and cam.near < d[0] < cam.far
                     and 0 <= u < cam.intrinsics.width and 0 <= v < cam.intrinsics.height)
 
     def _expected_area(self, cam, track: ObjectTrack, scale: float = 1.0) -> float:
-        """Pixels the object's top would cover in ``cam`` rendered at ``scale`` (0 if unseen)."""
+        """Pixels the object would cover in ``cam`` rendered at ``scale`` (0 if unseen): the
+        convex hull of its projected bounding box - a table's tabletop slab, a chair's whole
+        box (its top face alone, 0.45 m square, would badly underrate the backrest and seat a
+        camera sees)."""
         if not self._sees(cam, track):
             return 0.0
         L, W = track.size[0], track.size[1]
         H = track.size[2] if len(track.size) > 2 else 0.5
+        z0 = max(0.0, H - self.cfg.table_top_thickness) if track.cls == "table" else 0.0
         corners = rectangle_corners(track.pose, L, W)
-        uv, d = project_points(np.column_stack([corners, np.full(4, H)]), cam.intrinsics, cam.pose)
+        box = np.vstack([np.column_stack([corners, np.full(4, H)]),
+                         np.column_stack([corners, np.full(4, z0)])])
+        uv, d = project_points(box, cam.intrinsics, cam.pose)
         if not np.all(np.isfinite(uv)) or np.any(d <= cam.near):
             return 0.0
-        return polygon_area(uv) * scale * scale
+        hull = cv2.convexHull(uv.astype(np.float32))
+        w, h = cam.intrinsics.width, cam.intrinsics.height
+        image = np.array([[0, 0], [w, 0], [w, h], [0, h]], np.float32).reshape(-1, 1, 2)
+        area, _ = cv2.intersectConvexConvex(hull, image)  # the part inside the image
+        return float(area) * scale * scale
+
+    def _view_scale(self, cam, track, scale: float) -> tuple[float, float]:
+        """``(render scale, expected area at it)`` of a motion view of ``track``: the motion
+        scale when the object is large enough there, else full resolution (a small or far object
+        at half resolution gives no estimate), ``(0, 0)`` when even that is too small."""
+        full_area = self._expected_area(cam, track)
+        if full_area * scale * scale >= _MIN_MOTION_AREA_PX:
+            return scale, full_area * scale * scale
+        if full_area >= _MIN_OBJECT_AREA_PX:
+            return 1.0, full_area
+        return 0.0, 0.0
 
     def _movers(self, now: float) -> list[np.ndarray]:
-        """Ground positions of what can move furniture: tracked persons and the robot."""
-        return list(self._keyed_movers(now).values())
+        """Ground positions ``(x, y)`` of what can move furniture: tracked persons and the robot."""
+        return [m[:2] for m in self._keyed_movers(now).values()]
 
     def _keyed_movers(self, now: float) -> dict[str, np.ndarray]:
-        """:meth:`_movers` by key (``person_<track id>``, ``robot``)."""
-        pts = {f"person_{pp.track_id}": np.asarray(pp.root[:2])
-               for pp in self.person_tracker.persons(now) if np.all(np.isfinite(pp.root))}
+        """Poses ``(x, y, yaw)`` of the movers by key (``person_<track id>`` with yaw NaN,
+        ``robot``), as perceived (person tracks, the robot's external estimate or, before it has
+        one, the robot's own localization); computed once per instant."""
+        cached = self._movers_cache
+        if cached is not None and cached[0] == now:
+            return cached[1]
+        pts = {f"person_{pp.track_id}": np.array([pp.root[0], pp.root[1], math.nan])
+               for pp in self.person_tracker.persons(now) if np.all(np.isfinite(pp.root[:2]))}
         st = self.robot_tracker.state(now)
         if st is not None:
-            pts["robot"] = np.asarray(st.pose[:2])
+            pts["robot"] = np.asarray(st.pose[:3], dtype=float)
         elif self.robot is not None:
-            pts["robot"] = np.asarray(self.robot.estimated_pose()[:2])
+            pts["robot"] = np.asarray(self.robot.estimated_pose()[:3], dtype=float)
+        self._movers_cache = (now, pts)
         return pts
 
-    def _carriers(self, now: float) -> list[np.ndarray]:
-        """Movers that were within ``render_near_distance`` of a tracked object during the last
-        ``carrier_memory`` seconds: those may be carrying or pushing it, even where its track
-        has been left behind."""
-        near = self.cfg.render_near_distance
-        out = []
-        for key, m in self._keyed_movers(now).items():
-            if any(np.hypot(*(t.pose[:2] - m)) < near for t in self.object_tracker.tracks):
-                self._carrier_until[key] = now + self.cfg.carrier_memory
-            if self._carrier_until.get(key, -math.inf) >= now:
-                out.append(m)
+    @staticmethod
+    def _motion(a: np.ndarray | None, b: np.ndarray) -> float:
+        """How far a mover went from pose ``a`` to ``b``: translation plus ``_TURN_LEVER`` per
+        radian turned (a turning robot swings what it holds); infinite without ``a``."""
+        if a is None:
+            return math.inf
+        d = math.hypot(b[0] - a[0], b[1] - a[1])
+        if math.isfinite(a[2]) and math.isfinite(b[2]):
+            d += _TURN_LEVER * abs(math.remainder(b[2] - a[2], 2.0 * math.pi))
+        return d
+
+    @staticmethod
+    def _footprint_distance(track: ObjectTrack, xy: np.ndarray) -> float:
+        """Distance of ``xy`` to the tracked object's footprint rectangle (0 inside), m."""
+        c, s = math.cos(track.pose[2]), math.sin(track.pose[2])
+        dx, dy = xy[0] - track.pose[0], xy[1] - track.pose[1]
+        lx, ly = c * dx + s * dy, -s * dx + c * dy
+        ex = max(abs(lx) - 0.5 * track.size[0], 0.0)
+        ey = max(abs(ly) - 0.5 * track.size[1], 0.0)
+        return math.hypot(ex, ey)
+
+    def contacts(self, now: float) -> dict[int, list[str]]:
+        """Movers in contact with each tracked object: ``{track_id: [mover key...]}`` for the
+        tracks that have any (centre within ``render_contact_distance`` of the footprint, or
+        within ``_CONTACT_HOLD`` times that for a mover in contact at the previous object update:
+        the robot pulling a chair backwards gets farther from the chair's track while that lags
+        behind the chair, and must stay its mover until a render catches up)."""
+        reach = self.cfg.render_contact_distance
+        movers = self._keyed_movers(now)
+        before = self._contacts_at_update
+        out: dict[int, list[str]] = {}
+        for t in self.object_tracker.tracks:
+            held = before.get(t.track_id, ())
+            keys = [k for k, m in movers.items()
+                    if self._footprint_distance(t, m) < (reach * _CONTACT_HOLD if k in held else reach)]
+            if keys:
+                out[t.track_id] = keys
         return out
 
+    def _carry_along(self, track: ObjectTrack, keys: list[str], previous: dict[str, np.ndarray],
+                     movers: dict[str, np.ndarray]) -> None:
+        """Moves the track of an object carried between movers: when two or more movers have
+        been in contact with it since the previous object update and all moved alike (each more
+        than ``render_moved_distance``, within it of their mean displacement), the object went
+        where they went; its track is shifted by their mean displacement, so it stays within the
+        association gate and in contact when a render misses it (hidden by its carriers). The
+        next view that sees it corrects the shift. One mover alone (letting go and walking off,
+        or driving away after a push) moves nothing for certain: no shift."""
+        if len(keys) < 2:
+            return
+        moves = np.array([movers[k][:2] - previous[k][:2] for k in keys])
+        shift = moves.mean(axis=0)
+        limit = self.cfg.render_moved_distance
+        if not np.all(np.isfinite(moves)) or np.any(np.hypot(moves[:, 0], moves[:, 1]) <= limit):
+            return
+        if np.any(np.hypot(*(moves - shift).T) > limit):
+            return
+        track.kf.x[0, 0] += float(shift[0])
+        track.kf.x[1, 0] += float(shift[1])
+
     def cameras_due(self, now: float) -> tuple[list[str], list[str]]:
-        """Cameras whose object view must be rendered now (see the module docstring).
+        """Cameras whose object view must be rendered now (the rule of the module docstring).
+
+        Also advances the rule's state (which tracks moved, when a moved one was last verified),
+        so it is called once per object update.
 
         Returns:
-            ``(start_up, motion)``: cameras never rendered or seeing unconfirmed tracks (rendered
-            at full resolution), and cameras seeing a tracked object with a person or the robot
-            within ``render_near_distance`` or seeing a carrier that moved since the camera's last
-            render (least recently rendered first).
+            ``(full, motion)``: views to render at full resolution (start-up views, views of
+            unconfirmed tracks, the settle view of each moved object whose movers stand still)
+            and views to render at ``object_motion_render_scale`` because a mover in contact with
+            an object they show has moved since their last render (least recently rendered first;
+            :meth:`update_objects` keeps the first ``object_max_views_per_update``).
         """
-        movers = self._movers(now)
-        carriers = self._carriers(now)
-        start_up, motion = [], []
-        near = self.cfg.render_near_distance
-        scale = self.cfg.object_motion_render_scale
-        quality = {}
-        for name, cam in self.world.cameras.items():
-            if name not in self._rendered:
-                start_up.append(name)
+        cfg = self.cfg
+        movers = self._keyed_movers(now)
+        contacts = self.contacts(now)
+        tracks = {t.track_id: t for t in self.object_tracker.tracks}
+        previous = self._movers_at_update
+        self._movers_at_update = {k: m.copy() for k, m in movers.items()}
+        previous_contacts = self._contacts_at_update
+        self._contacts_at_update = contacts
+        self._last_contacts.update(contacts)
+        self._last_contacts = {tid: k for tid, k in self._last_contacts.items() if tid in tracks}
+        self._track_names = {tid: t.object_id for tid, t in tracks.items()}
+        cams = self.world.cameras
+        full: list[str] = [n for n in cams if n not in self._rendered]
+        full += [n for n in self._search_views(now, movers) if n not in full]
+        for t in tracks.values():
+            if t.confirmed or t.track_id in contacts:
+                continue  # (one being moved is rendered by the motion rule below)
+            # a tentative track: its two best views until it is confirmed or dropped
+            views = sorted(((self._expected_area(cam, t), n) for n, cam in cams.items()), reverse=True)
+            full += [n for a, n in views[:2] if a >= _MIN_OBJECT_AREA_PX and n not in full]
+        scale = cfg.object_motion_render_scale
+        motion: dict[str, float] = {}
+        self._motion_scale = {}
+        for tid, keys in contacts.items():
+            t = tracks[tid]
+            if any(self._motion(previous.get(k), movers[k]) > cfg.render_moved_distance for k in keys):
+                self._moved_tracks.add(tid)
+                self._settle_tries.pop(tid, None)  # moving again: settle promptly when it stops
+            if t.confirmed and now - t.last_update <= cfg.track_lost_after:
+                # (a track not seen for long may be a ghost left by its object: not carried)
+                stayed = [k for k in keys if k in previous and k in previous_contacts.get(tid, ())]
+                self._carry_along(t, stayed, previous, movers)
+            views = [(n,) + self._view_scale(cam, t, scale) for n, cam in cams.items()]
+            views = [v for v in views if v[1] > 0]
+            if not views:  # the track lags behind: look where its movers are now, with the views
+                # that would show the object there best
+                centre = np.mean([movers[k][:2] for k in keys], axis=0)
+                there = _TrackAt(np.array([centre[0], centre[1], t.pose[2]]), t.size, t.cls)
+                views = [(n,) + self._view_scale(cam, there, scale) for n, cam in cams.items()]
+                views = [v for v in views if v[1] > 0]
+            # the two views that show it best, alternately: one of them may be blocked by the
+            # people carrying it (ranked by the object's image at full resolution)
+            views = sorted(views, key=lambda v: -v[2] / v[1] ** 2)[:2]
+            for n, sc, area in views:
+                before = self._movers_at_render.get(n, {})
+                if any(self._motion(before.get(k), movers[k]) > cfg.render_moved_distance for k in keys):
+                    motion[n] = max(motion.get(n, 0.0), area)
+                    self._motion_scale[n] = max(self._motion_scale.get(n, 0.0), sc)
+        # settle views: a moved object whose movers in contact stand still (set down, or let go
+        # and walked away) is re-rendered at full resolution until it is seen there
+        for tid in sorted(self._moved_tracks):
+            t = tracks.get(tid)
+            if t is None:
                 continue
-            seen = [t for t in self.object_tracker.tracks if self._sees(cam, t)]
-            if any(not t.confirmed for t in seen):
-                start_up.append(name)
+            keys = contacts.get(tid, [])
+            if any(self._motion(previous.get(k), movers[k]) > cfg.render_moved_distance for k in keys):
                 continue
-            moving = [t for t in seen if any(np.hypot(*(t.pose[:2] - m)) < near for m in movers)]
-            if moving:
-                area = max(self._expected_area(cam, t, scale) for t in moving)
-                if area >= _MIN_OBJECT_AREA_PX:
-                    motion.append(name)
-                    quality[name] = area
-                    continue
-            if self._mover_moved_in_view(name, cam, carriers):
-                # Something that can carry furniture moved through this view since it was last
-                # rendered: an object may have left or arrived where no track expects one (a
-                # table set down on its slot, a chair pushed away from its old track).
-                motion.append(name)
-                quality[name] = 0.0
-        # least recently rendered first among the views that show the moving objects well
-        motion.sort(key=lambda n: (self._rendered.get(n, -math.inf), -quality[n]))
-        return start_up, motion
-
-    def _mover_moved_in_view(self, name: str, cam, movers: list[np.ndarray]) -> bool:
-        """True if a carrier (see :meth:`_carriers`) in ``cam``'s view is farther than
-        ``render_moved_distance`` from every mover position recorded at its last render."""
-        before = self._movers_at_render.get(name, [])
-        moved = self.cfg.render_moved_distance
-        for m in movers:
-            uv, d = project_points(np.array([[m[0], m[1], 0.8]]), cam.intrinsics, cam.pose)
-            u, v = uv[0]
-            if not (np.isfinite(u) and cam.near < d[0] < cam.far
-                    and 0 <= u < cam.intrinsics.width and 0 <= v < cam.intrinsics.height):
+            if now < self._next_settle.get(tid, -math.inf):
                 continue
-            if all(np.hypot(*(m - b)) > moved for b in before):
-                return True
-        return False
+            best = max(((self._expected_area(cam, t), n) for n, cam in cams.items()), default=(0.0, ""))
+            if best[0] >= _MIN_OBJECT_AREA_PX:
+                # retries back off (2, 4, 8... periods): its movers may stand in the way a while
+                tries = self._settle_tries.get(tid, 0)
+                self._settle_tries[tid] = tries + 1
+                self._next_settle[tid] = now + cfg.render_settle_period * 2 ** min(tries, 3)
+                self._settling[tid] = best[1]
+                if best[1] not in full:
+                    full.append(best[1])
+            else:  # no camera sees where it is tracked: nothing to verify
+                self._moved_tracks.discard(tid)
+        ordered = sorted((n for n in motion if n not in full),
+                         key=lambda n: (self._rendered.get(n, -math.inf), -motion[n]))
+        return full, ordered
 
     def _render(self, name: str, scale: float):
         cam = self.world.cameras[name]
@@ -369,7 +592,7 @@ class SensorNetwork:
         self.stats.render_s += time.perf_counter() - t0
         self.stats.renders += 1
         self._rendered[name] = self.world.time
-        self._movers_at_render[name] = self._movers(self.world.time)
+        self._movers_at_render[name] = {k: m.copy() for k, m in self._keyed_movers(self.world.time).items()}
         return frame
 
     def update_objects(self, now: float, cameras: list[str] | None = None) -> None:
@@ -380,12 +603,12 @@ class SensorNetwork:
             cameras: Render exactly these (full resolution) instead of the due ones.
         """
         if cameras is None:
-            start_up, motion = self.cameras_due(now)
+            full, motion = self.cameras_due(now)
             limit = self.cfg.object_max_views_per_update
             if limit > 0:
                 motion = motion[:limit]
-            jobs = [(n, 1.0) for n in start_up] + [(n, self.cfg.object_motion_render_scale)
-                                                   for n in motion if n not in start_up]
+            jobs = [(n, 1.0) for n in full] + [
+                (n, self._motion_scale.get(n, self.cfg.object_motion_render_scale)) for n in motion]
         else:
             jobs = [(n, 1.0) for n in cameras if n in self.world.cameras]
         observations = []
@@ -421,9 +644,103 @@ class SensorNetwork:
         def mobile(track: ObjectTrack) -> bool:
             return any(np.hypot(*(track.pose[:2] - m)) < near for m in movers)
 
-        self.object_tracker.update(fused, now, looked_at=looked_at, mobile=mobile)
+        def relocatable(track: ObjectTrack) -> bool:
+            # someone was in contact with the object since its track last saw it: it may have
+            # been carried or pushed out of the association gate
+            return track.track_id in self._last_contacts or track.track_id in self._moved_tracks
+
+        self.object_tracker.update(fused, now, looked_at=looked_at, mobile=mobile,
+                                   relocatable=relocatable)
         self._object_stamp = now
         self.stats.object_updates += 1
+        self._restore_identities(now)
+        # a moved object seen again in its settle view at full resolution is settled
+        full_views = {c.name for c, sc in rendered if sc >= 0.999}
+        alive = {t.track_id: t for t in self.object_tracker.tracks}
+        for tid in list(self._moved_tracks):
+            t = alive.get(tid)
+            if t is None:
+                self._lost_while_moved(_Gone(tid), now)
+                self._moved_tracks.discard(tid)
+                self._settling.pop(tid, None)
+                self._next_settle.pop(tid, None)
+                self._settle_tries.pop(tid, None)
+            elif self._settling.get(tid) in full_views and t.last_update == now:
+                self._settling.pop(tid, None)
+                if tid in self._contacts_at_update and self._settle_tries.get(tid, 0) < _SETTLE_CHECKS:
+                    continue  # a mover still at it may still nudge it (lowering, letting go):
+                    # verified once more after the backed-off settle period
+                self._moved_tracks.discard(tid)
+                self._settle_tries.pop(tid, None)
+
+
+    def _restore_identities(self, now: float) -> None:
+        """Keeps one track per object identity (the detector's hint: the segmentation's
+        instance, standing in for re-identification by appearance).
+
+        A track started for an object whose old track still existed (it was moved out of the
+        association gate) gets a fresh name. The confirmed track seen now whose observations
+        name the object takes the identity back: from nobody, or from a track of that identity
+        not seen for ``_GHOST_AGE`` seconds, which is a ghost the object left behind (it is
+        dropped)."""
+        tracks = self.object_tracker.tracks
+        by_id = {t.object_id: t for t in tracks}
+        ghosts = []
+        for t in tracks:
+            if not t.confirmed or not t.hints:
+                continue
+            hint = max(sorted(t.hints), key=lambda h: t.hints[h])
+            if hint == t.object_id:
+                continue
+            holder = by_id.get(hint)
+            if holder is not None and not (t.last_update == now
+                                           and now - holder.last_update >= _GHOST_AGE):
+                continue
+            if holder is not None:
+                ghosts.append(holder)
+            by_id.pop(t.object_id, None)
+            t.object_id = hint
+            by_id[hint] = t
+        if ghosts:
+            self.object_tracker.tracks = [t for t in tracks if all(t is not g for g in ghosts)]
+
+    def _lost_while_moved(self, track, now: float) -> None:
+        """A moved object's track is gone: the movers last in contact with it know where the
+        object went; the views nearest to them are searched (see :meth:`_search_views`)."""
+        keys = list(self._last_contacts.get(track.track_id, []))
+        if keys:
+            self._searches.append({"keys": keys, "start": now, "next": now,
+                                   "until": now + _SEARCH_TIME,
+                                   "object": self._track_names.get(track.track_id)})
+
+    def _search_views(self, now: float, movers: dict[str, np.ndarray]) -> list[str]:
+        """Views of the searches due now: for each mover of a search, the camera nearest to it
+        that has it in view, every ``render_settle_period``, until a track in contact with one of
+        them, of the lost object's identity, is confirmed by an observation made since the search
+        began (or for ``_SEARCH_TIME``)."""
+        out: list[str] = []
+        kept = []
+        reach = self.cfg.render_contact_distance
+        for search in self._searches:
+            pts = [movers[k] for k in search["keys"] if k in movers]
+            found = any(t.confirmed and t.last_update >= search["start"]
+                        and (t.object_id == search["object"] or t.hints.get(search["object"], 0) > 0)
+                        and any(self._footprint_distance(t, m) < reach for m in pts)
+                        for t in self.object_tracker.tracks)
+            if found or not pts or now > search["until"]:
+                continue
+            kept.append(search)
+            if now < search["next"]:
+                continue
+            search["next"] = now + self.cfg.render_settle_period
+            for m in pts:
+                pt = np.array([m[0], m[1], 0.75])
+                seeing = [(float(np.linalg.norm(cam.position - pt)), n)
+                          for n, cam in self.world.cameras.items() if self._sees_point(cam, pt)]
+                if seeing and min(seeing)[1] not in out:
+                    out.append(min(seeing)[1])
+        self._searches = kept
+        return out
 
     # ---- output --------------------------------------------------------------------------------
     def scene_model(self, now: float | None = None) -> SceneModel:

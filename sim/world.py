@@ -3,9 +3,11 @@
 :class:`SimWorld` owns one PyBullet client (DIRECT unless ``gui``): the floor, the walls and
 occluders as static boxes, the furniture (multi-link URDFs from :mod:`anticipate.sim.assets`), the
 people (:class:`~anticipate.sim.people.SimPerson`; scripted ones start walking on their own) and
-the external cameras (:class:`~anticipate.sim.cameras.ExternalCamera`). Other parts of the
-simulator (the robot, the co-carrier's policy) plug in through :meth:`SimWorld.add_step_hook`,
-which runs before every physics step.
+the external cameras (:class:`~anticipate.sim.cameras.ExternalCamera`). Furniture at rest
+sleeps (PyBullet deactivation: its resting contacts cost no solver time) until a contact or a grip
+constraint wakes it (:meth:`SimWorld.wake_object` before pushing it with an external force).
+Other parts of the simulator (the robot, the co-carrier's policy) plug in through
+:meth:`SimWorld.add_step_hook`, which runs before every physics step.
 
 Ground truth (:meth:`SimWorld.object_pose`, :meth:`SimWorld.ground_truth`) exists for metrics
 and tests only; perception must work from rendered images.
@@ -145,8 +147,11 @@ class SimWorld:
         body = p.loadURDF(str(model.urdf), [x, y, model.base_height + 0.001],
                           p.getQuaternionFromEuler([0, 0, th]), physicsClientId=self.client)
         for link in [-1] + list(range(p.getNumJoints(body, physicsClientId=self.client))):
+            # Furniture at rest sleeps (its floor contacts leave the solver) until something
+            # touches it or a grip constraint joins it to a moving body.
             p.changeDynamics(body, link, lateralFriction=FURNITURE_FRICTION, spinningFriction=0.001,
-                             rollingFriction=0.0, physicsClientId=self.client)
+                             rollingFriction=0.0, activationState=p.ACTIVATION_STATE_ENABLE_SLEEPING,
+                             physicsClientId=self.client)
             if spec.cls == "table":
                 cls = "table" if link == -1 else "table_leg"
             else:
@@ -274,6 +279,12 @@ class SimWorld:
         if self.object_specs[object_id].cls == "table":
             yaw = fold_pi(yaw)
         return np.array([pos[0], pos[1], yaw])
+
+    def wake_object(self, object_id: str) -> None:
+        """Wakes a sleeping piece of furniture (furniture at rest sleeps; contacts and
+        constraints wake it, but ``applyExternalForce`` on a sleeping body does nothing)."""
+        body = self.object_bodies[object_id]
+        p.changeDynamics(body, -1, activationState=p.ACTIVATION_STATE_WAKE_UP, physicsClientId=self.client)
 
     def object_height(self, object_id: str) -> float:
         """GROUND TRUTH lift of a piece of furniture above its resting height, m."""

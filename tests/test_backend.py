@@ -337,3 +337,37 @@ def test_grasps_a_chair_backrest_from_above():
     finally:
         robot.close()
         world.close()
+
+
+def test_state_is_cached_per_instant_but_follows_every_change(backend):
+    first = backend.state()
+    first.pose[0] += 5.0  # a caller's copy: the next state is unaffected
+    first.joint_positions["arm_left_1_joint"] = 99.0
+    again = backend.state()
+    assert abs(again.pose[0] - (first.pose[0] - 5.0)) < 1e-12
+    assert again.joint_positions["arm_left_1_joint"] != 99.0
+    backend.correct_localization(again.pose + np.array([0.2, 0.0, 0.0]))  # same instant
+    assert np.isclose(backend.state().pose[0], again.pose[0] + 0.2)
+    backend.robot.reset_joints({"arm_left_1_joint": 0.5})  # a teleport, same instant
+    assert np.isclose(backend.state().joint_positions["arm_left_1_joint"], 0.5)
+    ee = backend.state().ee_poses["left"]
+    assert np.allclose(ee, backend.robot.ee_pose("left"))
+    backend.spin(0.1)
+    assert backend.state().stamp > again.stamp
+
+
+def test_link_poses_in_base_match_one_by_one(backend):
+    robot = backend.robot
+    backend.set_base_velocity(0.2, 0.1, 0.3)
+    backend.spin(1.0)
+    links = [robot.link_index[n] for n in ("torso_lift_link", "head_2_link", "arm_left_4_link")]
+    batch = robot.link_poses_in_base(links)
+    import pybullet as pb
+
+    from anticipate.sim.robot import pose_matrix
+
+    for link, T in zip(links, batch):
+        st = pb.getLinkState(robot.body, link, computeForwardKinematics=True, physicsClientId=robot.client)
+        expected = np.linalg.inv(robot.base_pose_matrix()) @ pose_matrix(st[4], st[5])
+        assert np.allclose(T, expected, atol=1e-9)
+    assert robot.link_poses_in_base([]) == []

@@ -81,12 +81,18 @@ def test_track_lost_only_when_looked_at():
     for k in range(4, 40):
         tr.update([], now=0.5 * k, looked_at=lambda t: False)
     assert len(tr.objects()) == 1
-    # now its camera is rendered and the object is gone: dropped after track_lost_after
+    # now its camera is rendered and the object is gone: dropped after track_lost_after of
+    # misses (each update counts one object_rate period at most: the first miss after a long
+    # pause without renders does not drop it at once)
+    period = 1.0 / CFG.object_rate
     t0 = 0.5 * 40
     tr.update([], now=t0, looked_at=lambda t: True)
-    tr.update([], now=t0 + CFG.track_lost_after - 0.5, looked_at=lambda t: True)
     assert len(tr.objects()) == 1
-    tr.update([], now=t0 + CFG.track_lost_after + 0.6, looked_at=lambda t: True)
+    n = int(round(CFG.track_lost_after / period))
+    for k in range(1, n):
+        tr.update([], now=t0 + k * period, looked_at=lambda t: True)
+    assert len(tr.objects()) == 1
+    tr.update([], now=t0 + (n + 1) * period, looked_at=lambda t: True)
     assert tr.objects() == []
 
 
@@ -96,3 +102,48 @@ def test_cross_view_association_ignores_instance_ids():
            _obs(3, 0, 0.1, "a", hint="y"), _obs(3.01, 0, 0.1, "b", hint="x")]
     fused = fuse_object_observations(obs, CFG)
     assert len(fused) == 2
+
+
+def _confirmed_tracker(x=2.0, y=1.0, hint="table_3"):
+    tr = ObjectTracker(CFG)
+    for k in range(CFG.track_confirm_hits):
+        tr.update([_obs(x, y, 0.3, "a", hint=hint)], now=0.5 * k)
+    assert [o.object_id for o in tr.objects()] == [hint]
+    return tr
+
+
+def test_observation_outside_gate_relocates_the_named_track_when_movable():
+    tr = _confirmed_tracker()
+    old_id = tr.tracks[0].track_id
+    # carried 1.2 m between two sightings (beyond the 0.5 m gate)
+    tr.update([_obs(3.2, 1.0, 0.35, "a", hint="table_3")], now=2.0, relocatable=lambda t: True)
+    objs = tr.objects()
+    assert len(objs) == 1 and len(tr.tracks) == 1
+    assert tr.tracks[0].track_id == old_id and objs[0].object_id == "table_3"
+    assert np.hypot(objs[0].pose[0] - 3.2, objs[0].pose[1] - 1.0) < 1e-6
+
+
+def test_no_relocation_without_permission_or_other_name():
+    tr = _confirmed_tracker()
+    tr.update([_obs(3.2, 1.0, 0.3, "a", hint="table_3")], now=2.0, relocatable=lambda t: False)
+    assert len(tr.tracks) == 2 and len(tr.objects()) == 1
+    assert abs(tr.objects()[0].pose[0] - 2.0) < 1e-6  # the old track stays where it was
+    tr2 = _confirmed_tracker()
+    tr2.update([_obs(3.2, 1.0, 0.3, "a", hint="table_1")], now=2.0, relocatable=lambda t: True)
+    assert len(tr2.tracks) == 2
+    assert abs(min(t.pose[0] for t in tr2.tracks) - 2.0) < 1e-6
+
+
+def test_new_track_of_a_known_object_is_confirmed_at_once():
+    tr = _confirmed_tracker()
+    # the old track is lost (looked at, unseen for longer than track_lost_after)
+    for k in range(1, 20):
+        tr.update([], now=1.0 + 0.5 * k)
+    assert tr.tracks == []
+    tr.update([_obs(6.0, 1.0, 0.3, "a", hint="table_3")], now=10.0)
+    objs = tr.objects()
+    assert [o.object_id for o in objs] == ["table_3"]
+    # an object never confirmed before still needs its hits
+    tr.update([_obs(9.0, 9.0, 0.3, "a", hint="table_9"), _obs(6.0, 1.0, 0.3, "b", hint="table_3")],
+              now=10.5)
+    assert [o.object_id for o in tr.objects()] == ["table_3"]

@@ -139,3 +139,26 @@ def test_filter_outlier_range_and_keypoints():
     kept = filter_outlier(ps, np.array([0.0, 0.0, 0.0]), cfg)
     assert [p.track_id for p in kept] == [1]
     assert [p.track_id for p in filter_outlier(ps, np.array([6.0, 0.0, 0.0]), cfg.alg1)] == [1, 3]
+
+
+def test_triangulation_exact_without_noise_and_degenerate_views_defined():
+    kp = body((0.4, 0.1))
+    rng = np.random.default_rng(3)
+    pts, n = triangulate_keypoints(views_of(kp, 0.0, ["c0", "c1", "c2"], rng, noise=0.0))
+    assert np.all(n == 3)
+    assert np.max(np.linalg.norm(pts - kp, axis=1)) < 1e-6
+    # two views from the same camera: parallel rays, no triangulation possible; never raises
+    twin = views_of(kp, 0.0, ["c0", "c0"], rng, noise=0.0)
+    pts, n = triangulate_keypoints(twin)
+    assert pts.shape == (17, 3) and n.shape == (17,)
+
+
+def test_clustering_without_hip_depth_uses_the_other_keypoints():
+    rng = np.random.default_rng(4)
+    a, b = body((0.0, 0.0)), body((2.5, 0.0))
+    views = views_of(a, 0.0, ["c0", "c1"], rng) + views_of(b, 0.0, ["c0", "c1"], rng)
+    views[0].depth[[11, 12]] = np.nan  # the hips' depth unknown in one view
+    clusters = cluster_views(views)
+    assert sorted(len(c) for c in clusters) == [2, 2]
+    for c in clusters:
+        assert len({v.camera for v in c}) == 2

@@ -83,38 +83,197 @@ def test_static_scene_is_not_rerendered(lab):
     assert len(sn.scene_model().objects) == 6
 
 
-def test_moved_table_is_followed_when_someone_is_near():
+def _settled_network():
+    from anticipate.sim.sensor_network import SensorNetwork
+    from anticipate.sim.world import SimWorld
+
+    world = SimWorld(load_scenario("lab"))
+    sn = SensorNetwork(world)
+    for _ in range(48):
+        world.step(8)
+        sn.update()
+    return world, sn
+
+
+def test_moved_table_is_followed_while_someone_in_contact_moves():
     import pybullet as pb
 
+    world, sn = _settled_network()
+    try:
+        op = world.people["operator"]
+        op.walk_to((5.8, 7.6), 1.2)  # at table_4's near end: in contact with it
+        for _ in range(150):  # walking up to it may move it: rendered, then settled at rest
+            world.step(8)
+            sn.update()
+        body = world.object_bodies["table_4"]
+        pos, orn = pb.getBasePositionAndOrientation(body, physicsClientId=world.client)
+        renders = sn.stats.renders
+        for _ in range(30):  # standing at the table moves nothing: no renders
+            world.step(8)
+            sn.update()
+        assert sn.stats.renders == renders
+        op.walk_to((6.4, 7.6), 0.3)  # the person drags the table 0.6 m along +x in 2 s
+        for k in range(60):
+            pb.resetBasePositionAndOrientation(body, (pos[0] + 0.01 * (k + 1), pos[1], pos[2]), orn,
+                                               physicsClientId=world.client)
+            world.step(8)
+            sn.update()
+        moving_renders = sn.stats.renders - renders
+        assert moving_renders >= 2  # re-rendered while it moved (not every update: 1 view each)
+        est = sn.scene_model().object("table_4")
+        assert est is not None and abs(est.pose[0] - world.object_pose("table_4")[0]) < 0.25
+        for _ in range(45):  # at rest: the settle view at full resolution
+            world.step(8)
+            sn.update()
+        est = sn.scene_model().object("table_4")
+        truth = world.object_pose("table_4")
+        assert est is not None
+        assert np.hypot(*(est.pose[:2] - truth[:2])) < 0.03
+        assert len(sn.scene_model().objects) == 6
+        # the person still at it may nudge it: verified once more after the settle period
+        for _ in range(int(30 * 2.5 * sn.cfg.render_settle_period)):
+            if not sn._moved_tracks:
+                break
+            world.step(8)
+            sn.update()
+        assert not sn._moved_tracks  # settled: no more renders
+        renders = sn.stats.renders
+        for _ in range(30):
+            world.step(8)
+            sn.update()
+        assert sn.stats.renders == renders
+    finally:
+        world.close()
+
+
+def test_a_table_moved_out_of_its_gate_gets_a_fresh_track_and_the_old_one_goes():
+    import pybullet as pb
+
+    world, sn = _settled_network()
+    try:
+        op = world.people["operator"]
+        op.walk_to((5.8, 7.6), 1.2)
+        world.run(2.5)
+        sn.update()
+        body = world.object_bodies["table_4"]
+        pos, orn = pb.getBasePositionAndOrientation(body, physicsClientId=world.client)
+        # carried 1.5 m east in one go (faster than any render could follow); the person walks
+        # along at its end
+        op.walk_to((7.3, 7.6), 1.0)
+        pb.resetBasePositionAndOrientation(body, (pos[0] + 1.5, pos[1], pos[2]), orn,
+                                           physicsClientId=world.client)
+        for _ in range(150):  # 5 s
+            world.step(8)
+            sn.update()
+        objs = sn.scene_model().objects
+        tables = [o for o in objs if o.cls.value == "table"]
+        truth = world.object_pose("table_4")
+        assert len(tables) == 4
+        assert min(np.hypot(*(o.pose[:2] - truth[:2])) for o in tables) < 0.05
+        assert not any(np.hypot(*(o.pose[:2] - np.array([pos[0], pos[1]]))) < 0.3 for o in tables)
+        moved = sn.scene_model().object("table_4")  # the new track took the old identity back
+        assert moved is not None and np.hypot(*(moved.pose[:2] - truth[:2])) < 0.05
+    finally:
+        world.close()
+
+
+def test_people_walking_past_furniture_do_not_trigger_renders():
+    world, sn = _settled_network()
+    try:
+        renders = sn.stats.renders
+        op = world.people["operator"]
+        op.walk_to((7.5, 6.5), 1.0)  # past the pickup area, > 0.8 m from every table
+        for _ in range(90):
+            world.step(8)
+            sn.update()
+        assert sn.stats.renders == renders
+    finally:
+        world.close()
+
+
+def test_vectorised_projection_matches_project_points(lab):
+    from anticipate.perception.pointcloud import project_points
+
+    world, _, sn = lab
+    cams = list(world.cameras.values())
+    pts = np.random.default_rng(0).uniform([0, 0, 0], [20, 12, 2], (60, 3))
+    uv, z, inside = sn._project_all(sn._camera_rig(cams), pts)
+    for ci, cam in enumerate(cams):
+        uv1, z1 = project_points(pts, cam.intrinsics, cam.pose)
+        i = cam.intrinsics
+        with np.errstate(invalid="ignore"):
+            in1 = (np.all(np.isfinite(uv1), axis=1) & (z1 > cam.near) & (z1 < cam.far)
+                   & (uv1[:, 0] >= 0) & (uv1[:, 0] <= i.width - 1)
+                   & (uv1[:, 1] >= 0) & (uv1[:, 1] <= i.height - 1))
+        assert np.array_equal(in1, inside[ci])
+        assert np.allclose(z1, z[ci])
+        assert np.allclose(np.nan_to_num(uv1, nan=-1.0), np.nan_to_num(uv[ci], nan=-1.0))
+    assert inside.any() and not inside.all()
+
+
+def test_a_track_is_carried_along_only_by_two_movers_moving_alike(lab):
+    world, _, sn = lab
+    track = next(t for t in sn.object_tracker.tracks if t.cls == "table")
+    x0 = track.kf.x[:2, 0].copy()
+    before = {"robot": np.array([0.0, 0.0, 0.0]), "person_1": np.array([2.0, 0.0, np.nan])}
+    alike = {"robot": np.array([0.3, 0.1, 0.0]), "person_1": np.array([2.3, 0.1, np.nan])}
+    try:
+        sn._carry_along(track, ["robot"], before, alike)  # one mover: no shift
+        assert np.allclose(track.kf.x[:2, 0], x0)
+        apart = {"robot": np.array([-0.3, 0.0, 0.0]), "person_1": np.array([2.3, 0.0, np.nan])}
+        sn._carry_along(track, ["robot", "person_1"], before, apart)  # not alike: no shift
+        assert np.allclose(track.kf.x[:2, 0], x0)
+        still = {"robot": np.array([0.3, 0.1, 0.0]), "person_1": np.array([2.02, 0.0, np.nan])}
+        sn._carry_along(track, ["robot", "person_1"], before, still)  # one stood still
+        assert np.allclose(track.kf.x[:2, 0], x0)
+        sn._carry_along(track, ["robot", "person_1"], before, alike)
+        assert np.allclose(track.kf.x[:2, 0], x0 + [0.3, 0.1])
+    finally:
+        track.kf.x[0, 0], track.kf.x[1, 0] = x0
+
+
+def test_a_chair_pulled_and_turned_by_the_robot_alone_is_followed():
+    """The robot alone grasps a chair's backrest, pulls it back and turns it round (as the chair
+    task does); its track follows (chairs are small: their motion views render at full
+    resolution) and is accurate once the robot stands still."""
+    import pybullet as pb
+
+    from anticipate.geometry import se2_between, se2_compose
+    from anticipate.sim.robot import SimRobot
     from anticipate.sim.sensor_network import SensorNetwork
     from anticipate.sim.world import SimWorld
 
     world = SimWorld(load_scenario("lab"))
     try:
-        sn = SensorNetwork(world)
+        robot = SimRobot(world.client, "tiago", start_pose=(16.75, 2.8, 0.0), config=world.config,
+                         label_fn=world.label_link, label_id=world.label_id)
+        world.add_step_hook(robot.step)
+        world.attach_robot(robot.body, pose_fn=robot.ground_truth_pose)
+        sn = SensorNetwork(world, robot=robot)
         for _ in range(48):
             world.step(8)
             sn.update()
-        op = world.people["operator"]
-        op.walk_to((5.8, 7.6), 1.2)  # next to table_4's near end
-        world.run(2.5)
-        sn.update()
-        body = world.object_bodies["table_4"]
-        pos, orn = pb.getBasePositionAndOrientation(body, physicsClientId=world.client)
-        renders = sn.stats.renders
-        for k in range(60):  # slide the table 0.6 m along +x in 2 s
-            pb.resetBasePositionAndOrientation(body, (pos[0] + 0.01 * (k + 1), pos[1], pos[2]), orn,
-                                               physicsClientId=world.client)
-            world.step(8)
-            sn.update()
-        for _ in range(30):
-            world.step(8)
-            sn.update()
-        assert sn.stats.renders > renders  # someone near: re-rendered
-        est = sn.scene_model().object("table_4")
-        truth = world.object_pose("table_4")
-        assert est is not None
+        body = world.object_bodies["chair_2"]
+        z = pb.getBasePositionAndOrientation(body, physicsClientId=world.client)[0][2]
+        grip = se2_between(robot.ground_truth_pose(), np.asarray(world.object_pose("chair_2")))
+        worst = 0.0
+        for vx, w, duration in ((-0.35, 0.0, 2.5), (0.0, 0.7, 2.5), (0.0, 0.0, 3.0)):
+            robot.set_base_velocity(vx, 0.0, w)
+            for _ in range(int(duration * 30)):
+                world.step(8)
+                c = se2_compose(robot.ground_truth_pose(), grip)  # the chair goes with the grasp
+                pb.resetBasePositionAndOrientation(body, (c[0], c[1], z),
+                                                   pb.getQuaternionFromEuler([0, 0, c[2]]),
+                                                   physicsClientId=world.client)
+                sn.update()
+                est = sn.scene_model().object("chair_2")
+                assert est is not None
+                worst = max(worst, float(np.hypot(*(est.pose[:2] - world.object_pose("chair_2")[:2]))))
+        truth = world.object_pose("chair_2")
+        est = sn.scene_model().object("chair_2")
         assert np.hypot(*(est.pose[:2] - truth[:2])) < 0.05
-        assert len(sn.scene_model().objects) == 6
+        assert abs(wrap_angle(est.pose[2] - truth[2])) < math.radians(5)
+        assert worst < 0.5  # followed while moving (it moved 1.5 m)
+        assert np.hypot(*(truth[:2] - np.array([17.5, 2.8]))) > 1.0
     finally:
         world.close()

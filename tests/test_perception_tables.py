@@ -138,3 +138,25 @@ def test_douglas_peucker_limits_vertices():
     c = mask_outer_contour(f.segmentation > 0)
     v = douglas_peucker_vertices(c, 0.0005, max_vertices=6)
     assert 4 <= len(v) <= 6
+
+
+@pytest.mark.parametrize("lift", [0.05, 0.2])
+@pytest.mark.parametrize("pose", [(0.1, 0.5, 0.3), (-0.4, 1.1, 2.0)])
+def test_lifted_table_height_measured_from_depth(pose, lift):
+    """A carried (lifted) table: its top height comes from the depth, not the resting prior."""
+    f = table_frame(INTR, CAM, [("table_1", np.array(pose), 1.6, 0.8)], height=0.75 + lift)
+    det = SegmentationDetector().detect(f)
+    est = estimate_table_pose(det[0].mask, f, CFG)
+    assert est is not None
+    assert abs(est.top_height - (0.75 + lift)) < 0.01
+    assert np.hypot(*(est.pose[:2] - np.array(pose[:2]))) < 0.015
+    assert math.degrees(yaw_error_symmetric(est.pose[2], pose[2], 2)) < 0.5
+    # with the height prior forced, the same view is biased away from the camera (the fault fixed)
+    forced = estimate_table_pose(det[0].mask, f, PerceptionConfig(table_height_tolerance=0.0))
+    if forced is not None:
+        assert np.hypot(*(forced.pose[:2] - np.array(pose[:2]))) > 0.03
+
+
+def test_resting_table_keeps_known_height():
+    est = _est((0.1, 0.5, 0.3))
+    assert est.top_height == CFG.table_height

@@ -283,3 +283,35 @@ def test_a_table_slides_only_when_pushed_hard():
         push(120.0, 1.0)
         assert w.object_pose("t")[0] - start[0] > 0.3
         assert abs(w.object_height("t")) < 0.01, "slides, does not tip"
+
+
+def test_furniture_at_rest_sleeps_and_wakes_when_touched_or_woken():
+    s = scenario_from_dict({"room": {"walls": [[[0, 0], [8, 0]], [[8, 0], [8, 8]]]},
+                            "robot": {"start": [7, 7, 0]},
+                            "furniture": [{"id": "t", "class": "table", "pose": [3, 3, 0]}]})
+    with SimWorld(s) as w:
+        body = w.object_bodies["t"]
+        w.run(4.0)  # at rest long enough to fall asleep
+        start = w.object_pose("t")
+
+        def push(seconds: float) -> None:
+            for _ in range(int(seconds / w.dt)):
+                pos, _ = p.getBasePositionAndOrientation(body, physicsClientId=w.client)
+                p.applyExternalForce(body, -1, [150.0, 0.0, 0.0], pos, p.WORLD_FRAME,
+                                     physicsClientId=w.client)
+                w.step()
+
+        push(0.5)  # an external force does not wake a sleeping body
+        assert np.linalg.norm(w.object_pose("t")[:2] - start[:2]) < 1e-4
+        w.wake_object("t")
+        push(1.0)
+        assert w.object_pose("t")[0] - start[0] > 0.3
+
+
+def test_bench_sim_step_reports_the_cost_of_a_simulated_second():
+    from anticipate.bench.perf import bench_sim_step
+
+    m = bench_sim_step("lab", seconds=0.5)
+    assert set(m) == {"physics_step_ms", "sim_step_ms", "sim_rtf_idle", "sim_renders_per_s"}
+    assert 0 < m["physics_step_ms"] < m["sim_step_ms"]
+    assert m["sim_rtf_idle"] > 0 and m["sim_renders_per_s"] >= 0

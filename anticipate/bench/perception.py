@@ -9,8 +9,19 @@ Per run (one seed): the ``lab`` scenario with every piece of furniture jittered 
   table pipeline per table (mask -> pose incl. ICP; rendering excluded);
 * persons: root (hip centre) position and velocity errors of the tracks over a few seconds of the
   scripted walkers (each track matched to the nearest true person);
-* the robot: driven on an arc, its odometry error and the sensor network's external pose error
-  (``robot_odom_median_m``, ``robot_corrected_median_m``);
+* the robot, short: driven on an arc for 6 s; the odometry error, the sensor network's external
+  pose error and the error of the localization corrected by
+  :class:`anticipate.sim.lab.LocalizationCorrector` (``robot_odom_median_m``,
+  ``robot_external_median_m``, ``robot_corrected_median_m``);
+* the robot, long (``long_drive_s``, 80 s by default): a loop through the empty layout area
+  (rounded rectangle x 8-14.5 m, y 2-7.5 m, ~24 m a lap, 0.45 m/s), driven by a pure-pursuit
+  controller on the robot's *believed* (corrected) pose, with the odometry errors fixed at
+  :data:`LONG_DRIVE_DRIFT` (signs by seed). Every 0.2 s the odometry-only pose (raw
+  odometry: what the robot would believe without the correction) and the corrected belief are
+  compared with ground truth: mean, 95th percentile and final translation and yaw errors
+  (``robot_long_odom_*``, ``robot_long_corrected_*``), the largest change of the belief per
+  correction (``robot_long_max_step_*``) and a 1 Hz error series per seed in the JSON. The person
+  and object pipelines are off in this part (the walkers still walk and occlude);
 * grasps: the robot placed in front of a table's short side and behind a chair's backrest, its
   head camera rendered, :func:`anticipate.perception.grasp.perceive_grasp`; the error is the
   distance of the two grasps' midpoint to where it belongs (front-edge centre + inset below the
@@ -30,7 +41,21 @@ from anticipate.bench.common import format_table, progress, write_bench_json
 from anticipate.config import Config, load_config
 from anticipate.geometry import inverse_transform_points, yaw_error_symmetric
 
-__all__ = ["run_perception_bench", "run"]
+__all__ = ["run_perception_bench", "run", "LONG_DRIVE_DRIFT", "LONG_DRIVE_LOOP", "long_drive"]
+
+LONG_DRIVE_DRIFT = (0.02, 0.01, 0.005)
+"""Odometry errors of the long drive: translation scale 2 %, rotation scale 1 %, heading bias
+0.005 rad (0.29 deg) per metre driven forward (a 0.2 % wheel-radius mismatch on a 0.4 m track);
+the signs cycle with the seed through :data:`_DRIFT_SIGNS`."""
+
+_DRIFT_SIGNS = ((1, 1, 1), (-1, 1, -1), (1, -1, -1), (-1, -1, 1),
+                (-1, -1, -1), (1, -1, 1), (-1, 1, 1), (1, 1, -1))
+"""Signs of the long drive's odometry errors by ``seed % 8``: three seeds already see each error
+with both signs."""
+
+LONG_DRIVE_LOOP = ((8.0, 4.0), (8.0, 2.0), (14.5, 2.0), (14.5, 7.5), (8.0, 7.5))
+"""Corners of the long drive's loop in the ``lab`` (the robot starts at ``(8, 4)``), driven in
+this order and closed back to the first."""
 
 
 def _jittered(scenario, seed: int):
@@ -102,8 +127,103 @@ def _grasp_errors(scenario, config, seed) -> list[float]:
     return errors
 
 
+def _loop_path(corners, spacing: float = 0.05, corner_radius: float = 0.8) -> np.ndarray:
+    """Closed polyline through ``corners`` with rounded corners, sampled every ``spacing`` m."""
+    c = np.asarray(corners, float)
+    pts = []
+    n = len(c)
+    for i in range(n):
+        a, b, nxt = c[i], c[(i + 1) % n], c[(i + 2) % n]
+        d_in = (b - a) / np.linalg.norm(b - a)
+        d_out = (nxt - b) / np.linalg.norm(nxt - b)
+        start = a + corner_radius * d_in if i > 0 else a
+        end = b - corner_radius * d_in
+        k = max(int(np.linalg.norm(end - start) / spacing), 1)
+        pts.append(start + np.linspace(0.0, 1.0, k, endpoint=False)[:, None] * (end - start))
+        # quadratic Bezier through the corner
+        p0, p2 = end, b + corner_radius * d_out
+        t = np.linspace(0.0, 1.0, max(int(2 * corner_radius / spacing), 2), endpoint=False)[:, None]
+        pts.append((1 - t) ** 2 * p0 + 2 * (1 - t) * t * b + t ** 2 * p2)
+    return np.vstack(pts)
+
+
+def _pure_pursuit(belief, path, index: int, speed: float, lookahead: float = 0.6):
+    """``(vx, omega, new index)`` toward the path point ``lookahead`` ahead (differential drive)."""
+    n = len(path)
+    window = [(index + k) % n for k in range(0, 40)]
+    d = np.linalg.norm(path[window] - belief[:2], axis=1)
+    index = window[int(np.argmin(d))]
+    j = index
+    while np.linalg.norm(path[j] - belief[:2]) < lookahead:
+        j = (j + 1) % n
+        if j == index:
+            break
+    goal = path[j]
+    alpha = math.atan2(goal[1] - belief[1], goal[0] - belief[0]) - belief[2]
+    alpha = math.atan2(math.sin(alpha), math.cos(alpha))
+    omega = float(np.clip(2.0 * alpha, -0.5, 0.5))
+    vx = speed * max(0.0, math.cos(alpha)) ** 2 if abs(alpha) < 0.8 else 0.0
+    return vx, omega, index
+
+
+def long_drive(scenario, config: Config, seed: int, duration: float = 80.0, speed: float = 0.45,
+               drift=LONG_DRIVE_DRIFT, correction: bool = True) -> dict:
+    """The long drifting drive of the module docstring for one seed.
+
+    Returns:
+        ``{"odom": (N, 2), "corrected": (N, 2), "external": (N, 2)}`` errors (translation m, yaw
+        rad) every 0.2 s (external rows NaN while the sensor network has no estimate), plus
+        ``"t"``, ``"drift"`` (the odometry errors used), ``"max_step"`` ``(m, rad)``,
+        ``"rejected"`` and ``"corrections"``.
+    """
+    from anticipate.sim.lab import LocalizationCorrector
+    from anticipate.sim.sensor_network import SensorNetwork
+
+    cfg = dataclasses.replace(config, perception=dataclasses.replace(
+        config.perception, person_rate=0.0, object_rate=0.0))
+    world, robot = _make_world(scenario, cfg, seed)
+    try:
+        signs = np.array(_DRIFT_SIGNS[seed % len(_DRIFT_SIGNS)], float)
+        lin, rot, yaw_per_m = (float(v) for v in np.asarray(drift, float) * signs)
+        robot.set_odometry_errors(lin, rot, yaw_per_m)
+        sn = SensorNetwork(world, cfg, robot=robot)
+        corrector = LocalizationCorrector(robot, sn, cfg) if correction else None
+        path = _loop_path(LONG_DRIVE_LOOP)
+        index = 0
+        t_, odo, cor, ext = [], [], [], []
+        steps = max(1, int(round(0.2 / world.dt)))
+        for k in range(int(round(duration / 0.2))):
+            vx, omega, index = _pure_pursuit(robot.estimated_pose(), path, index, speed)
+            robot.set_base_velocity(vx, 0.0, omega)
+            for _ in range(steps // 8):
+                world.step(8)
+                sn.update()
+                if corrector is not None:
+                    corrector.update()
+            world.step(steps % 8)
+            truth = robot.ground_truth_pose()
+
+            def err(pose):
+                return [float(np.hypot(*(pose[:2] - truth[:2]))),
+                        abs(float(math.remainder(pose[2] - truth[2], 2 * math.pi)))]
+
+            t_.append(world.time)
+            odo.append(err(robot.odometry_pose()))
+            cor.append(err(robot.estimated_pose()))
+            st = sn.robot_tracker.state(world.time)
+            ext.append(err(st.pose) if st is not None else [math.nan, math.nan])
+        return {"t": np.array(t_), "odom": np.array(odo), "corrected": np.array(cor),
+                "external": np.array(ext), "drift": (lin, rot, yaw_per_m),
+                "max_step": tuple(corrector.max_step) if corrector is not None else (0.0, 0.0),
+                "rejected": corrector.rejected if corrector is not None else 0,
+                "corrections": corrector.corrections if corrector is not None else 0}
+    finally:
+        world.close()
+
+
 def run_perception_bench(runs: int = 3, seeds: Sequence[int] | None = None, out: str | None = None,
-                         config: Config | None = None, scenario: str = "lab") -> dict:
+                         config: Config | None = None, scenario: str = "lab",
+                         long_drive_s: float = 80.0) -> dict:
     """Runs the perception benchmark (module docstring) and writes the JSON of SPEC section 10.
 
     Args:
@@ -112,23 +232,28 @@ def run_perception_bench(runs: int = 3, seeds: Sequence[int] | None = None, out:
         out: JSON output path (None: not written).
         config: System config.
         scenario: Scenario name or file.
+        long_drive_s: Duration of the long drifting drive (0: skipped; the loop is laid out
+            for the ``lab``).
 
     Returns:
         The JSON document (``metrics`` holds the flat numbers).
     """
     from anticipate.scenario import load_scenario
+    from anticipate.sim.lab import LocalizationCorrector
     from anticipate.sim.sensor_network import SensorNetwork
 
     config = config or Config()
     seeds = list(seeds) if seeds is not None else list(range(runs))
     base = load_scenario(scenario)
-    t_tr, t_yaw, c_tr, c_yaw, p_root, p_vel, odo, corr, grasp, table_ms = ([] for _ in range(10))
+    t_tr, t_yaw, c_tr, c_yaw, p_root, p_vel, odo, ext, corr, grasp, table_ms = ([] for _ in range(11))
+    long_runs: list[dict] = []
     wall0 = time.time()
     for seed in seeds:
         sc = _jittered(base, seed)
         world, robot = _make_world(sc, config, seed)
         try:
             sn = SensorNetwork(world, config, robot=robot)
+            corrector = LocalizationCorrector(robot, sn, config)
             for _ in range(48):  # start-up: 3 object updates at 2 Hz
                 world.step(8)
                 sn.update()
@@ -146,6 +271,7 @@ def run_perception_bench(runs: int = 3, seeds: Sequence[int] | None = None, out:
             for k in range(180):
                 world.step(8)
                 sn.update()
+                corrector.update()
                 if k % 6 == 5:
                     sm = sn.scene_model()
                     truth = world.ground_truth()
@@ -156,11 +282,14 @@ def run_perception_bench(runs: int = 3, seeds: Sequence[int] | None = None, out:
                     true_pose = robot.ground_truth_pose()
                     odo.append(float(np.hypot(*(robot.odometry_pose()[:2] - true_pose[:2]))))
                     if sm.robot is not None:
-                        corr.append(float(np.hypot(*(sm.robot.pose[:2] - true_pose[:2]))))
+                        ext.append(float(np.hypot(*(sm.robot.pose[:2] - true_pose[:2]))))
+                    corr.append(float(np.hypot(*(robot.estimated_pose()[:2] - true_pose[:2]))))
             table_ms += sn.stats.table_ms
         finally:
             world.close()
         grasp += _grasp_errors(sc, config, seed)
+        if long_drive_s > 0:
+            long_runs.append(long_drive(sc, config, seed, long_drive_s))
         progress(f"bench perception: seed {seed} done ({time.time() - wall0:.0f} s)")
 
     def med(v):
@@ -177,15 +306,41 @@ def run_perception_bench(runs: int = 3, seeds: Sequence[int] | None = None, out:
         "chair_trans_median_m": med(c_tr), "chair_yaw_median_deg": med(c_yaw),
         "person_root_median_m": med(p_root), "person_vel_median_mps": med(p_vel),
         "grasp_median_m": med(grasp),
-        "robot_odom_median_m": med(odo), "robot_corrected_median_m": med(corr),
+        "robot_odom_median_m": med(odo), "robot_external_median_m": med(ext),
+        "robot_corrected_median_m": med(corr),
         "table_ms_per_view": med(table_ms),
         "runs": float(len(seeds)),
         "grasp_failures": float(sum(1 for g in grasp if not np.isfinite(g))),
     }
+    series = []
+    if long_runs:
+        for key in ("odom", "corrected", "external"):
+            allv = np.vstack([r[key] for r in long_runs])
+            fin = np.array([r[key][-1] for r in long_runs])
+            for j, (name, scale) in enumerate((("m", 1.0), ("deg", 180.0 / math.pi))):
+                col = allv[:, j][np.isfinite(allv[:, j])] * scale
+                metrics[f"robot_long_{key}_mean_{name}"] = float(col.mean()) if len(col) else math.nan
+                metrics[f"robot_long_{key}_p95_{name}"] = float(np.percentile(col, 95)) if len(col) else math.nan
+                metrics[f"robot_long_{key}_final_{name}"] = float(np.nanmean(fin[:, j]) * scale)
+        metrics["robot_long_max_step_m"] = max(r["max_step"][0] for r in long_runs)
+        metrics["robot_long_max_step_deg"] = math.degrees(max(r["max_step"][1] for r in long_runs))
+        metrics["robot_long_rejected_fixes"] = float(sum(r["rejected"] for r in long_runs))
+        metrics["robot_long_duration_s"] = float(long_drive_s)
+        for seed, r in zip(seeds, long_runs):
+            every = max(1, int(round(1.0 / 0.2)))
+            series.append({
+                "seed": seed, "drift": {"lin_scale": r["drift"][0], "rot_scale": r["drift"][1],
+                                        "yaw_rad_per_m": r["drift"][2]},
+                "t": r["t"][every - 1::every].round(2).tolist(),
+                "odom_m": r["odom"][every - 1::every, 0].round(4).tolist(),
+                "corrected_m": r["corrected"][every - 1::every, 0].round(4).tolist(),
+                "odom_deg": np.degrees(r["odom"][every - 1::every, 1]).round(3).tolist(),
+                "corrected_deg": np.degrees(r["corrected"][every - 1::every, 1]).round(3).tolist(),
+            })
     rows = [(k, v) for k, v in metrics.items()]
     print(format_table(["metric", "value"], rows))
     return write_bench_json(out, "perception", metrics, seeds=seeds, scenario=scenario,
-                            wall_time_s=time.time() - wall0)
+                            wall_time_s=time.time() - wall0, long_drive=series)
 
 
 def run(args) -> dict:

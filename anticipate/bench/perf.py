@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 
-__all__ = ["bench_alg1", "bench_table_view", "run"]
+__all__ = ["bench_alg1", "bench_table_view", "bench_sim_step", "run"]
 
 
 def _alg1_scene(num_persons: int, seed: int = 0):
@@ -106,8 +106,47 @@ def bench_table_view(scenario: str = "lab", repeats: int = 5, seed: int = 0) -> 
     }
 
 
+def bench_sim_step(scenario: str = "lab", seconds: float = 10.0, seed: int = 0) -> dict:
+    """The simulated lab without a mission: what a simulated second costs in wall time.
+
+    Builds the lab (:func:`anticipate.sim.lab.build_lab`: robot, sensor network, co-carrier),
+    lets the start-up renders happen (1 s), then steps ``seconds`` of simulated time with the
+    people walking their scripts and the sensor network running (no mission ticks).
+
+    Returns:
+        ``physics_step_ms`` (``stepSimulation`` alone, median of 240 steps), ``sim_step_ms``
+        (one world step with every hook, mean), ``sim_rtf_idle`` (simulated / wall time) and
+        ``sim_renders_per_s`` (object-view renders per simulated second after start-up).
+    """
+    import pybullet as p
+
+    from anticipate.sim.lab import build_lab
+
+    with build_lab(scenario, seed=seed) as lab:
+        world = lab.world
+        world.run(1.0)
+        renders0 = lab.sensors.stats.renders
+        n = max(int(round(seconds / world.dt)), 1)
+        t0 = time.perf_counter()
+        world.step(n)
+        wall = time.perf_counter() - t0
+        renders = lab.sensors.stats.renders - renders0
+        physics = []
+        for _ in range(240):
+            t1 = time.perf_counter()
+            p.stepSimulation(physicsClientId=world.client)
+            physics.append(time.perf_counter() - t1)
+    return {
+        "physics_step_ms": 1e3 * float(np.median(physics)),
+        "sim_step_ms": 1e3 * wall / n,
+        "sim_rtf_idle": n * world.dt / wall,
+        "sim_renders_per_s": renders / (n * world.dt),
+    }
+
+
 def run(args) -> dict:
-    """``anticipate bench perf``: Alg. 1, the mission-tree tick, and the table pipeline."""
+    """``anticipate bench perf``: Alg. 1, the mission-tree tick, the table pipeline and the
+    simulated lab's cost per simulated second."""
     from anticipate.bench.common import format_table, progress, write_bench_json
     from anticipate.trees.profiling import bench_tick
 
@@ -117,9 +156,12 @@ def run(args) -> dict:
     metrics["tick_median_ms"] = float(bench_tick(2000))
     progress("perf: edge-sensor table pose per table per view (rendering excluded)")
     metrics.update(bench_table_view(args.scenario or "lab", seed=args.seed))
+    progress("perf: the simulated lab without a mission (10 s)")
+    metrics.update(bench_sim_step(args.scenario or "lab", seed=args.seed or 0))
     budgets = {"alg1_median_ms": 0.5, "tick_median_ms": 0.5, "table_ms_per_view": 15.0}
     rows = []
-    for name in ("alg1_median_ms", "alg1_naive_ratio", "tick_median_ms", "table_ms_per_view"):
+    for name in ("alg1_median_ms", "alg1_naive_ratio", "tick_median_ms", "table_ms_per_view",
+                 "physics_step_ms", "sim_step_ms", "sim_rtf_idle", "sim_renders_per_s"):
         budget = budgets.get(name)
         verdict = "" if budget is None else ("ok" if metrics[name] <= budget else "OVER")
         rows.append([name, metrics[name], "" if budget is None else f"<= {budget}", verdict])
