@@ -62,7 +62,7 @@ class AnticipatePickupPose(RobotBehaviour):
         super().__init__(name, config)
         self._bb = self.bb((Keys.TABLE_AREA, Access.READ), (Keys.PICKUP_GOAL, Access.WRITE),
                            (Keys.OBJECT_ID, Access.WRITE), (Keys.SIDE, Access.WRITE),
-                           (Keys.PERSON_ID, Access.WRITE))
+                           (Keys.PERSON_ID, Access.WRITE), (Keys.PLACEMENTS, Access.READ))
         self._lost_since: float | None = None
 
     def initialise(self) -> None:
@@ -70,6 +70,7 @@ class AnticipatePickupPose(RobotBehaviour):
         self._lost_since = None
 
     def update(self) -> Status:
+        from anticipate.behaviors.layout import placed_object_ids
         from anticipate.control.pickup import anticipate_pickup_pose
 
         area = self.get(self._bb, Keys.TABLE_AREA)
@@ -77,7 +78,8 @@ class AnticipatePickupPose(RobotBehaviour):
             return self.fail("no_pickup_area", f"{Keys.TABLE_AREA} is not set")
         scene = self.robot.scene_model()
         state = self.robot.state()
-        tables = scene.objects_of_class(ObjectClass.TABLE)
+        placed = placed_object_ids(self.get(self._bb, Keys.PLACEMENTS))
+        tables = [t for t in scene.objects_of_class(ObjectClass.TABLE) if t.object_id not in placed]
         decision = anticipate_pickup_pose(scene.persons, tables, area, state.pose, state.velocity,
                                           self.config.pickup)
         if decision is None:

@@ -24,7 +24,8 @@ class CarryCompliant(RobotBehaviour):
     """Carries the table with the person (Algorithm 3 through ``CarryController``).
 
     Each tick: the goal = the robot pose that puts the table on the layout slot nearest to the
-    robot (``update_goal``, line 2; written to ``/task/slot`` and ``/task/place_goal``); the head
+    robot among those that block no other free slot's way from the pickup area (``update_goal``,
+    line 2, with ``placement.fillable_slots``; written to ``/task/slot`` and ``/task/place_goal``); the head
     looks at it (line 3); the controller turns the hands' displacement from where they were at
     the start (``x_ee,init``) plus the pull toward the goal into a base velocity. SUCCESS when the
     controller says ``reached``; FAILURE ``co_carrier_released`` when the person let go (the
@@ -43,9 +44,10 @@ class CarryCompliant(RobotBehaviour):
         super().__init__(name, config)
         self.anticipation = anticipation
         self.cls = ObjectClass(cls)
+        self._area_key = Keys.TABLE_AREA if self.cls is ObjectClass.TABLE else Keys.CHAIR_AREA
         self._bb = self.bb((Keys.LAYOUT, Access.READ), (Keys.PERCEIVED, Access.READ),
                            (Keys.OBJECT_ID, Access.READ), (Keys.SLOT, Access.WRITE),
-                           (Keys.PLACE_GOAL, Access.WRITE))
+                           (Keys.PLACE_GOAL, Access.WRITE), (self._area_key, Access.READ))
         self.controller = None
         self._offset: np.ndarray | None = None
         self._look: tuple[float, np.ndarray] | None = None
@@ -104,7 +106,8 @@ class CarryCompliant(RobotBehaviour):
     def _partner_holding(self, object_pose, robot_pose) -> bool:
         """Whether the scene model shows a person's hand at the far end of the carried object.
 
-        Unknown (no person tracked, or the object's size unknown) counts as holding: the grasp
+        Unknown (no person tracked, the object's size unknown, or the partner's wrists hidden
+        from the cameras while it stands at the far end) counts as holding: the grasp
         and the hands' drop (``carry.release_drop``) still tell a partner who let go. Once a
         partner has been seen holding, losing the hands for ``carry.release_timeout`` is a
         release.
@@ -116,7 +119,8 @@ class CarryCompliant(RobotBehaviour):
         if not persons or self._length is None:
             return True
         holding = partner_holds_table(persons, object_pose, self._length, robot_pose[:2],
-                                      self.config.carry.partner_hand_distance)
+                                      self.config.carry.partner_hand_distance,
+                                      occluded_within=self.config.carry.partner_body_distance)
         self._partner_seen = self._partner_seen or holding
         return holding or not self._partner_seen
 
@@ -158,7 +162,11 @@ class CarryCompliant(RobotBehaviour):
         if offset is None:
             offset = self._offset
         if self.anticipation:
-            found = update_goal(layout, state.pose, offset, self.cls) if layout is not None else None
+            area = self.get(self._bb, self._area_key)
+            origin = area.centre if area is not None else None
+            found = (update_goal(layout, state.pose, offset, self.cls, origin=origin,
+                                 half_width=self.config.carry.approach_half_width)
+                     if layout is not None else None)
         else:
             found = self._slot_nearest_to_object(layout, state.pose, offset)
         if found is None:

@@ -6,6 +6,7 @@ import numpy as np
 from py_trees.common import Access, Status
 
 from anticipate.config import Config
+from anticipate.geometry import angle_diff
 from anticipate.scene import ObjectClass
 
 from anticipate.behaviors.common import Keys, RobotBehaviour
@@ -14,8 +15,8 @@ __all__ = ["SelectChair", "PushChairToSlot", "BackAway"]
 
 
 class SelectChair(RobotBehaviour):
-    """Picks the chair in the chair pickup area nearest to the robot and the chair slot nearest
-    to that chair; writes ``/task/object_id``, ``/task/slot`` and the approach pose behind the
+    """Picks the chair in the chair pickup area nearest to the robot (not one the mission placed)
+    and the chair slot nearest to that chair; writes ``/task/object_id``, ``/task/slot`` and the approach pose behind the
     backrest as ``/task/pickup_goal``. Fails with ``no_chair_slot`` or ``no_chair_in_pickup_area``.
     """
 
@@ -23,9 +24,11 @@ class SelectChair(RobotBehaviour):
         super().__init__(name, config)
         self._bb = self.bb((Keys.LAYOUT, Access.READ), (Keys.CHAIR_AREA, Access.READ),
                            (Keys.OBJECT_ID, Access.WRITE), (Keys.SLOT, Access.WRITE),
-                           (Keys.PICKUP_GOAL, Access.WRITE), (Keys.PERCEIVED, Access.WRITE))
+                           (Keys.PICKUP_GOAL, Access.WRITE), (Keys.PERCEIVED, Access.WRITE),
+                           (Keys.PLACEMENTS, Access.READ))
 
     def update(self) -> Status:
+        from anticipate.behaviors.layout import placed_object_ids
         from anticipate.control.chair import chair_approach_pose
 
         layout = self.get(self._bb, Keys.LAYOUT)
@@ -33,8 +36,10 @@ class SelectChair(RobotBehaviour):
         if not slots:
             return self.fail("no_chair_slot", "no chair slot left in the layout")
         area = self.get(self._bb, Keys.CHAIR_AREA)
+        placed = placed_object_ids(self.get(self._bb, Keys.PLACEMENTS))
         chairs = [c for c in self.robot.scene_model().objects_of_class(ObjectClass.CHAIR)
-                  if np.all(np.isfinite(c.pose)) and (area is None or area.contains(c.pose[:2]))]
+                  if np.all(np.isfinite(c.pose)) and (area is None or area.contains(c.pose[:2]))
+                  and c.object_id not in placed]
         if not chairs:
             where = area.name if area is not None else "the room"
             return self.fail("no_chair_in_pickup_area", f"no chair in {where}")
@@ -55,18 +60,36 @@ class PushChairToSlot(RobotBehaviour):
 
     The robot goal puts the chair, held at its perceived offset in ``base_link``, on the slot
     (``placement.robot_goal_for_slot``; ``chair.chair_robot_goal`` without a perception). Each tick
-    ``chair_push_velocity``. Fails with ``chair_slipped`` when a gripper lost the backrest for
-    ``carry.release_timeout``, ``chair_blocked`` when the distance did not shrink by 5 cm within
-    ``nav.progress_timeout``. Writes ``/task/place_goal``.
+    ``chair_push_velocity``. The chair slides a little in the grasp while the base turns and pushes
+    it, so at the goal the base stops; a robot pose estimate that settles off the goal (it lags
+    behind a base that turned the chair round) is driven out again
+    (``chair.reapproach_distance``, at most ``chair.max_reapproaches`` times); then the chair is
+    re-perceived (the scene model's estimate
+    stamped ``chair.perception_settle`` after the stop, once two successive estimates agree within
+    ``chair.perception_agreement``): outside ``chair.place_tolerance`` /
+    ``chair.place_yaw_tolerance`` of its slot, the offset is re-measured from that estimate and the
+    base drives the corrected goal (at most ``chair.max_corrections`` times). When no two
+    estimates agreed by ``chair.perception_timeout`` (views beside the robot disagree by
+    centimetres), the mean of those stamped after the stop, if
+    they lie within ``chair.perception_fallback_spread`` of it, is acted on once the chair is
+    farther off than the tolerance plus that spread (never a single one). Fails with
+    ``chair_slipped`` when a gripper lost the backrest for ``carry.release_timeout``,
+    ``chair_blocked`` when the distance did not shrink by 5 cm within ``nav.progress_timeout``.
+    Writes ``/task/place_goal``.
     """
 
     def __init__(self, name: str = "Push chair to slot", config: Config | None = None):
         super().__init__(name, config)
         self._bb = self.bb((Keys.SLOT, Access.READ), (Keys.PERCEIVED, Access.READ),
-                           (Keys.PLACE_GOAL, Access.WRITE))
+                           (Keys.OBJECT_ID, Access.READ), (Keys.PLACE_GOAL, Access.WRITE))
         self._goal: np.ndarray | None = None
         self._lost_since: float | None = None
         self._best = (np.inf, 0.0)
+        self._stopped_at: float | None = None
+        self._last_estimate: tuple[float, np.ndarray] | None = None
+        self._estimates: list[np.ndarray] = []
+        self.corrections = 0
+        self.reapproaches = 0
 
     def initialise(self) -> None:
         super().initialise()
@@ -85,6 +108,108 @@ class PushChairToSlot(RobotBehaviour):
             self._bb.set(Keys.PLACE_GOAL, np.asarray(self._goal, float).copy())
         self._lost_since = None
         self._best = (np.inf, self.now())
+        self._stopped_at = None
+        self._last_estimate = None
+        self._estimates = []
+        self.corrections = 0
+        self.reapproaches = 0
+
+    def _unsettled_estimate(self) -> tuple[np.ndarray, float, float] | None:
+        """``(mean pose, spread, yaw spread)`` of the estimates stamped after the stop when none
+        agreed with the one before it, or None (fewer than two: single estimates of a chair at
+        rest beside the robot were seen 6-20 cm and up to 30 deg off in the lab; or scattered
+        beyond ``chair.perception_fallback_spread``/``_yaw_spread``)."""
+        cfg = self.config.chair
+        if len(self._estimates) < 2:
+            return None
+        poses = np.asarray(self._estimates, dtype=float)
+        mean_yaw = float(np.arctan2(np.sin(poses[:, 2]).mean(), np.cos(poses[:, 2]).mean()))
+        mean = np.array([poses[:, 0].mean(), poses[:, 1].mean(), mean_yaw])
+        spread = float(np.max(np.hypot(poses[:, 0] - mean[0], poses[:, 1] - mean[1])))
+        yaw_spread = float(np.max(np.abs([angle_diff(th, mean_yaw) for th in poses[:, 2]])))
+        if spread > cfg.perception_fallback_spread or yaw_spread > cfg.perception_fallback_yaw_spread:
+            return None
+        return mean, spread, yaw_spread
+
+    def _check_placement(self, now: float) -> Status:
+        """At the goal, base stopped: re-perceive the chair; done, or a corrected goal."""
+        from anticipate.behaviors.layout import placement_errors
+        from anticipate.control.chair import chair_push_velocity
+        from anticipate.control.placement import object_in_base, robot_goal_for_slot
+
+        cfg = self.config.chair
+        slot = self.get(self._bb, Keys.SLOT)
+        object_id = self.get(self._bb, Keys.OBJECT_ID)
+        waited = now - self._stopped_at
+        # The pose estimate lags behind a base that turned a chair round: once it settled, a
+        # robot pose off the goal is driven out again before the chair is judged.
+        pose = self.robot.state().pose
+        off = chair_push_velocity(pose, self._goal, cfg)
+        if (not off.reached and waited >= cfg.perception_settle
+                and (off.pos_error > cfg.reapproach_distance
+                     or abs(off.yaw_error) > cfg.reapproach_yaw)
+                and self.reapproaches < cfg.max_reapproaches):
+            self.reapproaches += 1
+            self._stopped_at = None
+            self._best = (np.inf, now)
+            self.emit(f"robot {off.pos_error:.3f} m off its chair goal after stopping: "
+                      f"approaching again ({self.reapproaches})")
+            return Status.RUNNING
+        obj = self.robot.scene_model().object(object_id) if object_id else None
+        fresh = (obj is not None and np.all(np.isfinite(obj.pose))
+                 and obj.stamp >= self._stopped_at + cfg.perception_settle
+                 and waited >= cfg.perception_settle)
+        settled = False
+        if fresh:
+            last = self._last_estimate
+            if last is None or obj.stamp > last[0]:
+                settled = last is not None and (
+                    float(np.hypot(*(obj.pose[:2] - last[1][:2]))) <= cfg.perception_agreement
+                    and abs(angle_diff(obj.pose[2], last[1][2])) <= cfg.perception_yaw_agreement)
+                self._last_estimate = (float(obj.stamp), np.asarray(obj.pose, float).copy())
+                self._estimates.append(self._last_estimate[1])
+        if not settled and waited < cfg.perception_timeout:
+            self.feedback_message = f"at the goal: re-perceiving {object_id} ({waited:.1f} s)"
+            return Status.RUNNING
+        if slot is None:
+            self.feedback_message = "chair on its slot (no slot to check it against)"
+            return Status.SUCCESS
+        estimate = np.asarray(obj.pose, float) if settled else None
+        slack = (0.0, 0.0)
+        if estimate is None:
+            # No estimate agreed with the one before it (views beside the robot disagree by
+            # centimetres): their mean still shows a chair that ended farther off than they
+            # disagree, and acting on it leaves at most that disagreement.
+            fallback = self._unsettled_estimate()
+            if fallback is not None:
+                estimate, spread, yaw_spread = fallback
+                slack = (spread, float(np.degrees(yaw_spread)))
+        if estimate is None:
+            self.feedback_message = "chair on its slot (no settled re-perception)"
+            return Status.SUCCESS
+        trans, yaw = placement_errors(estimate, slot, ObjectClass.CHAIR)
+        if (trans <= cfg.place_tolerance + slack[0]
+                and yaw <= np.degrees(cfg.place_yaw_tolerance) + slack[1]) \
+                or self.corrections >= cfg.max_corrections:
+            self.feedback_message = f"chair on its slot ({trans:.3f} m, {yaw:.1f} deg)"
+            return Status.SUCCESS
+        if trans > cfg.max_correction or yaw > np.degrees(cfg.max_correction_yaw):
+            self.emit(f"chair seen {trans:.2f} m, {yaw:.0f} deg off its slot: not a slide in the "
+                      f"grasp, placed without a correction")
+            self.feedback_message = "chair on its slot (the re-perception is implausible)"
+            return Status.SUCCESS
+        # The chair slid in the grasp: where it really sits in base_link now gives the goal.
+        offset = object_in_base(self.robot.state().pose, estimate)
+        self._goal = robot_goal_for_slot(slot, offset)
+        self._bb.set(Keys.PLACE_GOAL, np.asarray(self._goal, float).copy())
+        self.corrections += 1
+        how = "" if settled else f" (mean of {len(self._estimates)} unsettled estimates)"
+        self._stopped_at = None
+        self._estimates = []
+        self._best = (np.inf, now)
+        self.emit(f"chair {trans:.3f} m, {yaw:.1f} deg off its slot{how}: correction {self.corrections}")
+        self.feedback_message = f"correcting: {trans:.3f} m, {yaw:.1f} deg off the slot"
+        return Status.RUNNING
 
     def update(self) -> Status:
         from anticipate.control.chair import chair_push_velocity
@@ -101,11 +226,17 @@ class PushChairToSlot(RobotBehaviour):
             self.feedback_message = "grasp lost: holding still"
             return Status.RUNNING
         self._lost_since = None
+        if self._stopped_at is not None:
+            self.robot.stop_base()
+            return self._check_placement(now)
         cmd = chair_push_velocity(self.robot.state().pose, self._goal, self.config.chair)
         if cmd.reached:
             self.robot.stop_base()
-            self.feedback_message = "chair on its slot"
-            return Status.SUCCESS
+            self._stopped_at = now
+            self._last_estimate = None
+            self._estimates = []
+            self.feedback_message = "at the goal: re-perceiving the chair"
+            return Status.RUNNING
         if cmd.phase == "invalid":
             self.robot.stop_base()
             return self.fail("invalid_pose", "the robot pose or the chair goal is not finite")

@@ -13,7 +13,16 @@ from anticipate.scene import Area, ObjectClass
 
 from anticipate.behaviors.common import Keys, RobotBehaviour
 
-__all__ = ["LayoutEmpty", "SlotAndObjectAvailable", "UpdateLayout", "placement_errors"]
+__all__ = ["LayoutEmpty", "SlotAndObjectAvailable", "UpdateLayout", "placement_errors",
+           "placed_object_ids"]
+
+
+def placed_object_ids(placements) -> set[str]:
+    """Ids of the objects the mission has placed (``/mission/placements`` records).
+
+    They are on their slots, whatever a lagging scene model still shows in a pickup area: the
+    tasks never pick them again."""
+    return {str(p.get("object")) for p in (placements or []) if p.get("object")}
 
 
 class LayoutEmpty(RobotBehaviour):
@@ -34,13 +43,15 @@ class LayoutEmpty(RobotBehaviour):
 
 
 class SlotAndObjectAvailable(RobotBehaviour):
-    """SUCCESS when a slot of ``cls`` is left and an object of ``cls`` is in the pickup area."""
+    """SUCCESS when a slot of ``cls`` is left and an object of ``cls`` is in the pickup area
+    (objects the mission already placed do not count, see :func:`placed_object_ids`)."""
 
     def __init__(self, name: str, cls: ObjectClass | str, area_key: str, config: Config | None = None):
         super().__init__(name, config)
         self.cls = ObjectClass(cls)
         self.area_key = area_key
-        self._bb = self.bb((Keys.LAYOUT, Access.READ), (area_key, Access.READ))
+        self._bb = self.bb((Keys.LAYOUT, Access.READ), (area_key, Access.READ),
+                           (Keys.PLACEMENTS, Access.READ))
 
     def update(self) -> Status:
         layout = self.get(self._bb, Keys.LAYOUT)
@@ -48,8 +59,10 @@ class SlotAndObjectAvailable(RobotBehaviour):
             self.feedback_message = f"no {self.cls.value} slot left"
             return Status.FAILURE
         area: Area | None = self.get(self._bb, self.area_key)
+        placed = placed_object_ids(self.get(self._bb, Keys.PLACEMENTS))
         objects = [o for o in self.robot.scene_model().objects_of_class(self.cls)
-                   if np.all(np.isfinite(o.pose)) and (area is None or area.contains(o.pose[:2]))]
+                   if np.all(np.isfinite(o.pose)) and (area is None or area.contains(o.pose[:2]))
+                   and o.object_id not in placed]
         if not objects:
             self.feedback_message = f"no {self.cls.value} in the pickup area"
             return Status.FAILURE

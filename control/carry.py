@@ -269,7 +269,7 @@ def table_offset_from_grasps(grasp_poses: Mapping[str, np.ndarray], table_length
 
 
 def partner_holds_table(persons: Sequence[Person], table_pose, table_length: float, robot_xy,
-                        max_dist: float = 0.35) -> bool:
+                        max_dist: float = 0.35, occluded_within: float | None = None) -> bool:
     """Whether some person holds the table's far end (the end away from the robot).
 
     From the scene model alone: a person's wrist keypoint within ``max_dist`` (in the ground
@@ -282,6 +282,9 @@ def partner_holds_table(persons: Sequence[Person], table_pose, table_length: flo
         table_length: Its length along x, m.
         robot_xy: The robot's position.
         max_dist: Wrist to edge tolerance, m.
+        occluded_within: With a distance, a person whose root stands within it of the far end
+            but whose wrists the cameras do not see (occluded by the table or the robot: NaN
+            keypoints) counts as holding: a hidden hand is not a hand that let go.
     """
     pose = np.asarray(table_pose, dtype=float)
     rxy = np.asarray(robot_xy, dtype=float)[:2]
@@ -298,6 +301,10 @@ def partner_holds_table(persons: Sequence[Person], table_pose, table_length: flo
         wrists = wrists[np.all(np.isfinite(wrists), axis=1)]
         if len(wrists) and float(np.min(np.hypot(*(wrists - far).T))) <= max_dist:
             return True
+        if occluded_within is not None and not len(wrists):
+            root = np.asarray(person.root, dtype=float)[:2]
+            if np.all(np.isfinite(root)) and float(np.hypot(*(root - far))) <= occluded_within:
+                return True
     return False
 
 

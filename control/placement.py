@@ -18,7 +18,8 @@ import numpy as np
 from anticipate.geometry import angle_diff, se2_compose, se2_inverse, wrap_angle
 from anticipate.scene import Layout, ObjectClass, Slot
 
-__all__ = ["object_in_base", "slot_orientation_for_carry", "robot_goal_for_slot", "update_goal"]
+__all__ = ["object_in_base", "slot_orientation_for_carry", "robot_goal_for_slot", "fillable_slots",
+           "update_goal"]
 
 
 def object_in_base(robot_pose, object_pose) -> np.ndarray:
@@ -57,15 +58,60 @@ def robot_goal_for_slot(slot: Slot, robot_offset, robot_pose=None) -> np.ndarray
     return se2_compose(target, se2_inverse(offset))
 
 
+def fillable_slots(slots: Sequence[Slot], origin, half_width: float) -> list[Slot]:
+    """The slots that can be filled now without closing the way to another free slot.
+
+    A carried table sweeps a band on its straight way from where it comes from (``origin``, e.g.
+    the pickup area's centre) to its slot. A free slot standing in the band of another free slot
+    (within ``half_width`` of the segment between ``origin`` and that slot) is filled after it:
+    a room is filled from its far end, so no table is carried past one already placed. The slot
+    farthest along any band is never held back, so the result is empty only for empty input.
+
+    Args:
+        slots: The free slots (one class).
+        origin: ``(x, y)`` the objects come from; None returns ``slots`` unchanged.
+        half_width: Half the width of the swept band, m (a table carried with its long axis across
+            its way: half its length plus a person or the robot at its end).
+    """
+    slots = list(slots)
+    if origin is None or len(slots) < 2:
+        return slots
+    o = np.asarray(origin, dtype=float)[:2]
+    if o.shape != (2,) or not np.all(np.isfinite(o)):
+        return slots
+    blocked = set()
+    for target in slots:
+        d = np.array([target.x, target.y]) - o
+        length = float(np.hypot(*d))
+        if length < 1e-9:
+            continue
+        u = d / length
+        for other in slots:
+            if other is target:
+                continue
+            r = np.array([other.x, other.y]) - o
+            along = float(r @ u)
+            if 0.0 < along < length and abs(float(r[0] * u[1] - r[1] * u[0])) < half_width:
+                blocked.add(other.slot_id)
+    return [s for s in slots if s.slot_id not in blocked] or slots
+
+
 def update_goal(layout: Layout | Sequence[Slot], robot_pose, object_in_base_pose,
-                cls: ObjectClass | str) -> tuple[Slot, np.ndarray] | None:
+                cls: ObjectClass | str, origin=None,
+                half_width: float = 0.0) -> tuple[Slot, np.ndarray] | None:
     """``update_goal`` of Algorithm 3, line 2: the slot of class ``cls`` whose robot goal is closest.
+
+    Beyond the paper, with ``origin`` the candidates are the :func:`fillable_slots` (a slot that
+    stands in the way to another free slot is filled after it), so that the pair never carries a
+    table past one already placed.
 
     Args:
         layout: The remaining layout (filled slots already removed), or a list of slots.
         robot_pose: Current robot pose in ``map``.
         object_in_base_pose: Carried object's pose in ``base_link`` (the grasp offset).
         cls: Class of the carried object.
+        origin: Where the objects come from (the pickup area's centre), or None.
+        half_width: Half-width of the band a carried object sweeps (:func:`fillable_slots`), m.
 
     Returns:
         ``(slot, robot_goal_pose)``, or None when no slot of that class is left or inputs are NaN.
@@ -78,6 +124,8 @@ def update_goal(layout: Layout | Sequence[Slot], robot_pose, object_in_base_pose
     cls = ObjectClass(cls)
     slots = layout.of_class(cls) if isinstance(layout, Layout) else [
         s for s in layout if ObjectClass(s.cls) is cls]
+    if origin is not None:
+        slots = fillable_slots(slots, origin, half_width)
     best, best_goal, best_d = None, None, float("inf")
     for slot in slots:
         goal = robot_goal_for_slot(slot, offset, pose)

@@ -11,7 +11,11 @@ ground truth (the simulated person *is* the world: it may know where the tables 
     guide (either)        --no 5 cm of progress for stall_time--> settle (it gives up)
     lower --hands back at grip height--> release: done
     any carrying state    --world.time >= let_go_at--> let_go (released mid-carry, walks off)
-    done --repeat and tables left in the pickup area--> approach (the next table)
+    done --repeat and tables left in the pickup area--> approach (the next table); a retreat that
+         a wall stops (no 5 cm of progress for STALL_TIME) ends where the person stands
+
+Walks (to its end of a table, stepping back) go round the furniture (:func:`plan_walk`): people
+here do not push tables or chairs out of their way.
 
 The person's choices are seeded (``rng``): which table and which end in the pickup area, whether
 and where it changes its mind on the way (probability ``p_switch``: the other end or another
@@ -41,8 +45,8 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from anticipate.errors import UserError
-from anticipate.geometry import (angle_diff, fold_pi, se2_between, se2_compose, transform_points,
-                                 wrap_angle)
+from anticipate.geometry import (angle_diff, fold_pi, point_in_polygon, rectangle_corners,
+                                 se2_between, se2_compose, transform_points, wrap_angle)
 from anticipate.scene import Area, ObjectClass, Slot
 
 __all__ = [
@@ -53,7 +57,98 @@ __all__ = [
     "CoCarrier",
     "validate_cocarrier_params",
     "cocarrier_params",
+    "plan_walk",
 ]
+
+BODY_CLEARANCE = 0.4
+"""A walking person keeps its root this far from the furniture it walks round (body radius
+0.25 m and a margin), m: people here do not push furniture out of their way."""
+
+STALL_TIME = 2.0
+"""A walk that made no 5 cm of progress for this long is over (a wall or furniture stopped the
+person where it stands), s."""
+
+
+def _segment_hits_polygon(a: np.ndarray, b: np.ndarray, poly: np.ndarray) -> bool:
+    """Whether the segment ``a-b`` touches the convex polygon ``poly`` ``(n, 2)``."""
+    if point_in_polygon(a, poly) or point_in_polygon(b, poly):
+        return True
+    d = b - a
+    for i in range(len(poly)):
+        p, q = poly[i], poly[(i + 1) % len(poly)]
+        e = q - p
+        den = d[0] * e[1] - d[1] * e[0]
+        if abs(den) < 1e-12:
+            continue
+        w = p - a
+        t = (w[0] * e[1] - w[1] * e[0]) / den
+        u = (w[0] * d[1] - w[1] * d[0]) / den
+        if 0.0 <= t <= 1.0 and 0.0 <= u <= 1.0:
+            return True
+    return False
+
+
+def plan_walk(start, goal, footprints: Sequence[np.ndarray],
+              clearance: float = BODY_CLEARANCE) -> list[np.ndarray]:
+    """A short walk from ``start`` to ``goal`` round rectangular furniture (visibility graph).
+
+    Args:
+        start: ``(x, y)``.
+        goal: ``(x, y)``.
+        footprints: Each piece of furniture as ``(pose (3,), length, width)`` packed in an array
+            ``[x, y, theta, length, width]``.
+        clearance: Distance kept from every footprint, m. A footprint that already contains the
+            start or the goal (the person stands right at it) is only kept out of by a tenth of
+            that, so it can walk away from or up to it.
+
+    Returns:
+        The waypoints after ``start``, ending with ``goal`` (just ``[goal]`` when the straight
+        line is clear or no way round is found).
+    """
+    a = np.asarray(start, dtype=float)[:2]
+    g = np.asarray(goal, dtype=float)[:2]
+    blocks: list[np.ndarray] = []
+    nodes: list[np.ndarray] = [a, g]
+    for f in footprints:
+        f = np.asarray(f, dtype=float)
+        pose, length, width = f[:3], float(f[3]), float(f[4])
+        poly = rectangle_corners(pose, length + 2 * clearance, width + 2 * clearance)
+        if point_in_polygon(a, poly) or point_in_polygon(g, poly):
+            small = 0.1 * clearance
+            blocks.append(rectangle_corners(pose, length + 2 * small, width + 2 * small))
+            continue
+        blocks.append(poly)
+        # corner nodes a little outside the kept-out rectangle, so legs between them are clear
+        nodes.extend(rectangle_corners(pose, length + 2 * clearance + 0.1, width + 2 * clearance + 0.1))
+
+    def clear(p: np.ndarray, q: np.ndarray) -> bool:
+        return not any(_segment_hits_polygon(p, q, poly) for poly in blocks)
+
+    if clear(a, g):
+        return [g]
+    usable = [0, 1] + [i for i in range(2, len(nodes))
+                       if not any(point_in_polygon(nodes[i], poly) for poly in blocks)]
+    dist = {i: math.inf for i in usable}
+    prev: dict[int, int] = {}
+    dist[0] = 0.0
+    todo = set(usable)
+    while todo:
+        i = min(todo, key=lambda k: dist[k])
+        if dist[i] == math.inf or i == 1:
+            break
+        todo.discard(i)
+        for j in todo:
+            step = float(np.hypot(*(nodes[j] - nodes[i])))
+            if dist[i] + step < dist[j] and clear(nodes[i], nodes[j]):
+                dist[j] = dist[i] + step
+                prev[j] = i
+    if dist[1] == math.inf:
+        return [g]
+    path, k = [], 1
+    while k != 0:
+        path.append(nodes[k].copy())
+        k = prev[k]
+    return path[::-1]
 
 MODES = ("anticipation", "baseline")
 """``anticipation``: the person hands the final approach over to the robot; ``baseline``: the person
@@ -78,8 +173,14 @@ PARAM_SCHEMA: dict[str, tuple[str, float | None, float | None, Any, str]] = {
                     "Which end of the table it takes: 'lead' the end toward its intended slot (it "
                     "walks ahead, the robot follows forward, as in the paper's Fig. 4), 'near' the "
                     "end nearer to it, or a random one."),
-    "slot_choice": ("choice:nearest|random", None, None, "nearest",
-                    "Which free table slot it intends: the nearest or a random one."),
+    "slot_choice": ("choice:nearest|random|fill_order", None, None, "nearest",
+                    "Which free table slot it intends: the nearest, a random one, or the nearest "
+                    "of those that stand in no other free slot's way from the pickup area (a "
+                    "person who fills a room from its far end, so no table is carried past one "
+                    "already placed: control.placement.fillable_slots)."),
+    "approach_half_width": ("float", 0.0, 5.0, 1.6,
+                            "fill_order: half-width of the band a carried table sweeps on its "
+                            "way to a slot, m (as the robot's carry.approach_half_width)."),
     "p_switch": ("float", 0.0, 1.0, 0.0, "Probability it changes its mind on the way."),
     "switch_min_dist": ("float", 0.0, 20.0, 1.5, "It changes its mind between these distances ..."),
     "switch_max_dist": ("float", 0.0, 20.0, 3.0, "... from its first target, m."),
@@ -109,7 +210,8 @@ PARAM_SCHEMA: dict[str, tuple[str, float | None, float | None, Any, str]] = {
                           "Anticipation: table still this long after handover: it sets down, s."),
     "hesitation_rate": ("float", 0.0, 5.0, 0.05, "Pauses per second of carrying, 1/s."),
     "hesitation_duration": ("float", 0.0, 20.0, 1.0, "Mean pause length (uniform 0.5x-1.5x), s."),
-    "retreat_distance": ("float", 0.0, 5.0, 1.0, "After setting down it steps back this far, m."),
+    "retreat_distance": ("float", 0.0, 5.0, 1.0,
+                         "After setting down it steps back this far (less where a wall stops it), m."),
     "repeat": ("bool", None, None, True, "After one table, go for the next one in the pickup area."),
     "rest_time": ("float", 0.0, 60.0, 2.0, "Pause between two tables, s."),
     "let_go_at": ("float?", 0.0, None, None,
@@ -281,6 +383,8 @@ class CoCarrier:
         self._best_dist: float | None = None
         self._best_time = 0.0
         self._last_tick_time: float | None = None
+        self._walk_progress: tuple[np.ndarray, float] | None = None
+        self._retreat_over = False
         self._begin_approach()
         if attach:
             world.add_step_hook(self.tick)
@@ -403,6 +507,10 @@ class CoCarrier:
         if self.params["slot_choice"] == "random":
             slot = free[int(self.rng.integers(len(free)))]
         else:
+            if self.params["slot_choice"] == "fill_order":
+                from anticipate.control.placement import fillable_slots
+
+                free = fillable_slots(free, self.pickup_area.centre, self.params["approach_half_width"])
             slot = free[int(np.argmin([np.hypot(s.x - pose[0], s.y - pose[1]) for s in free]))]
         err = self.rng.normal(0.0, 1.0, 3) * [self.params["sigma_pos"], self.params["sigma_pos"],
                                               self.params["sigma_yaw"]]
@@ -432,11 +540,35 @@ class CoCarrier:
             if along < -0.5 * self.table_length:
                 self._detours.append(beside - self.side * reach)
             self._detours.append(beside + self.side * reach)
+        # each leg round the other furniture (people here do not push it out of their way)
+        legs, here = [], me
+        for point in [*self._detours, goal]:
+            legs += plan_walk(here, point, self._footprints(exclude=self.table_id))
+            here = point
+        self._detours = legs[:-1]
         self._walking_detour = bool(self._detours)
         if self._detours:
             self.person.walk_to(self._detours.pop(0), self.params["walk_speed"])
         else:
             self.person.walk_to(goal, self.params["walk_speed"], self._facing_yaw(pose, self.side))
+
+    def _footprints(self, exclude: str | None = None) -> list[np.ndarray]:
+        """Ground-truth footprints ``[x, y, theta, length, width]`` of the furniture but
+        ``exclude`` (the person is the world: it sees where everything stands)."""
+        specs = getattr(self.world, "object_specs", {}) or {}
+        out = []
+        for oid in getattr(self.world, "object_bodies", {}):
+            if oid == exclude:
+                continue
+            pose = np.asarray(self.world.object_pose(oid), dtype=float)
+            if not np.all(np.isfinite(pose)):
+                continue
+            spec = specs.get(oid)
+            size = getattr(spec, "size", None)
+            length, width = ((float(size[0]), float(size[1])) if size is not None
+                             else (self.table_length, self.table_width))
+            out.append(np.array([pose[0], pose[1], pose[2], length, width]))
+        return out
 
     def _begin_approach(self) -> None:
         self.table_id = self._choose_table()
@@ -735,11 +867,33 @@ class CoCarrier:
         self._log("release", table=self.table_id, reason=reason, table_pose=pose.tolist())
         retreat = self._end_point(pose, self.side,
                                   self.params["stand_off"] + self.params["retreat_distance"])
-        self.person.walk_to(retreat, self.params["walk_speed"])
+        path = plan_walk(self._my_xy(), retreat, self._footprints())
+        self._detours = path[:-1]
+        self._walking_detour = False
+        self.person.walk_to(path[0], self.params["walk_speed"])
+        self._retreat_over = False
+        self._walk_progress = (self._my_xy(), self.now)
         self._set_state("done", table=self.table_id)
 
     def _tick_done(self, dt: float) -> None:
-        if not self.person.arrived:
+        if not self.person.arrived and not self._retreat_over:
+            # Stepping back: a wall behind it (a slot by the wall) stops it where it stands.
+            me = self._my_xy()
+            ref, since = self._walk_progress or (me, self.now)
+            if float(np.hypot(*(me - ref))) > 0.05:
+                self._walk_progress = (me, self.now)
+                return
+            if self.now - since < STALL_TIME:
+                return
+            self._detours = []
+            self.person.stop()
+            self._retreat_over = True
+            self._log("retreat_blocked", at=me.tolist())
+            self._t_state = self.now
+            return
+        if self._detours:
+            self.person.walk_to(self._detours.pop(0), self.params["walk_speed"])
+            self._walk_progress = (self._my_xy(), self.now)
             return
         if self.params["repeat"] and self.now - self._t_state >= self.params["rest_time"]:
             if self.tables_in_area():

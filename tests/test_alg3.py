@@ -201,3 +201,27 @@ def test_partner_holds_table_from_wrist_keypoints():
     assert not partner_holds_table([holder], [np.nan, 0, 0], 1.6, robot_xy)
     # the same person at the robot's end does not count
     assert not partner_holds_table([holder], table, 1.6, [3.75, 3.0])
+
+
+def test_partner_with_hidden_wrists_at_the_far_end_still_holds():
+    """The cameras lose the co-carrier's wrists behind the table: occluded is not let go."""
+    from anticipate.control.carry import partner_holds_table
+    from anticipate.scene import NUM_KEYPOINTS, Person
+
+    table = [5.0, 3.0, 0.0]
+    robot_xy = [6.25, 3.0]          # far end at x = 4.2
+    kp = np.full((NUM_KEYPOINTS, 3), np.nan)
+    kp[11] = [3.85, 3.1, 0.9]       # hips seen, wrists hidden
+    kp[12] = [3.85, 2.9, 0.9]
+    hidden = Person(1, kp, np.zeros(3), 0.0)
+    assert not partner_holds_table([hidden], table, 1.6, robot_xy, 0.5)
+    assert partner_holds_table([hidden], table, 1.6, robot_xy, 0.5, occluded_within=0.8)
+    # walked off with hidden wrists: not holding
+    away = Person(1, kp + [-1.5, 0.0, 0.0], np.zeros(3), 0.0)
+    assert not partner_holds_table([away], table, 1.6, robot_xy, 0.5, occluded_within=0.8)
+    # wrists seen away from the table: not holding, whatever the body
+    kp2 = kp.copy()
+    kp2[9] = [3.0, 3.6, 1.0]
+    kp2[10] = [3.0, 2.4, 1.0]
+    assert not partner_holds_table([Person(1, kp2, np.zeros(3), 0.0)], table, 1.6, robot_xy, 0.5,
+                                   occluded_within=0.8)

@@ -353,3 +353,20 @@ def test_a_new_task_does_not_start_from_the_previous_tasks_goal():
     runner.step(3)
     assert _get(Keys.PICKUP_GOAL) is None and _get(Keys.OBJECT_ID) is None
     assert robot.navigations == []
+
+
+def test_slot_and_table_available_ignores_a_table_the_mission_placed():
+    """The scene model still shows a placed table in the pickup area (it lags): not a candidate."""
+    from anticipate.behaviors.layout import SlotAndObjectAvailable
+    from anticipate.runner import MissionRunner
+    from anticipate.scene import ObjectClass
+    from anticipate.testing.scripted import lab_world
+
+    cfg = Config()
+    robot, bb = lab_world(cfg)
+    leaf = SlotAndObjectAvailable("table?", ObjectClass.TABLE, Keys.TABLE_AREA, cfg)
+    assert MissionRunner(leaf, robot, cfg, dict(bb)).step() is Status.SUCCESS
+    bb[Keys.PLACEMENTS] = [{"id": "T0", "object": "table_1", "class": "table"}]
+    leaf = SlotAndObjectAvailable("table?", ObjectClass.TABLE, Keys.TABLE_AREA, cfg)
+    assert MissionRunner(leaf, robot, cfg, bb).step() is Status.FAILURE
+    assert "no table in the pickup area" in leaf.feedback_message

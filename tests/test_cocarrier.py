@@ -419,3 +419,87 @@ def test_hook_registered_twice_ticks_once_per_step():
         return [(round(e.time, 3), e.name) for e in cc.events]
 
     assert trace(False) == trace(True)
+
+
+def _inside_rect(xy, pose, length, width, margin):
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    d = np.asarray(xy, float)[:2] - np.asarray(pose, float)[:2]
+    return abs(c * d[0] + s * d[1]) < 0.5 * length + margin and abs(-s * d[0] + c * d[1]) < 0.5 * width + margin
+
+
+def test_plan_walk_goes_round_furniture_and_straight_when_clear():
+    from anticipate.sim.cocarrier import plan_walk
+
+    table = np.array([5.0, 0.0, math.pi / 2, 1.6, 0.8])
+    assert len(plan_walk([0.0, 3.0], [10.0, 3.0], [table])) == 1  # clear line: straight
+    path = plan_walk([0.0, 0.0], [10.0, 0.0], [table])
+    assert len(path) >= 2
+    np.testing.assert_allclose(path[-1], [10.0, 0.0])
+    pts = np.vstack([[0.0, 0.0], *path])
+    for a, b in zip(pts[:-1], pts[1:]):
+        for t in np.linspace(0.0, 1.0, 200):
+            assert not _inside_rect(a + t * (b - a), table[:3], 1.6, 0.8, 0.3)
+    # standing right at a table (it just set it down) it still walks away
+    assert len(plan_walk([5.0, -1.1], [5.0, -3.0], [table])) >= 1
+
+
+def test_fill_order_takes_the_nearest_slot_that_blocks_no_other():
+    """Two slots one behind the other as seen from the pickup area: the far one first."""
+    world = FakeWorld({"table_1": [2.5, 3.5, 0.0]})
+    person = FakePerson(world, (1.0, 3.5))
+    world.person = person
+    near = Slot("near", ObjectClass.TABLE, 6.0, 3.5, 0.0)
+    far = Slot("far", ObjectClass.TABLE, 9.0, 3.5, 0.0)
+    params = {"sigma_pos": 0.0, "sigma_yaw": 0.0}
+    cc = CoCarrier(person, world, {**params, "slot_choice": "fill_order"}, np.random.default_rng(0),
+                   tables=["table_1"], pickup_area=AREA, slots=[near, far],
+                   robot_holding=lambda tid: True)
+    assert cc.slot.slot_id == "far"
+    nearest = CoCarrier(person, world, {**params, "slot_choice": "nearest"}, np.random.default_rng(0),
+                        tables=["table_1"], pickup_area=AREA, slots=[near, far],
+                        robot_holding=lambda tid: True, attach=False)
+    assert nearest.slot.slot_id == "near"
+    # a table on the far slot: the near one is free to fill
+    world.poses["table_9"] = np.array([far.x, far.y, 0.0])
+    world.object_bodies["table_9"] = 9
+    cc.tables.append("table_9")
+    cc.slot, cc.target = None, None
+    cc._choose_target()
+    assert cc.slot.slot_id == "near"
+
+
+def test_approach_walks_round_a_table_in_the_way():
+    world = FakeWorld({"table_1": [2.5, 3.5, 0.0], "table_2": [2.5, 2.2, 0.0]})
+    person = FakePerson(world, (2.5, 5.0))
+    world.person = person
+    cc = CoCarrier(person, world, {"p_switch": 0.0, "side_choice": "near", "table_choice": "random"},
+                   np.random.default_rng(3), tables=["table_2"], pickup_area=AREA, slots=SLOTS,
+                   robot_holding=lambda tid: False)
+    assert cc.table_id == "table_2"
+    while world.time < 30.0 and cc.state != "wait":
+        world.step()
+        assert not _inside_rect(person.xy, world.poses["table_1"], 1.6, 0.8, 0.2), person.xy
+    assert cc.state == "wait"
+
+
+def test_retreat_stopped_by_a_wall_still_goes_for_the_next_table():
+    """After setting a table down by a wall, the person cannot step back as far as it wants:
+    it stops there and comes back for the next table (it used to wait forever)."""
+
+    class WalledPerson(FakePerson):
+        def update(self, dt):
+            super().update(dt)
+            self.xy[1] = max(self.xy[1], 1.0)  # a wall at y = 1
+
+    world = FakeWorld({"table_1": [7.8, 1.9, math.pi / 2], "table_2": [2.5, 3.5, 0.0]})
+    person = WalledPerson(world, (7.8, 1.0))
+    world.person = person
+    cc = CoCarrier(person, world, {"rest_time": 1.0}, np.random.default_rng(0),
+                   tables=["table_1", "table_2"], pickup_area=AREA, slots=SLOTS,
+                   robot_holding=lambda tid: False)
+    cc.table_id, cc.side = "table_1", -1
+    cc._set_down("test")
+    assert cc.state == "done"
+    run(world, cc, lambda c: c.state == "approach", t_max=20.0)
+    assert cc.state == "approach" and cc.table_id == "table_2"
+    assert any(e.name == "retreat_blocked" for e in cc.events)

@@ -68,3 +68,30 @@ def test_object_in_base_roundtrip():
     robot = np.array([1.0, 2.0, 0.3])
     obj = np.array([2.0, 3.0, 1.0])
     np.testing.assert_allclose(se2_compose(robot, object_in_base(robot, obj)), obj, atol=1e-12)
+
+
+def test_fillable_slots_hold_back_a_slot_in_the_way_of_another():
+    from anticipate.control.placement import fillable_slots
+
+    near = Slot("near", ObjectClass.TABLE, 5.0, 0.2, 0.0)
+    far = Slot("far", ObjectClass.TABLE, 9.0, 0.0, 0.0)
+    aside = Slot("aside", ObjectClass.TABLE, 5.0, 4.0, 0.0)
+    got = [s.slot_id for s in fillable_slots([near, far, aside], (0.0, 0.0), 1.0)]
+    assert got == ["far", "aside"]
+    assert [s.slot_id for s in fillable_slots([near, aside], (0.0, 0.0), 1.0)] == ["near", "aside"]
+    assert fillable_slots([near, far], None, 1.0) == [near, far]
+    assert fillable_slots([], (0.0, 0.0), 1.0) == []
+
+
+def test_update_goal_with_an_origin_anticipates_the_far_slot_first():
+    from anticipate.control.placement import update_goal
+
+    near = Slot("near", ObjectClass.TABLE, 5.0, 0.0, 0.0)
+    far = Slot("far", ObjectClass.TABLE, 9.0, 0.0, 0.0)
+    offset = np.array([1.2, 0.0, 0.0])
+    robot = np.array([1.0, 0.0, 0.0])
+    assert update_goal([near, far], robot, offset, ObjectClass.TABLE)[0].slot_id == "near"
+    slot, goal = update_goal([near, far], robot, offset, ObjectClass.TABLE, origin=(0.0, 0.0),
+                             half_width=1.0)
+    assert slot.slot_id == "far"
+    np.testing.assert_allclose(goal, [7.8, 0.0, 0.0], atol=1e-9)

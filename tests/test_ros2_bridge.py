@@ -438,7 +438,6 @@ def test_chair_mission_over_ros_matches_in_process(bridge, scenario_file, tmp_pa
                                                  "rtf", "stalls", "latency")}, indent=1))
     assert set(REPORT_KEYS) <= set(report)
     assert report["ground_truth"] is True and report["sim_clock"] is True
-    assert report["latency"]["goal"]["n"] >= 1 and report["latency"]["trajectory"]["n"] >= 1
     assert report["collisions"] == 0
     # Through the bridge: navigation (goal_pose), pre-grasp arms, head, onboard perception of the
     # rendered head camera, base alignment, Cartesian reach and both grippers holding the backrest,
@@ -452,6 +451,7 @@ def test_chair_mission_over_ros_matches_in_process(bridge, scenario_file, tmp_pa
         assert known, proc.stdout + proc.stderr
         pytest.xfail(f"chair mission over ROS did not finish: {known[0].strip()}")
     assert "] grasped" in proc.stdout, proc.stdout + proc.stderr
+    assert report["latency"]["goal"]["n"] >= 1 and report["latency"]["trajectory"]["n"] >= 1
     assert proc.returncode == 0 and report["chairs_placed"] == 1
 
     local = _in_process_mission(scenario_file, report["mission_start_s"])

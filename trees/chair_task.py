@@ -16,7 +16,7 @@ from anticipate.config import Config
 from anticipate.scene import ObjectClass
 
 from anticipate.trees.navigation import create_navigation_subtree
-from anticipate.trees.table_task import create_grasp_subtree
+from anticipate.trees.table_task import create_arms_home, create_grasp_subtree
 
 __all__ = ["create_chair_task", "create_chair_release_subtree"]
 
@@ -24,7 +24,7 @@ __all__ = ["create_chair_task", "create_chair_release_subtree"]
 def create_chair_task(config: Config | None = None,
                       perceive: Perceiver | None = None) -> py_trees.behaviour.Behaviour:
     """One chair: clear the task keys -> select it and its slot -> drive behind the backrest -> grasp (retry with
-    re-perception) -> push to the slot -> release -> update layout. No compliance.
+    re-perception) -> push to the slot -> release -> update layout -> arms home. No compliance.
 
     Args:
         config: Config.
@@ -44,16 +44,18 @@ def create_chair_task(config: Config | None = None,
         create_navigation_subtree("Drive behind the chair", Keys.PICKUP_GOAL, cfg),
         create_grasp_subtree("Grasp backrest", ObjectClass.CHAIR, cfg, perceive),
         push,
-        create_chair_release_subtree("Release chair", cfg),
+        create_chair_release_subtree("Release chair", cfg, arms_home=False),
         UpdateLayout("Update layout", cfg),
+        create_arms_home("Arms home", cfg),
     ])
 
 
-def create_chair_release_subtree(name: str, config: Config | None = None) -> py_trees.behaviour.Behaviour:
+def create_chair_release_subtree(name: str, config: Config | None = None,
+                                 arms_home: bool = True) -> py_trees.behaviour.Behaviour:
     """Letting go of the backrest: open, retract up, back the base off (the hands are over the
-    backrest, the way home would sweep through it), arms home."""
+    backrest, the way home would sweep through it), arms home (unless ``arms_home=False``)."""
     cfg = config or Config()
-    return Sequence(name, memory=True, children=[
+    seq = Sequence(name, memory=True, children=[
         StopBase("Stop", cfg),
         DisableCompliance("Compliance off", cfg),
         # the fingers may still jitter on the backrest's faces when the first open times out
@@ -61,5 +63,7 @@ def create_chair_release_subtree(name: str, config: Config | None = None) -> py_
                                   num_failures=3),
         RetractFromGrasp("Retract", cfg),
         BackAway("Back away", config=cfg),
-        MoveArmsHome("Arms home", cfg),
     ])
+    if arms_home:
+        seq.add_child(MoveArmsHome("Arms home", cfg))
+    return seq

@@ -22,7 +22,7 @@ from anticipate.scene import ObjectClass
 
 from anticipate.trees.navigation import create_navigation_subtree
 
-__all__ = ["create_grasp_subtree", "create_release_subtree", "create_table_task"]
+__all__ = ["create_grasp_subtree", "create_release_subtree", "create_arms_home", "create_table_task"]
 
 
 def create_grasp_subtree(name: str, cls: ObjectClass | str, config: Config | None = None,
@@ -48,18 +48,28 @@ def create_grasp_subtree(name: str, cls: ObjectClass | str, config: Config | Non
 
 
 def create_release_subtree(name: str, config: Config | None = None,
-                           lower: bool = False) -> py_trees.behaviour.Behaviour:
+                           lower: bool = False, arms_home: bool = True) -> py_trees.behaviour.Behaviour:
     """Placing is the grasp in reverse: stiff arms, open, retract along the approach, arms home.
 
-    ``lower``: the opened hands move down before retracting (a table's edge rests on them)."""
+    ``lower``: the opened hands move down before retracting (a table's edge rests on them).
+    ``arms_home=False`` leaves the last step to the caller (see :func:`create_arms_home`)."""
     cfg = config or Config()
-    return Sequence(name, memory=True, children=[
+    children = [
         StopBase("Stop", cfg),
         DisableCompliance("Compliance off", cfg),
         SetGrippers("Open grippers", closed=False, config=cfg),
         RetractFromGrasp("Retract", cfg, lower=lower),
-        MoveArmsHome("Arms home", cfg),
-    ])
+    ]
+    if arms_home:
+        children.append(MoveArmsHome("Arms home", cfg))
+    return Sequence(name, memory=True, children=children)
+
+
+def create_arms_home(name: str = "Arms home", config: Config | None = None) -> py_trees.behaviour.Behaviour:
+    """Arms home, tried twice: after a placement the layout is updated first, so an arm that does
+    not converge once (a finger caught on the edge it let go) does not undo a placed object."""
+    cfg = config or Config()
+    return py_trees.decorators.Retry(name, MoveArmsHome(f"{name}: move", cfg), num_failures=2)
 
 
 def create_table_task(config: Config | None = None, anticipation: bool = True,
@@ -71,6 +81,7 @@ def create_table_task(config: Config | None = None, anticipation: bool = True,
         ClearTask -> WaitForPerson -> Parallel[AnticipatePickupPose (Alg. 2, SUCCESS when done),
                                   navigation to /task/pickup_goal (follows the goal)]
         -> grasp (retry with re-perception) -> compliance on -> carry (Alg. 3) -> place -> update layout
+        -> arms home
 
     Baseline: TouchscreenInput -> navigation -> the same, with Alg. 3 without the goal term.
     A person who lets go mid-carry: the arms release the table safely and the task fails with
@@ -108,8 +119,9 @@ def create_table_task(config: Config | None = None, anticipation: bool = True,
         create_grasp_subtree("Grasp table", ObjectClass.TABLE, cfg, perceive),
         EnableCompliance("Compliance on", None, cfg),
         carry,
-        create_release_subtree("Place table", cfg, lower=True),
+        create_release_subtree("Place table", cfg, lower=True, arms_home=False),
         UpdateLayout("Update layout", cfg),
+        create_arms_home("Arms home", cfg),
     ]
     name = "Table task" if anticipation else "Table task (baseline)"
     return Sequence(name, memory=True, children=steps)

@@ -46,19 +46,24 @@ areas:
   chair_pickup: [[16.2, 1.0], [19.2, 1.0], [19.2, 7.0], [16.2, 7.0]]
   layout: [[9.5, 1.0], [15.0, 1.0], [15.0, 7.0], [9.5, 7.0]]
 slots:
-  # Two rows of two tables (25 cm apart), a chair at the outer table of each row facing it.
-  - {id: slot_t1, class: table, pose: [10.8, 5.4, 1.57079633]}
-  - {id: slot_t2, class: table, pose: [11.85, 5.4, 1.57079633]}
-  - {id: slot_t3, class: table, pose: [10.8, 2.2, 1.57079633]}
-  - {id: slot_t4, class: table, pose: [11.85, 2.2, 1.57079633]}
-  - {id: slot_c1, class: chair, pose: [12.6, 5.4, 3.14159265]}
-  - {id: slot_c2, class: chair, pose: [12.6, 2.2, 3.14159265]}
+  # Two rows of two tables with room for a chair between them (1.6 m between neighbours, 1.9 m
+  # between the rows), a chair at the outer table of each row facing it (paper Fig. 7). The
+  # carries come from the pickup area to the north-west: a slot in another free slot's way is
+  # filled after it (far slots first), so no table is carried past one already placed.
+  - {id: slot_t1, class: table, pose: [10.2, 5.6, 1.57079633]}
+  - {id: slot_t2, class: table, pose: [12.6, 5.6, 1.57079633]}
+  - {id: slot_t3, class: table, pose: [10.2, 2.1, 1.57079633]}
+  - {id: slot_t4, class: table, pose: [12.6, 2.1, 1.57079633]}
+  - {id: slot_c1, class: chair, pose: [13.35, 5.6, 3.14159265]}
+  - {id: slot_c2, class: chair, pose: [13.35, 2.1, 3.14159265]}
 people:
   - id: operator
     role: co-carrier
     # Starts nearest to table_4: it takes the tables from east to west, so no carried table
-    # sweeps through one still standing (each goes south-east to the layout area).
+    # sweeps through one still standing (each goes south-east to the layout area), and fills
+    # the slots from the far end (a slot in another free slot's way after it).
     start: [6.3, 6.4, 1.57079633]
+    params: {slot_choice: fill_order}
   - id: walker_1
     # Comes round the occluding wall's end and crosses the robot's way to the tables' north
     # ends; it keeps out of the carrying lanes and the layout area (people here do not walk
