@@ -215,8 +215,10 @@ class AlignAndPerceive(RobotBehaviour):
         target = self.robot.scene_model().object(object_id) if object_id else None
         if target is None:
             return f"object {object_id!r} is not in the scene model"
-        # the standpoint is fixed from the phase's start (the base was stopped for it)
-        return self.perceive(self.robot, target, self.config, not_before=self._phase_start)
+        # The second perception, which places the grasp, must see the object from where the
+        # base stopped after aligning; the first only sets the alignment target.
+        not_before = self._phase_start if self._phase == "perceive_again" else None
+        return self.perceive(self.robot, target, self.config, not_before=not_before)
 
     def update(self) -> Status:
         now = self.now()

@@ -603,6 +603,10 @@ class SimRobot:
         idx = [self.joint_index[n] for n in self._finger_names[arm]]
         return float(sum(s[0] for s in p.getJointStates(self.body, idx, **self._cid)))
 
+    def gripper_commanded_closed(self, arm: str) -> bool:
+        """The last command to the gripper of ``arm`` was to close."""
+        return self._gripper_closed[arm]
+
     def gripper_settled(self, arm: str) -> bool:
         """The fingers have stopped after the last open/close command."""
         return self._gripper_settled[arm]

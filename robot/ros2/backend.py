@@ -373,6 +373,7 @@ class Ros2Robot(RobotInterface):
         self._virtual_time = -math.inf
         self._gripper_closed: dict[str, float | None] = {arm: None for arm in self.arms}
         self._holding: dict[str, bool] = {arm: False for arm in self.arms}
+        self._compliance_pending = None
         self._compliance = False
         self._compliance_request: ActionHandle | None = None
 
@@ -972,13 +973,11 @@ class Ros2Robot(RobotInterface):
         future = self._compliance_client.call_async(SetBool.Request(data=bool(enabled)))
 
         def done(fut) -> None:
-            res = fut.result() if not fut.cancelled() and fut.exception() is None else None
-            if res is not None and res.success:
-                with self._lock:
-                    self._compliance = bool(enabled)
-            else:
+            if not self._apply_compliance_result(fut, enabled):
                 self._warn("compliance", f"compliance {'on' if enabled else 'off'} refused by {name}")
 
+        with self._lock:
+            self._compliance_pending = (future, bool(enabled))
         future.add_done_callback(done)
         self._compliance_request = _ServiceHandle(
             future, f"compliance {'on' if enabled else 'off'}", 5.0, self)
@@ -987,7 +986,24 @@ class Ros2Robot(RobotInterface):
         """The handle of the last :meth:`set_compliance` call (None before the first)."""
         return self._compliance_request
 
+    def _apply_compliance_result(self, fut, enabled: bool) -> bool:
+        res = fut.result() if fut.done() and not fut.cancelled() and fut.exception() is None else None
+        if res is None or not res.success:
+            return False
+        with self._lock:
+            self._compliance = bool(enabled)
+        return True
+
     def compliance_enabled(self) -> bool:
+        # rclpy runs a future's done callbacks on a later executor pass: a caller that saw the
+        # request's handle succeed must already see the new mode
+        with self._lock:
+            pending, self._compliance_pending = self._compliance_pending, None
+        if pending is not None and pending[0].done():
+            self._apply_compliance_result(*pending)
+        elif pending is not None:
+            with self._lock:
+                self._compliance_pending = pending
         with self._lock:
             return self._compliance
 

@@ -450,6 +450,15 @@ class SimBridge:
                     pos[n], vel[n] = held.get(n, pos[n]), 0.0
             else:
                 self._finger_hold.pop(arm, None)
+                if sim.gripper_commanded_closed(arm) and (sim.grasp_slipped(arm)
+                                                         or sim.gripper_settled(arm)):
+                    # The sim holds an object only through its grasp attachment: fingers that
+                    # closed and settled without one (one finger on the backrest), or whose
+                    # attachment broke (a slip), hold nothing in the model although they may
+                    # stand apart on the object. A force-closed gripper holding nothing closes
+                    # fully: report that, so the backend sees what the in-process one does.
+                    for n in names:
+                        pos[n], vel[n] = self.ros.joints.gripper_closed, 0.0
         self.side.publish_joint_states(pos, stamp=stamp, velocities=vel)
         self.side.publish_odometry(sim.odometry_pose(), sim.measured_velocity(), stamp=stamp)
         self.side.publish_map_pose(sim.estimated_pose(), stamp=stamp)
