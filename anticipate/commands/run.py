@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
 import time
 from pathlib import Path
@@ -167,15 +166,9 @@ def _snapshot(runner, tick: int) -> str:
 
 
 def run(args) -> int:
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    from anticipate.commands.sim_bridge import domain_from_args
+    from anticipate.commands.sim_bridge import prepare_ros2
 
-    domain = domain_from_args(args.domain_id)
-    from anticipate.robot.ros2 import check_rclpy
-
-    reason = check_rclpy()
-    if reason:
-        raise UserError(reason)
+    domain = prepare_ros2(args.domain_id)
     from anticipate.config import load_config
     config = load_config(args.config)
     ros = resolve_ros_config(args.ros_config)

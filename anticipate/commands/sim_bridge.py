@@ -25,7 +25,7 @@ import time
 
 from anticipate.errors import UserError
 
-__all__ = ["add_parser", "run", "domain_from_args", "LOCKSTEP_TOPIC"]
+__all__ = ["add_parser", "run", "domain_from_args", "prepare_ros2", "LOCKSTEP_TOPIC"]
 
 LOCKSTEP_TOPIC = "/anticipate_robot/tree_snapshot"
 """The tick snapshots of ``anticipate run`` (its node is ``anticipate_robot``)."""
@@ -79,14 +79,28 @@ def domain_from_args(value: int | None) -> int:
     return value
 
 
-def run(args) -> int:
+def prepare_ros2(domain_arg: int | None) -> int:
+    """Before a command touches DDS: discovery kept on this machine unless the environment says
+    otherwise, the domain id resolved (:func:`domain_from_args`), and rclpy importable.
+
+    Returns:
+        The ROS domain id.
+
+    Raises:
+        UserError: A bad domain id, or rclpy / the message packages missing (what is missing).
+    """
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    domain = domain_from_args(args.domain_id)
+    domain = domain_from_args(domain_arg)
     from anticipate.robot.ros2 import check_rclpy
 
     reason = check_rclpy()
     if reason:
         raise UserError(reason)
+    return domain
+
+
+def run(args) -> int:
+    domain = prepare_ros2(args.domain_id)
     from anticipate.config import load_config
     from anticipate.robot.ros2.bridge import SimBridge
     from anticipate.robot.ros2.config import load_ros2_config

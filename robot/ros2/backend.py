@@ -998,12 +998,9 @@ class Ros2Robot(RobotInterface):
         # rclpy runs a future's done callbacks on a later executor pass: a caller that saw the
         # request's handle succeed must already see the new mode
         with self._lock:
-            pending, self._compliance_pending = self._compliance_pending, None
+            pending = self._compliance_pending
         if pending is not None and pending[0].done():
             self._apply_compliance_result(*pending)
-        elif pending is not None:
-            with self._lock:
-                self._compliance_pending = pending
         with self._lock:
             return self._compliance
 
