@@ -239,6 +239,18 @@ class ChairConfig:
     off near the slot, of 10-18 cm): their mean is acted on, m."""
     perception_fallback_yaw_spread: float = math.radians(2.0)
     """Final check: ... and within this yaw of their mean, rad."""
+    verify_tolerance: float = 0.025
+    """After letting go and backing off, the chair seen by the sensor network (the robot no
+    longer hides it, the grippers no longer hold it) farther than this from its slot is grasped
+    again and corrected; the release itself can shift it by a centimetre or two, m."""
+    verify_yaw_tolerance: float = math.radians(1.5)
+    """... or with a larger yaw error, rad."""
+    verify_timeout: float = 5.0
+    """Seconds the check waits for two agreeing estimates stamped after it started; without
+    them the chair is left as it stands (unverified)."""
+    max_regrasps: int = 2
+    """Re-grasps to correct a chair found off its slot after the release; then it is left as it
+    stands."""
 
 
 @dataclass

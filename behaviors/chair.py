@@ -11,7 +11,18 @@ from anticipate.scene import ObjectClass
 
 from anticipate.behaviors.common import Keys, RobotBehaviour
 
-__all__ = ["SelectChair", "PushChairToSlot", "BackAway"]
+__all__ = ["SelectChair", "PushChairToSlot", "BackAway", "VerifyChairOnSlot", "mean_pose"]
+
+
+def mean_pose(poses) -> tuple[np.ndarray, float, float]:
+    """Mean of SE(2) poses (circular mean of the yaw), the largest distance of one from it (m)
+    and the largest yaw difference from it (rad)."""
+    arr = np.asarray(poses, dtype=float).reshape(-1, 3)
+    yaw = float(np.arctan2(np.sin(arr[:, 2]).mean(), np.cos(arr[:, 2]).mean()))
+    mean = np.array([arr[:, 0].mean(), arr[:, 1].mean(), yaw])
+    spread = float(np.max(np.hypot(arr[:, 0] - mean[0], arr[:, 1] - mean[1])))
+    yaw_spread = float(np.max(np.abs([angle_diff(th, yaw) for th in arr[:, 2]])))
+    return mean, spread, yaw_spread
 
 
 class SelectChair(RobotBehaviour):
@@ -122,11 +133,7 @@ class PushChairToSlot(RobotBehaviour):
         cfg = self.config.chair
         if len(self._estimates) < 2:
             return None
-        poses = np.asarray(self._estimates, dtype=float)
-        mean_yaw = float(np.arctan2(np.sin(poses[:, 2]).mean(), np.cos(poses[:, 2]).mean()))
-        mean = np.array([poses[:, 0].mean(), poses[:, 1].mean(), mean_yaw])
-        spread = float(np.max(np.hypot(poses[:, 0] - mean[0], poses[:, 1] - mean[1])))
-        yaw_spread = float(np.max(np.abs([angle_diff(th, mean_yaw) for th in poses[:, 2]])))
+        mean, spread, yaw_spread = mean_pose(self._estimates)
         if spread > cfg.perception_fallback_spread or yaw_spread > cfg.perception_fallback_yaw_spread:
             return None
         return mean, spread, yaw_spread
@@ -297,3 +304,89 @@ class BackAway(RobotBehaviour):
     def terminate(self, new_status: Status) -> None:
         if self.robot is not None and new_status is not Status.SUCCESS:
             self.robot.stop_base()
+
+
+class VerifyChairOnSlot(RobotBehaviour):
+    """After letting go and backing off: is the chair on ``/task/slot``, as the sensor network sees it?
+
+    Releasing the backrest can shift the chair by a centimetre or two, and while the robot held it
+    the robot hid it from most views; backed off, the robot stands still and the external views
+    see the chair where it rests. The leaf waits for the scene model's estimates of
+    ``/task/object_id`` stamped after it started: two successive ones agreeing within
+    ``chair.perception_agreement`` / ``perception_yaw_agreement``, or by ``chair.verify_timeout``
+    the mean of those that came (within ``perception_fallback_spread`` of it).
+
+    SUCCESS when that estimate lies within ``chair.verify_tolerance`` /
+    ``verify_yaw_tolerance`` of the slot, when no estimate came (unverified: it stands as the push
+    left it), or when it lies beyond ``chair.max_correction`` (not a shift at the release: the
+    estimate is wrong). Otherwise FAILURE ``chair_off_slot``, with ``/task/pickup_goal`` set to
+    the approach pose behind the chair where it now stands (for a re-grasp) and
+    ``/task/perceived`` cleared. ``errors`` holds the ``(m, deg)`` errors of the last check.
+    """
+
+    def __init__(self, name: str = "Chair on its slot?", config: Config | None = None):
+        super().__init__(name, config)
+        self._bb = self.bb((Keys.SLOT, Access.READ), (Keys.OBJECT_ID, Access.READ),
+                           (Keys.PICKUP_GOAL, Access.WRITE), (Keys.PERCEIVED, Access.WRITE))
+        self._start = 0.0
+        self._estimates: list[tuple[float, np.ndarray]] = []
+        self.errors: tuple[float, float] | None = None
+
+    def initialise(self) -> None:
+        super().initialise()
+        self._start = self.now()
+        self._estimates = []
+        self.errors = None
+
+    def _estimate(self) -> np.ndarray | None:
+        """The estimate to judge by, or None while waiting (see the class docstring)."""
+        cfg = self.config.chair
+        object_id = self.get(self._bb, Keys.OBJECT_ID)
+        obj = self.robot.scene_model().object(object_id) if object_id else None
+        if obj is not None and np.all(np.isfinite(obj.pose)) and obj.stamp >= self._start and (
+                not self._estimates or obj.stamp > self._estimates[-1][0]):
+            self._estimates.append((float(obj.stamp), np.asarray(obj.pose, float).copy()))
+            if len(self._estimates) >= 2:
+                a, b = self._estimates[-2][1], self._estimates[-1][1]
+                if (float(np.hypot(*(a[:2] - b[:2]))) <= cfg.perception_agreement
+                        and abs(angle_diff(a[2], b[2])) <= cfg.perception_yaw_agreement):
+                    return b
+        if self.now() - self._start < cfg.verify_timeout or not self._estimates:
+            return None
+        mean, spread, yaw_spread = mean_pose([e[1] for e in self._estimates])
+        if spread > cfg.perception_fallback_spread or yaw_spread > cfg.perception_fallback_yaw_spread:
+            return np.full(3, np.nan)  # scattered: no judgement
+        return mean
+
+    def update(self) -> Status:
+        from anticipate.behaviors.layout import placement_errors
+        from anticipate.control.chair import chair_approach_pose
+
+        cfg = self.config.chair
+        slot = self.get(self._bb, Keys.SLOT)
+        if slot is None:
+            self.feedback_message = "no slot to check the chair against"
+            return Status.SUCCESS
+        waited = self.now() - self._start
+        estimate = self._estimate()
+        if estimate is None and waited < cfg.verify_timeout:
+            self.feedback_message = f"looking at the released chair ({waited:.1f} s)"
+            return Status.RUNNING
+        if estimate is None or not np.all(np.isfinite(estimate)):
+            self.feedback_message = "chair left as it stands (no settled estimate after the release)"
+            self.emit(self.feedback_message)
+            return Status.SUCCESS
+        trans, yaw = placement_errors(estimate, slot, ObjectClass.CHAIR)
+        self.errors = (trans, yaw)
+        if trans <= cfg.verify_tolerance and yaw <= np.degrees(cfg.verify_yaw_tolerance):
+            self.feedback_message = f"chair on its slot ({trans:.3f} m, {yaw:.1f} deg)"
+            return Status.SUCCESS
+        if trans > cfg.max_correction or yaw > np.degrees(cfg.max_correction_yaw):
+            self.feedback_message = (f"chair seen {trans:.2f} m, {yaw:.0f} deg off after the release: "
+                                     f"implausible, left as it stands")
+            self.emit(self.feedback_message)
+            return Status.SUCCESS
+        self._bb.set(Keys.PICKUP_GOAL, chair_approach_pose(estimate, cfg.standoff))
+        self._bb.set(Keys.PERCEIVED, None)
+        return self.fail("chair_off_slot", f"chair {trans:.3f} m, {yaw:.1f} deg off its slot after "
+                                           f"the release: grasping it again")

@@ -305,3 +305,96 @@ def test_arms_home_failing_after_the_release_keeps_the_placement():
         assert root.status is expected, failures
         assert len(_get(Keys.LAYOUT)) == 0
         assert [p["object"] for p in _get(Keys.PLACEMENTS)] == ["chair_1"]
+
+
+def _seen_fresh(robot):
+    """Wraps the scene model so the chair's estimate is stamped now (the sensor network keeps
+    seeing it where it rests; the scripted world stamps only a held chair)."""
+    real_scene = robot.scene_model
+
+    def fresh_scene():
+        scene = real_scene()
+        for o in scene.objects:
+            if o.object_id == "chair_1":
+                o.stamp = robot.time
+        return scene
+
+    robot.scene_model = fresh_scene
+
+
+def _node(root, name):
+    return next(n for n in root.iterate() if n.name == name)
+
+
+def _c1(cfg):
+    return next(s for s in lab_world(cfg)[1][Keys.LAYOUT].slots if s.slot_id == "C1")
+
+
+def test_released_chair_on_its_slot_is_checked_and_not_grasped_again():
+    cfg = Config()
+    robot, bb, root, runner, push = _pushing_chair_c1(cfg)
+    _seen_fresh(robot)
+    check = _node(root, "Chair on its slot?")
+    runner.tick_until(lambda: root.status is not Status.RUNNING, 6000)
+    assert root.status is Status.SUCCESS
+    assert check.status is Status.SUCCESS and check.errors is not None
+    assert check.errors[0] <= cfg.chair.verify_tolerance
+    assert _node(root, "Grasp again and correct").status is Status.INVALID, "no re-grasp"
+    assert [p["id"] for p in _get(Keys.PLACEMENTS)] == ["C1"]
+
+
+def test_released_chair_shifted_off_its_slot_is_grasped_again_and_corrected():
+    """Letting go shifts the chair 6 cm: the check sees it off its slot, writes the approach
+    behind it, and the robot grasps it again and pushes it back."""
+    cfg = Config()
+    robot, bb, root, runner, push = _pushing_chair_c1(cfg)
+    _seen_fresh(robot)
+    check = _node(root, "Chair on its slot?")
+    runner.tick_until(lambda: check.status is Status.RUNNING, 6000)
+    chair = robot.objects["chair_1"]
+    chair.pose[:2] += [0.06, -0.02]
+    runner.tick_until(lambda: check.status is not Status.RUNNING, 2000)
+    assert check.status is Status.FAILURE and check.errors[0] > cfg.chair.verify_tolerance
+    assert _get(Keys.FAILURE) == "chair_off_slot"
+    goal = _get(Keys.PICKUP_GOAL)
+    np.testing.assert_allclose(goal[:2], chair.pose[:2] - cfg.chair.standoff * np.array(
+        [np.cos(chair.pose[2]), np.sin(chair.pose[2])]), atol=0.02)
+    runner.tick_until(lambda: root.status is not Status.RUNNING, 8000)
+    assert root.status is Status.SUCCESS
+    assert _node(root, "Chair on its slot now?").status is Status.SUCCESS
+    slot = _c1(cfg)
+    assert np.hypot(chair.pose[0] - slot.x, chair.pose[1] - slot.y) <= cfg.chair.verify_tolerance
+    assert robot.held is None and runner.result().status == "success"
+
+
+def test_chair_that_keeps_shifting_is_left_after_max_regrasps():
+    cfg = Config()
+    robot, bb, root, runner, push = _pushing_chair_c1(cfg)
+    _seen_fresh(robot)
+    chair = robot.objects["chair_1"]
+    releases = 0
+    was_held = False
+    for _ in range(20000):
+        runner.step()
+        if robot.held is not None:
+            was_held = True
+        elif was_held:  # let go: the release shifts it
+            was_held = False
+            releases += 1
+            chair.pose[:2] += [0.05, 0.0]
+        if root.status is not Status.RUNNING:
+            break
+    assert root.status is Status.SUCCESS
+    assert releases == 1 + cfg.chair.max_regrasps
+    assert _node(root, "Leave it as it stands").status is Status.SUCCESS
+    placement = _get(Keys.PLACEMENTS)[-1]
+    assert placement["id"] == "C1" and placement["trans_error_m"] > cfg.chair.verify_tolerance
+
+
+def test_released_chair_without_a_fresh_estimate_is_left_unverified():
+    cfg = Config()
+    robot, bb, root, runner, push = _pushing_chair_c1(cfg)
+    check = _node(root, "Chair on its slot?")
+    runner.tick_until(lambda: root.status is not Status.RUNNING, 6000)
+    assert root.status is Status.SUCCESS and check.errors is None
+    assert "left as it stands" in check.feedback_message

@@ -103,7 +103,8 @@ def test_subtrees_are_reused_not_shared_nodes():
     ids = [n.id for n in root.iterate()]
     assert len(ids) == len(set(ids))
     navs = [n for n in root.iterate() if n.name.startswith("Drive to pickup_goal")]
-    assert len(navs) == 2  # the same builder in the table task and the chair task
+    # the same builder in the table task, the chair task and the chair's re-grasp
+    assert len(navs) == 3
 
 
 def test_tree_show_prints_the_mission(capsys):
