@@ -12,7 +12,7 @@ from anticipate.behaviors.person import WaitForPerson
 from anticipate.config import Config
 from anticipate.runner import MissionRunner
 from anticipate.testing.scripted import lab_world
-from anticipate.trees.table_task import create_grasp_subtree, create_table_task
+from anticipate.trees.table_task import create_grasp_subtree, create_release_subtree, create_table_task
 
 
 def _get(key):
@@ -370,3 +370,20 @@ def test_slot_and_table_available_ignores_a_table_the_mission_placed():
     leaf = SlotAndObjectAvailable("table?", ObjectClass.TABLE, Keys.TABLE_AREA, cfg)
     assert MissionRunner(leaf, robot, cfg, bb).step() is Status.FAILURE
     assert "no table in the pickup area" in leaf.feedback_message
+
+
+def test_release_retries_an_open_that_timed_out_and_retracts():
+    """The first open times out (fingers jittering on the table's edge): the release tries again
+    and goes on to retract, instead of failing with the table let go and the arms still on it."""
+    cfg = Config()
+    robot, bb = _grasped(cfg)
+    robot.script_failure("gripper", "gripper_timeout", count=1, after=0.0)
+    root = create_release_subtree("Place table", cfg, lower=True, arms_home=False)
+    retract = _nodes(root, "Retract")[0]
+    runner = MissionRunner(root, robot, cfg, bb)
+    runner.tick_until(lambda: False, 1000)
+    assert root.status is Status.SUCCESS
+    assert retract.status is Status.SUCCESS
+    assert robot.held is None and not any(robot.grippers_closed.values())
+    opens = [a for a in robot.actions if a.kind == "gripper"]
+    assert len(opens) >= 3  # close (grasp), the open that timed out, the open that succeeded

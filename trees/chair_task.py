@@ -6,8 +6,7 @@ import py_trees
 from py_trees.composites import Selector, Sequence
 
 from anticipate.behaviors.chair import BackAway, PushChairToSlot, SelectChair, VerifyChairOnSlot
-from anticipate.behaviors.manipulation import (DisableCompliance, MoveArmsHome, RetractFromGrasp,
-                                               SetGrippers)
+from anticipate.behaviors.manipulation import DisableCompliance, MoveArmsHome, RetractFromGrasp
 from anticipate.behaviors.navigation import StopBase
 from anticipate.behaviors.common import ClearTask, Fail, Keys
 from anticipate.behaviors.layout import UpdateLayout
@@ -16,7 +15,7 @@ from anticipate.config import Config
 from anticipate.scene import ObjectClass
 
 from anticipate.trees.navigation import create_navigation_subtree
-from anticipate.trees.table_task import create_arms_home, create_grasp_subtree
+from anticipate.trees.table_task import create_arms_home, create_grasp_subtree, create_open_grippers
 
 __all__ = ["create_chair_task", "create_chair_release_subtree", "create_chair_check_subtree"]
 
@@ -93,9 +92,7 @@ def create_chair_release_subtree(name: str, config: Config | None = None,
     seq = Sequence(name, memory=True, children=[
         StopBase("Stop", cfg),
         DisableCompliance("Compliance off", cfg),
-        # the fingers may still jitter on the backrest's faces when the first open times out
-        py_trees.decorators.Retry("Open grippers", SetGrippers("Open", closed=False, config=cfg),
-                                  num_failures=3),
+        create_open_grippers("Open grippers", cfg),
         RetractFromGrasp("Retract", cfg),
         BackAway("Back away", config=cfg),
     ])

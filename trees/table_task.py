@@ -22,7 +22,8 @@ from anticipate.scene import ObjectClass
 
 from anticipate.trees.navigation import create_navigation_subtree
 
-__all__ = ["create_grasp_subtree", "create_release_subtree", "create_arms_home", "create_table_task"]
+__all__ = ["create_grasp_subtree", "create_release_subtree", "create_open_grippers", "create_arms_home",
+           "create_table_task"]
 
 
 def create_grasp_subtree(name: str, cls: ObjectClass | str, config: Config | None = None,
@@ -57,12 +58,22 @@ def create_release_subtree(name: str, config: Config | None = None,
     children = [
         StopBase("Stop", cfg),
         DisableCompliance("Compliance off", cfg),
-        SetGrippers("Open grippers", closed=False, config=cfg),
+        create_open_grippers("Open grippers", cfg),
         RetractFromGrasp("Retract", cfg, lower=lower),
     ]
     if arms_home:
         children.append(MoveArmsHome("Arms home", cfg))
     return Sequence(name, memory=True, children=children)
+
+
+def create_open_grippers(name: str = "Open grippers",
+                         config: Config | None = None) -> py_trees.behaviour.Behaviour:
+    """Opening to let go, tried three times: the object is free at the first command, but the
+    fingers may still jitter on its faces when the first open times out (seen at a table's edge:
+    the task then failed with the table let go and the arms not yet retracted)."""
+    cfg = config or Config()
+    return py_trees.decorators.Retry(name, SetGrippers(f"{name}: open", closed=False, config=cfg),
+                                     num_failures=3)
 
 
 def create_arms_home(name: str = "Arms home", config: Config | None = None) -> py_trees.behaviour.Behaviour:
