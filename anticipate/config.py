@@ -243,7 +243,13 @@ class ChairConfig:
     """After letting go and backing off, the chair seen by the sensor network (the robot no
     longer hides it, the grippers no longer hold it) farther than this from its slot is grasped
     again and corrected; the release itself can shift it by a centimetre or two, m."""
-    verify_yaw_tolerance: float = math.radians(1.5)
+    verify_yaw_tolerance: float = math.radians(2.0)
+    """... or with a larger yaw error (an estimate's yaw scatters by ~0.5-1 deg; at 1.5 deg
+    re-grasps came for chairs truly 1.6 deg off that they did not improve), rad."""
+    verify_max_error: float = 0.6
+    """A released chair seen farther than this from its slot is not judged (the estimate, or the
+    chair it names, is wrong): it is left as it stands, m."""
+    verify_max_yaw_error: float = math.radians(30.0)
     """... or with a larger yaw error, rad."""
     verify_timeout: float = 5.0
     """Seconds the check waits for two agreeing estimates stamped after it started; without
@@ -531,6 +537,9 @@ class TreeConfig:
     """Baseline carry: ... with the carried object within this distance of a slot, m."""
     look_at_period: float = 1.0
     """Head look-at commands are re-sent at most this often unless the target moved 0.2 m, s."""
+    task_attempts: int = 2
+    """A table or chair task that fails is started again (from the arms stowed) up to this many
+    attempts in all before its failure ends the mission."""
 
 
 @dataclass

@@ -318,8 +318,8 @@ class VerifyChairOnSlot(RobotBehaviour):
 
     SUCCESS when that estimate lies within ``chair.verify_tolerance`` /
     ``verify_yaw_tolerance`` of the slot, when no estimate came (unverified: it stands as the push
-    left it), or when it lies beyond ``chair.max_correction`` (not a shift at the release: the
-    estimate is wrong). Otherwise FAILURE ``chair_off_slot``, with ``/task/pickup_goal`` set to
+    left it), or when it lies beyond ``chair.verify_max_error`` / ``verify_max_yaw_error`` (the
+    estimate, or the chair it names, is wrong). Otherwise FAILURE ``chair_off_slot``, with ``/task/pickup_goal`` set to
     the approach pose behind the chair where it now stands (for a re-grasp) and
     ``/task/perceived`` cleared. ``errors`` holds the ``(m, deg)`` errors of the last check.
     """
@@ -381,7 +381,7 @@ class VerifyChairOnSlot(RobotBehaviour):
         if trans <= cfg.verify_tolerance and yaw <= np.degrees(cfg.verify_yaw_tolerance):
             self.feedback_message = f"chair on its slot ({trans:.3f} m, {yaw:.1f} deg)"
             return Status.SUCCESS
-        if trans > cfg.max_correction or yaw > np.degrees(cfg.max_correction_yaw):
+        if trans > cfg.verify_max_error or yaw > np.degrees(cfg.verify_max_yaw_error):
             self.feedback_message = (f"chair seen {trans:.2f} m, {yaw:.0f} deg off after the release: "
                                      f"implausible, left as it stands")
             self.emit(self.feedback_message)

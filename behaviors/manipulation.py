@@ -25,7 +25,8 @@ from anticipate.behaviors.common import Keys, RobotBehaviour
 
 __all__ = ["HOME_JOINTS", "PREGRASP_JOINTS", "mirror_for_left", "arm_targets", "ActionLeaf",
            "MoveArmsToPregrasp", "MoveArmsHome", "ReachGrasp", "SetGrippers", "GraspDetected",
-           "EnableCompliance", "DisableCompliance", "RetractFromGrasp", "offset_along_approach"]
+           "EnableCompliance", "DisableCompliance", "RetractFromGrasp", "offset_along_approach",
+           "ArmsStowed"]
 
 HOME_JOINTS: tuple[float, ...] = (-0.1, 1.3, 0.0, -2.2, 0.0, 0.9, 0.0)
 """Right arm folded beside the torso, gripper at about (0.41, -0.19, 0.79) m in ``base_link``."""
@@ -143,6 +144,44 @@ class MoveArmsHome(ActionLeaf):
             self.failure = "no_pregrasp_configuration"
             return targets
         return self.robot.move_arm_joints(targets)
+
+
+class ArmsStowed(RobotBehaviour):
+    """SUCCESS when both arms are within ``tolerance`` rad of home and no gripper holds anything
+    (the base may drive), else FAILURE. A task that failed half way (a release that timed out)
+    can leave the arms out over furniture; driving off would sweep it along.
+
+    Args:
+        tolerance: Largest joint difference from :data:`HOME_JOINTS`, rad.
+    """
+
+    def __init__(self, name: str = "Arms stowed?", tolerance: float = 0.1,
+                 config: Config | None = None):
+        super().__init__(name, config)
+        self.tolerance = float(tolerance)
+
+    def initialise(self) -> None:
+        pass
+
+    def update(self) -> Status:
+        targets = _joint_targets(self.robot, HOME_JOINTS)
+        if isinstance(targets, str):
+            self.feedback_message = targets
+            return Status.FAILURE
+        holding = [arm for arm in self.robot.arms if self.robot.grasp_detected(arm)]
+        if holding:
+            self.feedback_message = f"the {', '.join(holding)} gripper(s) hold something"
+            return Status.FAILURE
+        joints = self.robot.state().joint_positions
+        worst = 0.0
+        for arm, q in targets.items():
+            for name, value in zip(self.robot.arm_joint_names(arm), q):
+                worst = max(worst, abs(float(joints.get(name, np.nan)) - value))
+        if not worst <= self.tolerance:  # NaN (a joint not reported) counts as not stowed
+            self.feedback_message = f"arms {worst:.2f} rad from home"
+            return Status.FAILURE
+        self.feedback_message = "arms stowed"
+        return Status.SUCCESS
 
 
 class ReachGrasp(ActionLeaf):

@@ -398,3 +398,38 @@ def test_released_chair_without_a_fresh_estimate_is_left_unverified():
     runner.tick_until(lambda: root.status is not Status.RUNNING, 6000)
     assert root.status is Status.SUCCESS and check.errors is None
     assert "left as it stands" in check.feedback_message
+
+
+def test_chair_task_stows_arms_left_out_by_a_failed_task_before_driving():
+    """A task that failed half way left the arms at the pre-grasp pose with a gripper closed on
+    something: the next task lets go and brings the arms home before the base moves."""
+    from anticipate.behaviors.manipulation import HOME_JOINTS, PREGRASP_JOINTS, arm_targets
+
+    cfg = Config()
+    robot, bb = lab_world(cfg)
+    bb[Keys.LAYOUT] = Layout([s for s in bb[Keys.LAYOUT].slots if s.slot_id == "C1"])
+    for arm, q in arm_targets(robot.arms, PREGRASP_JOINTS["table"]).items():
+        for name, value in zip(robot.arm_joint_names(arm), q):
+            robot.joint_positions[name] = float(value)
+    robot.grippers_closed = {a: True for a in robot.arms}
+    robot.held = ("chair_1", np.array([0.7, 0.0, 0.0]))
+    root = create_chair_task(cfg, perceive=scene_model_perception)
+    runner = MissionRunner(root, robot, cfg, bb)
+    drive = _node(root, "Drive behind the chair")
+    stow = _node(root, "Stow the arms")
+    runner.tick_until(lambda: drive.status is Status.RUNNING, 2000)
+    assert stow.status is Status.SUCCESS
+    assert robot.held is None and not any(robot.grippers_closed.values())
+    joints = robot.state().joint_positions
+    home = arm_targets(robot.arms, HOME_JOINTS)
+    for arm, q in home.items():
+        for name, value in zip(robot.arm_joint_names(arm), q):
+            assert abs(joints[name] - value) < 1e-6
+    assert all(np.allclose(v, 0.0) for v in robot.velocity_commands), "no motion before stowing"
+
+
+def test_chair_task_with_arms_stowed_does_not_move_them_first():
+    cfg = Config()
+    robot, bb, root, runner, push = _pushing_chair_c1(cfg)
+    assert _node(root, "Arms stowed?").feedback_message == "arms stowed"
+    assert _node(root, "Stow the arms").status is Status.INVALID, "never ran"

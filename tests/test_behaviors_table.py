@@ -226,8 +226,8 @@ def test_co_carrier_released_is_a_named_failure_and_the_table_is_let_go():
     bb[Keys.PERCEIVED] = _get(Keys.PERCEIVED)
     root = create_table_task(cfg, anticipation=True, perceive=scene_model_perception)
     # run only the carry part of the task: compliance on, carry or release, place, update
-    steps = list(root.children)[4:]
-    assert steps[0].name == "Compliance on"
+    names = [c.name for c in root.children]
+    steps = list(root.children)[names.index("Compliance on"):]
     for child in steps:
         child.parent = None
     carry_part = py_trees.composites.Sequence("carry part", memory=True, children=steps)

@@ -175,3 +175,34 @@ def test_a_failed_task_ends_the_mission_with_its_own_reason():
     runner = MissionRunner(create_mission(cfg, perceive=scene_model_perception), robot, cfg, bb)
     result = runner.run(120.0)
     assert result.status == "goal_in_collision", result
+
+
+def test_a_failed_task_is_started_again_and_the_mission_goes_on():
+    """The chair's grasp fails on every try of its first attempt (IK): the chair task fails,
+    is started again from the arms stowed, and places the chair."""
+    cfg = Config()
+    robot, bb = lab_world(cfg)
+    bb[Keys.LAYOUT] = Layout([s for s in bb[Keys.LAYOUT].slots if s.cls is ObjectClass.CHAIR])
+    robot.script_failure("cartesian", "ik_unreachable", count=cfg.grasp.grasp_retries + 1, after=0.0)
+    events = []
+    root = create_mission(cfg, anticipation=True, perceive=scene_model_perception)
+    runner = MissionRunner(root, robot, cfg, bb, on_event=events.append)
+    result = runner.run(max_time=300.0)
+    assert result.status == "success", result
+    assert [p["id"] for p in result.placements] == ["C1"]
+    assert any("ik_unreachable" in e for e in events)
+    starts = [e for e in events if "chair task:" in e]
+    assert len(starts) == 2, starts
+
+
+def test_a_task_failing_on_every_attempt_ends_the_mission_with_its_reason():
+    cfg = Config()
+    robot, bb = lab_world(cfg)
+    bb[Keys.LAYOUT] = Layout([s for s in bb[Keys.LAYOUT].slots if s.cls is ObjectClass.CHAIR])
+    robot.script_failure("cartesian", "ik_unreachable", count=100, after=0.0)
+    events = []
+    root = create_mission(cfg, anticipation=True, perceive=scene_model_perception)
+    runner = MissionRunner(root, robot, cfg, bb, on_event=events.append)
+    result = runner.run(max_time=300.0)
+    assert result.status == "ik_unreachable", result
+    assert len([e for e in events if "chair task:" in e]) == cfg.tree.task_attempts

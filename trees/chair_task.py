@@ -15,14 +15,15 @@ from anticipate.config import Config
 from anticipate.scene import ObjectClass
 
 from anticipate.trees.navigation import create_navigation_subtree
-from anticipate.trees.table_task import create_arms_home, create_grasp_subtree, create_open_grippers
+from anticipate.trees.table_task import (create_arms_home, create_grasp_subtree, create_open_grippers,
+                                         create_ready_to_drive)
 
 __all__ = ["create_chair_task", "create_chair_release_subtree", "create_chair_check_subtree"]
 
 
 def create_chair_task(config: Config | None = None,
                       perceive: Perceiver | None = None) -> py_trees.behaviour.Behaviour:
-    """One chair: clear the task keys -> select it and its slot -> drive behind the backrest -> grasp (retry with
+    """One chair: clear the task keys -> ready to drive (arms stowed) -> select it and its slot -> drive behind the backrest -> grasp (retry with
     re-perception) -> push to the slot -> release -> check it where it rests, grasp again when it
     is off (:func:`create_chair_check_subtree`) -> update layout -> arms home. No compliance.
 
@@ -33,6 +34,7 @@ def create_chair_task(config: Config | None = None,
     cfg = config or Config()
     return Sequence("Chair task", memory=True, children=[
         ClearTask("Start chair task", cfg),
+        create_ready_to_drive("Ready to drive", cfg),
         SelectChair("Select chair and slot", cfg),
         create_navigation_subtree("Drive behind the chair", Keys.PICKUP_GOAL, cfg),
         create_grasp_subtree("Grasp backrest", ObjectClass.CHAIR, cfg, perceive),

@@ -38,6 +38,7 @@ def create_mission(config: Config | None = None, anticipation: bool = True,
                 Selector (memory) Next slot
                   Sequence: table slot and a table in A_pick^table? -> table task
                   Sequence: chair slot and a chair in A_pick^chair? -> chair task
+                  (each task retried up to tree.task_attempts times, from the arms stowed)
                   Fail no_object_for_slot        (or the failed task's own reason)
 
     Blackboard inputs: :func:`mission_blackboard`.
@@ -45,11 +46,13 @@ def create_mission(config: Config | None = None, anticipation: bool = True,
     cfg = config or Config()
     tables = Sequence("Tables first", memory=True, children=[
         SlotAndObjectAvailable("Table slot and table?", ObjectClass.TABLE, Keys.TABLE_AREA, cfg),
-        create_table_task(cfg, anticipation, perceive),
+        py_trees.decorators.Retry("Table task attempts", create_table_task(cfg, anticipation, perceive),
+                                  num_failures=max(1, cfg.tree.task_attempts)),
     ])
     chairs = Sequence("Then chairs", memory=True, children=[
         SlotAndObjectAvailable("Chair slot and chair?", ObjectClass.CHAIR, Keys.CHAIR_AREA, cfg),
-        create_chair_task(cfg, perceive),
+        py_trees.decorators.Retry("Chair task attempts", create_chair_task(cfg, perceive),
+                                  num_failures=max(1, cfg.tree.task_attempts)),
     ])
     next_slot = Selector("Next slot", memory=True, children=[
         tables, chairs,

@@ -12,8 +12,8 @@ from anticipate.behaviors.common import ClearTask, Fail, Keys
 from anticipate.behaviors.head import LookAtObject
 from anticipate.behaviors.layout import UpdateLayout
 from anticipate.behaviors.manipulation import (
-    DisableCompliance, EnableCompliance, GraspDetected, MoveArmsHome, MoveArmsToPregrasp,
-    ReachGrasp, RetractFromGrasp, SetGrippers)
+    ArmsStowed, DisableCompliance, EnableCompliance, GraspDetected, MoveArmsHome,
+    MoveArmsToPregrasp, ReachGrasp, RetractFromGrasp, SetGrippers)
 from anticipate.behaviors.navigation import StopBase
 from anticipate.behaviors.perception import AlignAndPerceive, Perceiver
 from anticipate.behaviors.person import WaitForPerson
@@ -23,7 +23,7 @@ from anticipate.scene import ObjectClass
 from anticipate.trees.navigation import create_navigation_subtree
 
 __all__ = ["create_grasp_subtree", "create_release_subtree", "create_open_grippers", "create_arms_home",
-           "create_table_task"]
+           "create_ready_to_drive", "create_table_task"]
 
 
 def create_grasp_subtree(name: str, cls: ObjectClass | str, config: Config | None = None,
@@ -76,6 +76,27 @@ def create_open_grippers(name: str = "Open grippers",
                                      num_failures=3)
 
 
+def create_ready_to_drive(name: str = "Ready to drive",
+                          config: Config | None = None) -> py_trees.behaviour.Behaviour:
+    """Arms stowed and nothing held before a task drives off::
+
+        Selector[ arms stowed? (ArmsStowed),
+                  stop -> stiff arms -> open -> retract (if it can) -> arms home ]
+
+    A task that failed half way (a release that timed out) leaves the arms out over furniture;
+    the next task would otherwise sweep it along (seen in the demo: a placed table pushed 45 cm).
+    """
+    cfg = config or Config()
+    stow = Sequence("Stow the arms", memory=True, children=[
+        StopBase("Stop", cfg),
+        DisableCompliance("Compliance off", cfg),
+        create_open_grippers("Let go of anything held", cfg),
+        py_trees.decorators.FailureIsSuccess("Retract if it can", RetractFromGrasp("Retract", cfg)),
+        create_arms_home("Arms home", cfg),
+    ])
+    return Selector(name, memory=True, children=[ArmsStowed("Arms stowed?", config=cfg), stow])
+
+
 def create_arms_home(name: str = "Arms home", config: Config | None = None) -> py_trees.behaviour.Behaviour:
     """Arms home, tried twice: after a placement the layout is updated first, so an arm that does
     not converge once (a finger caught on the edge it let go) does not undo a placed object."""
@@ -89,7 +110,7 @@ def create_table_task(config: Config | None = None, anticipation: bool = True,
 
     With anticipation (the paper)::
 
-        ClearTask -> WaitForPerson -> Parallel[AnticipatePickupPose (Alg. 2, SUCCESS when done),
+        ClearTask -> ready to drive (arms stowed) -> WaitForPerson -> Parallel[AnticipatePickupPose (Alg. 2, SUCCESS when done),
                                   navigation to /task/pickup_goal (follows the goal)]
         -> grasp (retry with re-perception) -> compliance on -> carry (Alg. 3) -> place -> update layout
         -> arms home
@@ -104,7 +125,8 @@ def create_table_task(config: Config | None = None, anticipation: bool = True,
         perceive: Perceiver for the grasp (default: onboard perception).
     """
     cfg = config or Config()
-    steps: list[py_trees.behaviour.Behaviour] = [ClearTask("Start table task", cfg)]
+    steps: list[py_trees.behaviour.Behaviour] = [ClearTask("Start table task", cfg),
+                                                 create_ready_to_drive("Ready to drive", cfg)]
     if anticipation:
         steps.append(WaitForPerson("Wait for the person", Keys.TABLE_AREA, cfg))
         anticipate = AnticipatePickupPose("Anticipate pickup pose", cfg)

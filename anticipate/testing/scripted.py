@@ -215,8 +215,15 @@ class ScriptedRobot(RobotInterface):
         self.ee_poses = {arm: T.copy() for arm, T in self.rest_ee.items()}
         self._ee_base_store = {arm: T[:2, 3].copy() for arm, T in self.ee_poses.items()}
         self.hand_offset = np.zeros(2)
-        self.joint_positions: dict[str, float] = {
-            name: 0.0 for arm in self.arms for name in self.arm_joint_names(arm)}
+        # The arms start stowed, as a robot starts a mission.
+        from anticipate.behaviors.manipulation import HOME_JOINTS, mirror_for_left
+
+        self.joint_positions: dict[str, float] = {}
+        for arm in self.arms:
+            names = self.arm_joint_names(arm)
+            home = mirror_for_left(HOME_JOINTS) if arm == "left" else HOME_JOINTS
+            values = home if len(names) == len(home) else (0.0,) * len(names)
+            self.joint_positions.update(zip(names, (float(v) for v in values)))
         self.held: tuple[str, np.ndarray] | None = None
         self.frozen_state = False
         self._pose_stamp = 0.0
