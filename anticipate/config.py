@@ -461,6 +461,10 @@ class PerceptionConfig:
     """Chair seat depth: distance from the backrest plane to the seat's front edge, m."""
     grasp_half_spacing: float = 0.2
     """The two grasp poses sit this far on either side of the edge/backrest centre, m."""
+    chair_grasp_half_fraction: float = 0.25
+    """Chairs: at most this fraction of the backrest's width on either side of its centre, so the
+    fingers close on the panel clear of the side posts (at 0.35 a finger rubbed a post and,
+    opening, turned the released chair 5 deg)."""
     grasp_inset: float = 0.03
     """Table grasp points lie this far inside the front edge, m."""
     grasp_below_top: float = 0.015

@@ -238,7 +238,7 @@ def chair_grasps_from_points(points: np.ndarray, cfg: PerceptionConfig,
     n = np.array([-d[1], d[0]])
     if n @ centre < 0:
         n = -n  # approach away from the robot, through the backrest
-    half = min(cfg.grasp_half_spacing, 0.35 * extent)
+    half = min(cfg.grasp_half_spacing, cfg.chair_grasp_half_fraction * extent)
     positions, frames = [], []
     for s in (-1.0, 1.0):
         xy = centre + s * half * d
