@@ -239,13 +239,15 @@ class ChairConfig:
     off near the slot, of 10-18 cm): their mean is acted on, m."""
     perception_fallback_yaw_spread: float = math.radians(2.0)
     """Final check: ... and within this yaw of their mean, rad."""
-    verify_tolerance: float = 0.025
+    verify_tolerance: float = 0.03
     """After letting go and backing off, the chair seen by the sensor network (the robot no
     longer hides it, the grippers no longer hold it) farther than this from its slot is grasped
-    again and corrected; the release itself can shift it by a centimetre or two, m."""
-    verify_yaw_tolerance: float = math.radians(2.0)
-    """... or with a larger yaw error (an estimate's yaw scatters by ~0.5-1 deg; at 1.5 deg
-    re-grasps came for chairs truly 1.6 deg off that they did not improve), rad."""
+    again and corrected. A re-grasp cannot do better than the push's goal tolerance
+    (``tau_goal``) plus the estimate's scatter (~1 cm), m."""
+    verify_yaw_tolerance: float = math.radians(2.5)
+    """... or with a larger yaw error (``tau_goal_yaw`` plus the estimate's yaw scatter of
+    ~0.5-1 deg; at 1.5-2 deg re-grasps came for chairs truly 1.5 deg off that they could not
+    improve), rad."""
     verify_max_error: float = 0.6
     """A released chair seen farther than this from its slot is not judged (the estimate, or the
     chair it names, is wrong): it is left as it stands, m."""
