@@ -565,3 +565,31 @@ def test_a_map_fix_before_any_odometry_is_dead_reckoned_afterwards(pair):
     pump(robot, peer, 0.8, every=lambda: peer.odom((10.5, 10.0, 0.0)))
     assert not robot._state_is_stale()  # odometry keeps the AMCL fix fresh
     assert np.allclose(robot.state().pose, (3.5, 0.0, 0.0), atol=1e-9)
+
+
+def test_touchscreen_entry_comes_from_its_latched_topic(pair):
+    """The baseline's touchscreen over ROS: the latest entry, None for ``null``, malformed
+    entries dropped and counted."""
+    from std_msgs.msg import String
+
+    from anticipate.robot.ros2.backend import parse_touchscreen
+    from anticipate.robot.ros2.messages import MalformedMessage
+
+    assert parse_touchscreen("null") is None and parse_touchscreen("{}") is None
+    assert parse_touchscreen('{"table": "t1", "side": -1, "end_xy": [1, 2]}')["end_xy"] == [1, 2]
+    for bad in ("not json", '{"table": "t1", "side": 0}', '{"side": 1}', "[1]"):
+        with pytest.raises(MalformedMessage):
+            parse_touchscreen(bad)
+    robot, peer = pair
+    assert robot.touchscreen_input() is None
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    pub = peer.node.create_publisher(String, T.touchscreen, latched)
+    pub.publish(String(data='{"table": "table_2", "side": 1}'))
+    assert pump(robot, peer, 3.0, until=lambda: robot.touchscreen_input() is not None)
+    assert robot.touchscreen_input() == {"table": "table_2", "side": 1}
+    pub.publish(String(data='{"table": "table_2", "side": 2}'))
+    assert pump(robot, peer, 3.0, until=lambda: robot.dropped[T.touchscreen] == 1)
+    assert robot.touchscreen_input() == {"table": "table_2", "side": 1}  # the bad one is ignored
+    pub.publish(String(data="null"))
+    assert pump(robot, peer, 3.0, until=lambda: robot.touchscreen_input() is None)

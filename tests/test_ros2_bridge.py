@@ -1,10 +1,13 @@
-"""``anticipate sim-bridge`` + the ROS 2 backend over real DDS on loopback (domains 81 and 89).
+"""``anticipate sim-bridge`` + the ROS 2 backend over real DDS on loopback (domains 81, 83, 89).
 
 A bridge subprocess serves a small simulated lab (one chair, no people); the test drives it through
 :class:`~anticipate.robot.ros2.Ros2Robot` (simulated time from ``/clock``): navigation through
 ``goal_pose`` to the lab's cost-map navigator, arm / gripper / head trajectories and the compliance
 service; ``anticipate run --backend ros2`` runs the one-chair mission through the bridge and must
-place the chair as the same mission does in process, writing the demo's ``report.json`` keys;
+place the chair as the same mission does in process, writing the demo's ``report.json`` keys; a
+second bridge (domain 83) serves one table with the simulated co-carrier, and the table mission
+over ROS (grasp, compliant carry with the person, placing) must place it and keep its clearance to
+the person within 10 % of the same mission in process;
 ``run`` without a robot exits 2 naming the topic and never commands the base. The pure parts (trajectory playback, ground truth codec, report builder,
 layout files) are tested without DDS.
 """
@@ -27,13 +30,16 @@ pytest.importorskip("rclpy")
 pytest.importorskip("pybullet")
 
 DOMAIN_ID = 81
+TABLE_DOMAIN_ID = 83
 EMPTY_DOMAIN_ID = 89
 ROOT = Path(__file__).resolve().parents[1]
 PYTHON = sys.executable
 
-SCENARIO = """\
-# One chair, one chair slot, two cameras, no people (sim-bridge test).
-name: bridge_test
+def _room(comment: str, name: str, width: float, depth: float) -> str:
+    """The scenario header the bridge tests share: name, seed, time limit, a walled room."""
+    return f"""\
+# {comment}
+name: {name}
 seed: 3
 limits:
   time_s: 120
@@ -41,10 +47,15 @@ room:
   thickness: 0.2
   height: 2.2
   walls:
-    - [[0.0, 0.0], [9.0, 0.0]]
-    - [[9.0, 0.0], [9.0, 6.0]]
-    - [[9.0, 6.0], [0.0, 6.0]]
-    - [[0.0, 6.0], [0.0, 0.0]]
+    - [[0.0, 0.0], [{width}, 0.0]]
+    - [[{width}, 0.0], [{width}, {depth}]]
+    - [[{width}, {depth}], [0.0, {depth}]]
+    - [[0.0, {depth}], [0.0, 0.0]]
+"""
+
+
+SCENARIO = _room("One chair, one chair slot, two cameras, no people (sim-bridge test).",
+                 "bridge_test", 9.0, 6.0) + """\
 cameras:
   - {name: cam_1, position: [0.3, 0.3, 2.5], look_at: [4.5, 3.0, 0.3], fov: 70}
   - {name: cam_2, position: [8.7, 5.7, 2.5], look_at: [4.5, 3.0, 0.3], fov: 70}
@@ -58,6 +69,30 @@ areas:
   layout: [[5.5, 2.0], [8.0, 2.0], [8.0, 4.0], [5.5, 4.0]]
 slots:
   - {id: slot_c1, class: chair, pose: [6.5, 3.0, 0.0]}
+"""
+
+
+TABLE_SCENARIO = _room("One table with the co-carrier, one table slot 2.5 m away, three cameras "
+                       "(sim-bridge test).", "bridge_table_test", 8.0, 6.0) + """\
+cameras:
+  - {name: cam_1, position: [0.3, 0.3, 2.5], look_at: [3.5, 3.0, 0.3], fov: 70}
+  - {name: cam_2, position: [0.3, 5.7, 2.5], look_at: [3.5, 3.0, 0.3], fov: 70}
+  - {name: cam_3, position: [7.7, 3.0, 2.5], look_at: [4.0, 3.0, 0.3], fov: 70}
+robot:
+  model: tiago
+  start: [3.5, 4.6, -1.57079633]
+furniture:
+  - {id: table_1, class: table, pose: [2.3, 3.0, 0.0]}
+areas:
+  table_pickup: [[1.0, 2.0], [3.6, 2.0], [3.6, 4.0], [1.0, 4.0]]
+  layout: [[4.2, 2.0], [7.2, 2.0], [7.2, 4.0], [4.2, 4.0]]
+slots:
+  - {id: slot_t1, class: table, pose: [5.0, 3.0, 0.0]}
+people:
+  - id: operator
+    role: co-carrier
+    start: [0.8, 3.0, 0.0]
+    params: {p_switch: 0.0, hesitation_rate: 0.0}  # steady: no change of mind, no hesitation
 """
 
 
@@ -103,7 +138,7 @@ def test_sim_time_spin_raises_when_the_clock_stops():
     fake = SimpleNamespace(now=lambda: clock["t"], spin=original)
     spin = sim_time_spin(fake, wall_factor=2.0, poll=0.01, clock_timeout=0.3)
     spin(0.05)
-    assert clock["t"] >= 10.05
+    assert clock["t"] >= 10.05 - 1e-6  # within the spin's tolerance of integer-ns clock stamps
     clock["advancing"] = False
     with pytest.raises(Ros2TimeoutError, match="/clock has not advanced"):
         for _ in range(100):
@@ -251,24 +286,89 @@ def scenario_file(tmp_path_factory) -> Path:
     return path
 
 
-@pytest.fixture(scope="module")
-def bridge(scenario_file):
+def _start_bridge(scenario: Path, domain: int) -> SimpleNamespace:
     """``anticipate sim-bridge`` in a subprocess: simulated /clock, as fast as it goes, in lockstep
     with the ticks published on the snapshot topic (by ``run``, and by this test's polls)."""
-    log = scenario_file.parent / "bridge.log"
+    log = scenario.parent / f"bridge_{domain}.log"
     with log.open("w") as out:
         proc = subprocess.Popen([PYTHON, "-m", "anticipate.cli", "sim-bridge", "--scenario",
-                                 str(scenario_file), "--rtf-limit", "0", "--lockstep", "--report-every", "5",
+                                 str(scenario), "--rtf-limit", "0", "--lockstep", "--report-every", "5",
                                  "--duration", "600"],
-                                cwd=ROOT, env=_env(DOMAIN_ID), stdout=out, stderr=subprocess.STDOUT)
-    yield SimpleNamespace(proc=proc, log=log)
-    proc.terminate()
+                                cwd=ROOT, env=_env(domain), stdout=out, stderr=subprocess.STDOUT)
+    return SimpleNamespace(proc=proc, log=log, scenario=scenario, domain=domain)
+
+
+def _stop_bridge(bridge: SimpleNamespace) -> None:
+    bridge.proc.terminate()
     try:
-        proc.wait(timeout=10)
+        bridge.proc.wait(timeout=10)
     except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
-    print(log.read_text()[-2000:])
+        bridge.proc.kill()
+        bridge.proc.wait()
+    print(bridge.log.read_text()[-2000:])
+
+
+TABLE_WARM_UP = 2.0
+"""Simulated seconds the table lab runs before the mission (the sensor network's person track
+settles first: at 0.2 s one in-process run took the person's side wrong)."""
+
+
+def _advance_lockstep(bridge: SimpleNamespace, until: float, timeout: float = 60.0) -> None:
+    """Lets a lockstep bridge run to ``until`` simulated seconds (one tick snapshot of that time)."""
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import String
+
+    from anticipate.commands.sim_bridge import LOCKSTEP_TOPIC
+
+    context = Context()
+    rclpy.init(context=context, domain_id=bridge.domain)
+    node = rclpy.create_node("bridge_test_warm_up", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    clock = {"t": 0.0}
+    node.create_subscription(Clock, "/clock", lambda m: clock.__setitem__(
+        "t", m.clock.sec + 1e-9 * m.clock.nanosec), 10)
+    pub = node.create_publisher(String, LOCKSTEP_TOPIC, 10)
+    end = time.monotonic() + timeout
+    try:
+        while clock["t"] < until and time.monotonic() < end:
+            pub.publish(String(data=json.dumps({"time": until})))
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        context.try_shutdown()
+    assert clock["t"] >= until, (clock, bridge.log.read_text()[-2000:])
+
+
+@pytest.fixture(scope="module")
+def table_run(tmp_path_factory):
+    """The table mission over ROS, started in the background when the module's first DDS test
+    starts (its own bridge and domain, 83): it runs while the chair bridge's tests run, and
+    ``test_table_mission_over_ros_matches_in_process`` waits for it (the lockstep makes its
+    simulated course independent of the wall time it gets)."""
+    path = tmp_path_factory.mktemp("table") / "bridge_table_test.yaml"
+    path.write_text(TABLE_SCENARIO)
+    b = _start_bridge(path, TABLE_DOMAIN_ID)
+    _advance_lockstep(b, TABLE_WARM_UP)
+    run = _start_mission_over_ros(b, path.parent / "out", 90.0)
+    yield run
+    if run.proc.poll() is None:
+        run.proc.kill()
+        run.proc.wait()
+    _stop_bridge(b)
+
+
+@pytest.fixture(scope="module")
+def bridge(scenario_file, table_run):  # noqa: ARG001  (table_run: started first, see there)
+    """The bridge of the one-chair scenario (domain 81)."""
+    b = _start_bridge(scenario_file, DOMAIN_ID)
+    yield b
+    _stop_bridge(b)
 
 
 @pytest.fixture
@@ -403,10 +503,12 @@ def test_arm_gripper_head_and_compliance_round_trips(robot):
     assert st.state is ActionState.SUCCEEDED, st
 
 
-def _in_process_mission(scenario_file: Path, start_time: float) -> dict:
-    """The same mission in process (PyBulletRobot), started at the same simulated time."""
+def _in_process_mission(scenario_file: Path, start_time: float, max_time: float) -> dict:
+    """The same mission in process (PyBulletRobot), started at the same simulated time, with the
+    clearance taken as over ROS (the bridge's ground truth at 10 Hz from the mission's start)."""
     from anticipate.config import Config
-    from anticipate.report import build_report
+    from anticipate.report import GroundTruthRecorder, build_report
+    from anticipate.robot.ros2.bridge import ground_truth_message
     from anticipate.runner import MissionRunner
     from anticipate.sim.lab import build_lab
     from anticipate.trees.mission import create_mission, mission_blackboard
@@ -414,68 +516,116 @@ def _in_process_mission(scenario_file: Path, start_time: float) -> dict:
     config = Config()
     with build_lab(str(scenario_file), config) as lab:
         lab.world.step(max(1, int(round(start_time / lab.world.dt))))
+        truth = GroundTruthRecorder(config.robot.radius)
+        lab.world.add_step_hook(lambda dt: truth.update(ground_truth_message(lab)), rate=10.0)
         areas = lab.scenario.areas()
         runner = MissionRunner(create_mission(config), lab.robot, config,
                                mission_blackboard(lab.scenario.layout(), areas.get("table_pickup"),
                                                   areas.get("chair_pickup")))
-        return build_report(runner.run(90.0), lab)
+        return build_report(runner.run(max_time), lab, clearance=truth.clearance)
+
+
+def _start_mission_over_ros(bridge, out: Path, max_time: float) -> SimpleNamespace:
+    """Starts ``anticipate run --backend ros2`` through ``bridge`` (see :func:`_finish_mission`)."""
+    assert bridge.proc.poll() is None, bridge.log.read_text()
+    out.mkdir(parents=True, exist_ok=True)
+    # files, not pipes: nobody reads a pipe while the mission runs in the background
+    logs = (out / "run.stdout", out / "run.stderr")
+    with logs[0].open("w") as stdout, logs[1].open("w") as stderr:
+        proc = subprocess.Popen([PYTHON, "-m", "anticipate.cli", "run", "--backend", "ros2",
+                                 "--scenario", str(bridge.scenario), "--ros-config", "sim", "--out",
+                                 str(out), "--max-time", str(max_time), "--state-timeout", "40"],
+                                cwd=ROOT, env=_env(bridge.domain), stdout=stdout, stderr=stderr)
+    return SimpleNamespace(proc=proc, out=out, bridge=bridge, logs=logs)
+
+
+def _finish_mission(run: SimpleNamespace, timeout: float = 420.0) -> tuple[dict, str]:
+    """Waits for a mission over ROS: its report and its stdout, checked."""
+    from anticipate.report import REPORT_KEYS
+
+    try:
+        run.proc.wait(timeout=timeout)
+        timed_out = False
+    except subprocess.TimeoutExpired:
+        run.proc.kill()
+        run.proc.wait()
+        timed_out = True
+    stdout, stderr = (path.read_text() for path in run.logs)
+    if timed_out:
+        pytest.fail(f"the mission over ROS did not end within {timeout:.0f} s: {stdout[-1500:]}")
+    assert "following the simulated clock" in stdout, stdout + stderr
+    report = json.loads((run.out / "report.json").read_text())
+    print(stdout[-1500:])
+    proc = SimpleNamespace(stdout=stdout, stderr=stderr, returncode=run.proc.returncode)
+    print(json.dumps({k: report.get(k) for k in ("status", "placements", "min_clearance_m",
+                                                 "sim_time_s", "wall_time_s", "rtf", "stalls",
+                                                 "latency")}, indent=1))
+    assert set(REPORT_KEYS) <= set(report)
+    assert report["ground_truth"] is True and report["sim_clock"] is True
+    assert report["collisions"] == 0
+    # the issue asks the mission over ROS to succeed: a run that did not is a failure
+    assert report["status"] == "success", proc.stdout + proc.stderr
+    assert proc.returncode == 0
+    assert report["latency"]["trajectory"]["n"] >= 1 and report["latency"]["cmd_vel"]["n"] >= 1
+    assert report["stalls"] == 0  # in lockstep no tick leaves the robot uncommanded
+    return report, proc.stdout
+
+
+def _assert_placement_matches(ros_p: dict, local_p: dict) -> None:
+    """Within 10 % of the in-process error, or 1.5 cm / 1.5 deg: two in-process runs started
+    1.5 s apart already differ by 1.2 cm (0.020 vs 0.032 m), so DDS timing alone moves it that
+    much."""
+    print("over ROS", ros_p, "\nin process", local_p)
+    tol = max(0.1 * local_p["trans_error_m"], 0.015)
+    yaw_tol = max(0.1 * local_p["yaw_error_deg"], 1.5)
+    assert abs(ros_p["trans_error_m"] - local_p["trans_error_m"]) <= tol, (ros_p, local_p)
+    assert abs(ros_p["yaw_error_deg"] - local_p["yaw_error_deg"]) <= yaw_tol, (ros_p, local_p)
 
 
 def test_chair_mission_over_ros_matches_in_process(bridge, scenario_file, tmp_path):
     """``run --backend ros2`` through the bridge places the chair like the in-process mission, and
-    writes the demo's report keys with ground-truth metrics and latency figures."""
-    from anticipate.report import REPORT_KEYS
+    writes the demo's report keys with ground-truth metrics and latency figures.
 
-    out = tmp_path / "out"
-    proc = subprocess.run([PYTHON, "-m", "anticipate.cli", "run", "--backend", "ros2",
-                           "--scenario", str(scenario_file), "--ros-config", "sim", "--out", str(out),
-                           "--max-time", "90", "--state-timeout", "40"],
-                          cwd=ROOT, env=_env(DOMAIN_ID), capture_output=True, text=True, timeout=200)
-    assert "following the simulated clock" in proc.stdout, proc.stdout + proc.stderr
-    report = json.loads((out / "report.json").read_text())
-    print(proc.stdout[-1500:])
-    print(json.dumps({k: report.get(k) for k in ("status", "placements", "sim_time_s", "wall_time_s",
-                                                 "rtf", "stalls", "latency")}, indent=1))
-    assert set(REPORT_KEYS) <= set(report)
-    assert report["ground_truth"] is True and report["sim_clock"] is True
-    assert report["collisions"] == 0
-    # Through the bridge: navigation (goal_pose), pre-grasp arms, head, onboard perception of the
-    # rendered head camera, base alignment, Cartesian reach and both grippers holding the backrest,
-    # then the push. Not yet reliable over ROS (issue #7 open; the in-process mission succeeds):
-    # runs on this 2-core machine ended with one gripper holding (the push then stalls), with a
-    # head frame older than the alignment, or a timeout. The run must still end with a named
-    # status and a complete report (checked above); a run that did not place is reported as an
-    # expected failure naming how it ended, not hidden.
-    if report["status"] != "success":
-        ended = [line for line in proc.stdout.splitlines() if "mission ended:" in line]
-        assert ended and report["status"], proc.stdout + proc.stderr
-        pytest.xfail(f"chair mission over ROS did not finish: {ended[-1].strip()}")
-    assert "] grasped" in proc.stdout, proc.stdout + proc.stderr
-    assert report["latency"]["goal"]["n"] >= 1 and report["latency"]["trajectory"]["n"] >= 1
-    assert proc.returncode == 0 and report["chairs_placed"] == 1
-
-    local = _in_process_mission(scenario_file, report["mission_start_s"])
+    Through the bridge: navigation (goal_pose), pre-grasp arms, head, onboard perception of the
+    rendered head camera, base alignment, Cartesian reach and both grippers holding the backrest,
+    then the push, the re-perception from the sensor network's scene model and the release."""
+    # the scenario's own time limit: a chair that slid in the grasp is corrected, and one found
+    # off its slot after the release is grasped again, which takes up to a minute more
+    report, stdout = _finish_mission(_start_mission_over_ros(bridge, tmp_path / "out", 120.0))
+    assert "] grasped" in stdout and report["chairs_placed"] == 1
+    assert report["latency"]["goal"]["n"] >= 1
+    local = _in_process_mission(scenario_file, report["mission_start_s"], 120.0)
     if local["status"] != "success":
-        pytest.xfail(f"the in-process reference mission did not finish: {local['status']}")
-    ros_p, local_p = report["placements"][0], local["placements"][0]
-    print("over ROS", ros_p, "\nin process", local_p)
-    # Within 10 % of the in-process error, or 1.5 cm / 1.5 deg: two in-process runs started 1.5 s
-    # apart already differ by 1.2 cm (0.020 vs 0.032 m), so the timing of DDS alone moves it that
-    # much; both must stay within the task's own placement tolerance.
+        # The in-process reference itself (no ROS in it) sometimes loses the backrest mid-push
+        # (the sim's grasp slip, sim/robot.py _check_slip; e.g. started at 3.7 s or 14.8 s, while
+        # at 0.6 s and 14.7 s it places): nothing to compare with. The ROS run was checked above.
+        pytest.xfail(f"the in-process reference mission did not place the chair: "
+                     f"{local['status']} ({local.get('failure')})")
     assert report["min_clearance_m"] == local["min_clearance_m"]  # nobody in this room: both null
-    # Both within the chair bound of the short demo test (15 cm / 6 deg: the chair's slide in the
-    # grasp and its spring at the release, issue #6, make single runs scatter that much).
+    ros_p, local_p = report["placements"][0], local["placements"][0]
+    # Both within the chair bound of the short demo test (15 cm / 6 deg).
     for p in (ros_p, local_p):
         assert p["trans_error_m"] <= 0.15 and p["yaw_error_deg"] <= 6.0, p
-    tol = max(0.1 * local_p["trans_error_m"], 0.015)
-    yaw_tol = max(0.1 * local_p["yaw_error_deg"], 1.5)
-    d_trans = abs(ros_p["trans_error_m"] - local_p["trans_error_m"])
-    d_yaw = abs(ros_p["yaw_error_deg"] - local_p["yaw_error_deg"])
-    if d_trans > tol or d_yaw > yaw_tol:
-        # seen in about one run of three: reported as what it is, not hidden
-        pytest.xfail(f"placement over ROS {ros_p['trans_error_m']:.3f} m / {ros_p['yaw_error_deg']:.1f} "
-                     f"deg vs in process {local_p['trans_error_m']:.3f} m / "
-                     f"{local_p['yaw_error_deg']:.1f} deg: beyond 10 % (or 1.5 cm / 1.5 deg)")
+    _assert_placement_matches(ros_p, local_p)
+
+
+def test_table_mission_over_ros_matches_in_process(table_run):
+    """The table mission with the simulated co-carrier over ROS: the person's keypoints (Alg. 2's
+    side, Alg. 3's hands) from the sensor network's topics, the compliant arms' displacement
+    from the joint states, compliance through the service, the grasp from the fingers; placed
+    and clear of the person within 10 % of the same mission in process."""
+    report, stdout = _finish_mission(table_run)
+    assert "] grasped" in stdout and "carried to slot" in stdout and report["tables_placed"] == 1
+    local = _in_process_mission(table_run.bridge.scenario, report["mission_start_s"], 90.0)
+    assert local["status"] == "success", local
+    ros_p, local_p = report["placements"][0], local["placements"][0]
+    for p in (ros_p, local_p):  # the carry test's own bounds (test_carry_sim.py)
+        assert p["trans_error_m"] <= 0.05 and p["yaw_error_deg"] <= 3.0, p
+    _assert_placement_matches(ros_p, local_p)
+    ros_c, local_c = report["min_clearance_m"], local["min_clearance_m"]
+    print(f"clearance to the person: over ROS {ros_c} m, in process {local_c} m")
+    assert ros_c is not None and local_c is not None and local_c > 0
+    assert abs(ros_c - local_c) <= 0.1 * local_c, (ros_c, local_c)
 
 
 def test_run_without_a_robot_names_the_topic_and_never_moves(tmp_path):

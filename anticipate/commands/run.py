@@ -7,7 +7,7 @@ joint states, map pose) must arrive within ``--state-timeout`` s: otherwise one 
 missing topics, the base is never commanded and the exit status is 2. Every tick is published as
 JSON (``std_msgs/String``) on ``~/tree_snapshot`` (``/anticipate_robot/tree_snapshot``):
 ``{"tick", "time", "status", "tip", "nodes": [[name, status, feedback], ...]}`` of the nodes
-that ran (``status`` ``WAITING`` and tick 0 while it waits for the robot before the first tick). ``report.json`` has the same keys as ``anticipate demo``'s; the metrics that need ground
+that ran (``status`` ``WAITING`` and tick 0 while it waits for the robot before the first tick and after the last). ``report.json`` has the same keys as ``anticipate demo``'s; the metrics that need ground
 truth (true placement errors, clearance to people) are filled only when a simulator publishes
 ``/sim/ground_truth`` (``anticipate sim-bridge`` does), else they are null. Exit status: 0 when
 the mission succeeded, 1 when it failed or timed out, 2 on bad input or missing state.
@@ -193,6 +193,7 @@ def run(args) -> int:
     if kinematics is not None:
         kinematics.torso = lambda: robot.joint_position("torso_lift_joint")
     runner = None
+    ticking = {"now": False}
     try:
         recorder = {"gt": GroundTruthRecorder(config.robot.radius)}
 
@@ -212,7 +213,7 @@ def run(args) -> int:
             sim_spin = sim_time_spin(robot)
 
             def spin(duration: float) -> None:
-                if runner is None:  # waiting: a snapshot of no tick keeps a lockstep bridge going
+                if not ticking["now"]:  # no tick: a snapshot of none keeps a lockstep bridge going
                     snapshots.publish(String(data=json.dumps(
                         {"tick": 0, "time": robot.now(), "status": "WAITING", "tip": None,
                          "nodes": []})))
@@ -244,6 +245,7 @@ def run(args) -> int:
         print(f"run: mission on {len(layout)} slots ({', '.join(s.slot_id for s in layout.slots)}), "
               f"up to {max_time:.0f} s; tree snapshots on {snapshots.topic_name}", flush=True)
         mission_start = robot.now()
+        ticking["now"] = True
         try:
             result = runner.run(max_time)
         except Ros2TimeoutError as exc:
@@ -252,6 +254,7 @@ def run(args) -> int:
 
             result = RunResult("stale_state", str(exc), runner.ticks, 0.0, 0.0,
                                list(runner.result().placements), runner.stalls)
+        ticking["now"] = False
         robot.spin(0.3)  # the newest ground truth after the last placement
         gt = recorder["gt"]
         sim_elapsed = gt.sim_elapsed() if not sim_time else None
@@ -311,7 +314,9 @@ def sim_time_spin(robot, wall_factor: float = 20.0, poll: float = 0.005, clock_t
             return
         end = robot.now() + duration
         wall_end = time.monotonic() + max(wall_factor * duration, 0.5)
-        while robot.now() < end and time.monotonic() < wall_end:
+        # a clock at the end instant may read a nanosecond short of it (stamps are integer ns):
+        # in lockstep the simulator waits there for the next tick, so do not wait for more
+        while robot.now() < end - 1e-6 and time.monotonic() < wall_end:
             original(poll)
         now, wall = robot.now(), time.monotonic()
         if now > progress["clock"]:

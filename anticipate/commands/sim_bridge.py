@@ -55,9 +55,10 @@ def add_parser(subparsers, name: str = "sim-bridge") -> argparse.ArgumentParser:
     p.add_argument("--domain-id", type=int, default=None,
                    help="ROS domain id (default: ROS_DOMAIN_ID or 0)")
     p.add_argument("--lockstep", action="store_true",
-                   help="for evaluation: never run more than 0.1 s ahead of the last tick that "
-                        "'anticipate run' published (as in process, where the world waits for "
-                        "each tick); a real robot does not wait")
+                   help="for evaluation: never run more than one tick period ahead of the last "
+                        "tick that 'anticipate run' published, waiting for the first one too (as "
+                        "in process, where the world waits for each tick); a real robot does not "
+                        "wait")
     p.add_argument("--no-cocarrier", action="store_true", help="leave the co-carrier person idle")
     p.add_argument("--gui", action="store_true", help="open the PyBullet GUI")
     p.set_defaults(func=run)

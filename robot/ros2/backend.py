@@ -61,7 +61,7 @@ from anticipate.robot.ros2.scene_codec import SceneAssembler
 from anticipate.scene import SceneModel, StaticMap
 
 __all__ = ["Ros2TimeoutError", "ArmKinematics", "PerArmKinematics", "Ros2Robot",
-           "clip_base_velocity"]
+           "clip_base_velocity", "parse_touchscreen"]
 
 
 class Ros2TimeoutError(UserError, TimeoutError):
@@ -102,6 +102,28 @@ class PerArmKinematics:
     def inverse(self, arm: str, target: np.ndarray, seed: np.ndarray) -> np.ndarray | None:
         result = self.solvers[arm].ik(target, seed, torso=self._torso())
         return np.asarray(result.q, dtype=float) if result.ok else None
+
+
+def parse_touchscreen(text: str) -> dict | None:
+    """The touchscreen entry of a ``topics.touchscreen`` message: ``{"table": id, "side": +1|-1,
+    ...}`` (extra keys kept), None for ``null`` / ``{}``.
+
+    Raises:
+        MalformedMessage: Not JSON, or an entry without a table id or with a side other than
+            +1 / -1.
+    """
+    import json
+
+    try:
+        data = json.loads(text)
+    except ValueError as exc:
+        raise MalformedMessage(f"touchscreen: not JSON ({exc})") from None
+    if data is None or data == {}:
+        return None
+    if not isinstance(data, dict) or not isinstance(data.get("table"), str) \
+            or data.get("side") not in (1, -1):
+        raise MalformedMessage(f"touchscreen: need {{'table': id, 'side': +1|-1}}, got {text[:80]!r}")
+    return data
 
 
 def clip_base_velocity(vx: float, vy: float, omega: float, max_lin: float, max_rot: float
@@ -351,6 +373,8 @@ class Ros2Robot(RobotInterface):
         self._joint_vel_est: dict[str, float] = {}
         self._joint_prev: dict[str, tuple[float, float]] = {}
         self._joint_recv = -math.inf
+        self._joint_stamp = -math.inf
+        self._still_since: dict[str, float] = {}
         self._odom: tuple[np.ndarray, np.ndarray, float] | None = None
         self._odom_recv = -math.inf
         self._odom_history: collections.deque[tuple[float, np.ndarray]] = collections.deque()
@@ -362,6 +386,7 @@ class Ros2Robot(RobotInterface):
         self._camera_info: CameraInfo | None = None
         self._scan: LaserScan | None = None
         self._static_map: StaticMap | None = None
+        self._touchscreen: dict | None = None
         # commands
         self._cmd = np.zeros(3)
         self._cmd_time = -math.inf
@@ -422,6 +447,7 @@ class Ros2Robot(RobotInterface):
         sub(CameraInfo, t.camera_info, self._on_camera_info, sensor)
         sub(LaserScanMsg, t.scan, self._on_scan, sensor)
         sub(OccupancyGrid, t.map, self._on_map, latched)
+        sub(String, t.touchscreen, self._on_touchscreen, latched)
 
         cmd_type = TwistStamped if t.cmd_vel_stamped else Twist
         self._cmd_pub = node.create_publisher(cmd_type, t.cmd_vel, reliable)
@@ -458,7 +484,7 @@ class Ros2Robot(RobotInterface):
 
     # ---- callbacks ------------------------------------------------------------------------
     def _on_joint_states(self, msg: JointState) -> None:
-        positions, velocities, _ = parse_joint_state(msg)
+        positions, velocities, stamp = parse_joint_state(msg)
         now = self.now()
         for name, q in positions.items():
             prev = self._joint_prev.get(name)
@@ -468,6 +494,15 @@ class Ros2Robot(RobotInterface):
         self._joint_pos.update(positions)
         self._joint_vel.update(velocities)
         self._joint_recv = now
+        # how long each joint has been still, on the driver's stamps (a burst of queued
+        # messages received at once still spans the time they were measured over)
+        self._joint_stamp = stamp if math.isfinite(stamp) and stamp > 0 else now
+        limit = self.ros.behaviour.grasp_stall_velocity
+        for name in positions:
+            if self._joint_speed(name) < limit:
+                self._still_since.setdefault(name, self._joint_stamp)
+            else:
+                self._still_since.pop(name, None)
 
     def _on_odom(self, msg: Odometry) -> None:
         pose, vel, stamp = parse_odometry(msg, self.ros.frames.odom, self.ros.frames.base)
@@ -503,6 +538,9 @@ class Ros2Robot(RobotInterface):
 
     def _on_scan(self, msg: LaserScanMsg) -> None:
         self._scan = msg_to_laser_scan(msg, tuple(self.ros.laser_origin))
+
+    def _on_touchscreen(self, msg: String) -> None:
+        self._touchscreen = parse_touchscreen(msg.data)
 
     def _on_map(self, msg: OccupancyGrid) -> None:
         check_frame(msg.header, self.ros.frames.map, "OccupancyGrid")
@@ -556,9 +594,15 @@ class Ros2Robot(RobotInterface):
         return abs(self._joint_vel_est.get(name, math.inf))
 
     def _joints_stalled(self, names: list[str]) -> bool:
+        """The joints have moved slower than ``behaviour.grasp_stall_velocity`` for
+        ``behaviour.grasp_stall_time`` (one slow sample is not a stall: fingers closing on an
+        object pause and bounce before they rest on it, and the gripper has not got hold of it
+        until they do)."""
         with self._lock:
             fresh = self.now() - self._joint_recv < self.config.safety.stale_state_timeout
-            return fresh and all(self._joint_speed(n) < self.ros.behaviour.grasp_stall_velocity
+            hold = self.ros.behaviour.grasp_stall_time
+            return fresh and all(n in self._still_since
+                                 and self._joint_stamp - self._still_since[n] >= hold - 1e-9
                                  for n in names)
 
     def _odom_pose(self) -> np.ndarray | None:
@@ -931,7 +975,9 @@ class Ros2Robot(RobotInterface):
         dur = self.ros.behaviour.gripper_duration
         for topic, names in sends:
             self._send_trajectory(topic, names, [[target] * len(names)], [dur])
-        return _JointGoalHandle(self, sends, goals, dur, stall_succeeds=closed,
+        # like a closing one, an opening gripper is done when its fingers stop (open, or against
+        # whatever they rest on): the in-process backend judges both the same way
+        return _JointGoalHandle(self, sends, goals, dur, stall_succeeds=True,
                                 what="gripper " + ("close" if closed else "open"),
                                 tolerance=self.ros.behaviour.gripper_tolerance)
 
@@ -1090,6 +1136,12 @@ class Ros2Robot(RobotInterface):
     def laser_scan(self) -> LaserScan | None:
         with self._lock:
             return self._scan
+
+    def touchscreen_input(self) -> dict | None:
+        """The newest entry of the touchscreen topic (``topics.touchscreen``), None while there
+        is none (or no touchscreen publishes)."""
+        with self._lock:
+            return None if self._touchscreen is None else dict(self._touchscreen)
 
     # ---- life cycle ---------------------------------------------------------------------
     def close(self) -> None:

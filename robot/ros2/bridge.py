@@ -8,14 +8,16 @@ can be tried and tested without a robot (``anticipate sim-bridge``).
 - a :class:`~anticipate.robot.ros2.robot_side_node.RobotSideNode` (the robot's half of the wire):
   joint states, odometry (``odom``), the ``map`` pose (the lab's localisation estimate: drifting
   odometry corrected by the sensor network, as AMCL would give), the laser, the head RGB-D camera
-  (rendered only while the base and head stand still, when the robot's pose or joints changed,
-  at most ``camera_rate``: a render costs 0.1-0.2 s), the static map (latched); it executes
+  (rendered only while the base and head stand still, at most ``camera_rate``, and every
+  ``camera_keepalive`` s while nothing moves: a render costs 0.1-0.2 s), the static map
+  (latched), the baseline's touchscreen entry of the simulated person (latched); it executes
   ``JointTrajectory`` commands on the simulated arms, head and grippers, serves the compliance
   ``SetBool`` service, drives the base from ``cmd_vel`` and hands ``goal_pose`` to the lab's own
   cost-map navigator, which also takes the backend's virtual ``PointCloud2`` (Alg. 1) as an
   obstacle source (what Nav2's local cost map would do);
 - a :class:`~anticipate.robot.ros2.sensor_network_node.SensorNetworkNode`: the scene model of the
-  simulated sensor network (persons, objects, the external robot estimate, markers).
+  simulated sensor network (persons, objects, the external robot estimate, markers), published
+  whenever the sensor network updated it.
 
 Beside those, for evaluation only: ``/sim/ground_truth`` (``std_msgs/String``, JSON, see
 :func:`ground_truth_message`) with the true robot pose, object poses and person keypoints, which
@@ -51,7 +53,7 @@ import rclpy
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image, JointState
@@ -226,11 +228,17 @@ class SimBridge:
         lockstep_topic: For evaluation: a ``std_msgs/String`` JSON topic with the robot's tick
             ``time`` (``anticipate run`` publishes ``/anticipate_robot/tree_snapshot``); the
             simulation then never runs more than ``lockstep_lead`` simulated s ahead of the last
-            tick, as in process where the world waits for each tick. A slow tick then does not
-            leave the robot uncommanded. None: free running, as a real robot.
-        lockstep_lead: That lead, s.
+            tick, as in process where the world waits for each tick. A slow tick (onboard
+            perception, a Cartesian plan on a loaded machine) then does not leave the robot
+            uncommanded. While held, the state is re-published every ``lockstep_keepalive`` wall
+            s (same stamps) so that a robot process joining late gets it. None: free running, as a
+            real robot.
+        lockstep_lead: That lead, s (None: one tick period, ``1 / tree.tick_rate``: the world
+            steps exactly to the instant of the next tick, as in process, where a tick's
+            commands act from its instant until the next one).
         lockstep_release: Wall seconds without a tick after which the simulation runs free again
-            (the mission ended or the runner died).
+            (the mission ended or the runner died); longer than any tick.
+        lockstep_keepalive: See ``lockstep_topic``.
         report_every: Wall seconds between real-time-factor lines (0: none).
         log: Where those lines go.
     """
@@ -240,8 +248,8 @@ class SimBridge:
                  rtf_limit: float = 1.0, sim_clock: bool = False, state_rate: float = 50.0,
                  scan_rate: float = 10.0, camera_rate: float = 1.0,
                  ground_truth_rate: float = 10.0, ground_truth_topic: str = GROUND_TRUTH_TOPIC,
-                 lockstep_topic: str | None = None, lockstep_lead: float = 0.1,
-                 lockstep_release: float = 2.0,
+                 lockstep_topic: str | None = None, lockstep_lead: float | None = None,
+                 lockstep_release: float = 60.0, lockstep_keepalive: float = 0.25,
                  report_every: float = 5.0, log: Callable[[str], None] | None = print) -> None:
         self.lab = lab
         self.config = config or getattr(lab, "config", None) or Config()
@@ -273,8 +281,10 @@ class SimBridge:
             list(self.ros.joints.head)
         self.camera_settle = 0.1
         """Seconds the robot must stand still before a head frame is rendered."""
-        self.camera_keepalive = 5.0
-        """Seconds between head frames while nothing of the robot moves."""
+        self.camera_keepalive = 1.0
+        """Seconds between head frames while nothing of the robot moves: a real head camera
+        streams, and a behavior that stopped without moving (already aligned) waits for a frame
+        taken after that instant; in process it renders one on demand."""
         self._t0_sim = float(lab.world.time)
 
         self._owns_context = context is None
@@ -287,10 +297,15 @@ class SimBridge:
                                       on_trajectory=self._on_trajectory,
                                       on_compliance=self._on_compliance,
                                       on_virtual_cloud=self._on_virtual_cloud)
+            # The scene model is published when the simulated sensor network updates it (see
+            # _publish_scene_updates), as a real one does; the node's own timers only repeat it
+            # for late joiners.
             self.sensors = SensorNetworkNode(lambda: lab.sensors.scene_model(), self.config, self.ros,
                                              node_name="sim_sensor_network", context=context,
                                              use_model_stamps=self.sim_clock,
-                                             layout_source=lambda: lab.scenario.layout())
+                                             layout_source=lambda: lab.scenario.layout(),
+                                             person_rate=1.0, object_rate=1.0, robot_rate=1.0)
+            self._scene_counts: tuple | None = None
             node = self.side.node
             reliable = QoSProfile(depth=self.ros.qos.depth, history=HistoryPolicy.KEEP_LAST,
                                   reliability=ReliabilityPolicy.RELIABLE)
@@ -305,10 +320,24 @@ class SimBridge:
             self._labels_pub = node.create_publisher(String, SEGMENTATION_LABELS_TOPIC, reliable)
             self._clock_pub = node.create_publisher(Clock, "/clock", reliable) if self.sim_clock \
                 else None
+            latched = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                                 reliability=ReliabilityPolicy.RELIABLE,
+                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
+            self._touch_pub = node.create_publisher(String, t.touchscreen, latched)
+            self._touch_text: str | None = None
+            if lockstep_lead is None:
+                rate = float(self.config.tree.tick_rate)
+                lockstep_lead = 1.0 / rate if rate > 0 and math.isfinite(rate) else 0.05
             self.lockstep_lead = float(lockstep_lead)
             self.lockstep_release = float(lockstep_release)
-            self._tick_time: float | None = None
-            self._tick_wall = -math.inf
+            self.lockstep_keepalive = float(lockstep_keepalive)
+            self._state_wall = -math.inf
+            self._dt = dt
+            # in lockstep the world waits for the robot's first tick too (held one lead after
+            # the start), so that a mission starts at the same simulated instant however long
+            # the robot's process takes to come up
+            self._tick_time: float | None = self.sim_time() if lockstep_topic is not None else None
+            self._tick_wall = time.perf_counter()
             self._clock_wall = -math.inf
             if lockstep_topic is not None:
                 node.create_subscription(String, lockstep_topic, self._on_tick, reliable)
@@ -372,11 +401,17 @@ class SimBridge:
             self._tick_time = t if self._tick_time is None else max(self._tick_time, t)
             self._tick_wall = time.perf_counter()
 
+    def _lockstep_steps(self) -> int | None:
+        """Physics steps the simulation may still take before it is ``lockstep_lead`` ahead of
+        the robot's last tick (0: held); None when not in lockstep (or released)."""
+        if self._tick_time is None or time.perf_counter() - self._tick_wall > self.lockstep_release:
+            return None
+        ahead = self._tick_time + self.lockstep_lead - self.sim_time()
+        return max(int(math.floor(ahead / self._dt + 1e-6)), 0)
+
     def _held_by_lockstep(self) -> bool:
         """True while the simulation is ``lockstep_lead`` ahead of the robot's last tick."""
-        if self._tick_time is None or time.perf_counter() - self._tick_wall > self.lockstep_release:
-            return False
-        return self.sim_time() >= self._tick_time + self.lockstep_lead
+        return self._lockstep_steps() == 0
 
     def navigation_status(self):
         """Status of the navigation the last goal started (None before any goal)."""
@@ -462,6 +497,7 @@ class SimBridge:
         self.side.publish_joint_states(pos, stamp=stamp, velocities=vel)
         self.side.publish_odometry(sim.odometry_pose(), sim.measured_velocity(), stamp=stamp)
         self.side.publish_map_pose(sim.estimated_pose(), stamp=stamp)
+        self._state_wall = time.perf_counter()
         self._publish_clock()
 
     def _publish_clock(self) -> None:
@@ -545,13 +581,18 @@ class SimBridge:
                 return
 
     def step(self) -> None:
-        """One chunk: callbacks, physics, state publications."""
+        """One chunk: callbacks, physics, state publications (in lockstep a chunk ends at the
+        instant of the robot's next tick)."""
         for _ in range(2):  # bounded: a burst of commands cannot starve the physics
             self._spin_until(0.0)
         if self.lab.robot.compliance_enabled() and self.side.payload_kg != self._applied_payload:
             self._on_compliance(True, self.side.payload_kg)  # the payload came after the switch
-        self.lab.world.step(self._chunk)
-        self.stats.steps += self._chunk
+        steps = self._chunk
+        allowed = self._lockstep_steps()
+        if allowed is not None:
+            steps = max(1, min(steps, allowed))
+        self.lab.world.step(steps)
+        self.stats.steps += steps
         held = {arm for arm in self._sim.arms if self._sim.grasp_detected(arm)}
         if held != self._held:
             if self.log is not None:
@@ -561,7 +602,44 @@ class SimBridge:
                             else ""))
             self._held = held
         self._publish_state()
+        self._publish_scene_updates()
+        self._publish_touchscreen()
         self._publish_due()
+
+    def _publish_touchscreen(self) -> None:
+        """The simulated person's touchscreen entry (the baseline's), when it changed."""
+        source = getattr(self.lab.robot, "touchscreen_input", None)
+        entry = source() if callable(source) else None
+        text = json.dumps(entry, sort_keys=True)
+        if text != self._touch_text:
+            self._touch_text = text
+            self._touch_pub.publish(String(data=text))
+
+    def _publish_scene_updates(self) -> None:
+        """Publishes the parts of the scene model the simulated sensor network updated in the
+        last chunk (persons, objects, the robot estimate) at once: on wall-clock timers a new
+        estimate would reach the robot up to a timer period late, while in process the tree sees
+        it at the next tick."""
+        stats = getattr(self.lab.sensors, "stats", None)
+        if stats is None:
+            return
+        counts = tuple(getattr(stats, k, 0) for k in ("person_updates", "object_updates",
+                                                      "robot_updates"))
+        before, self._scene_counts = self._scene_counts, counts
+        if counts == before:
+            return
+        try:
+            model = self.lab.sensors.scene_model()
+            changed = [True] * 3 if before is None else [a != b for a, b in zip(counts, before)]
+            if changed[0]:
+                self.sensors.publish_persons(model)
+            if changed[1]:
+                self.sensors.publish_objects(model)
+            if changed[2]:
+                self.sensors.publish_robot(model)
+        except Exception as exc:  # noqa: BLE001  a bad model must not stop the simulation
+            self.side.node.get_logger().warning(f"scene model not published: {exc}",
+                                                throttle_duration_sec=2.0)
 
     def run(self, duration: float | None = None, should_stop: Callable[[], bool] | None = None,
             max_wall: float | None = None) -> BridgeStats:
@@ -580,10 +658,17 @@ class SimBridge:
             if max_wall is not None and wall - w0 >= max_wall:
                 break
             if self._held_by_lockstep():
+                tick_before = self._tick_time
                 self._spin_until(time.perf_counter() + 0.002)
                 pace_w, pace_s = time.perf_counter(), self.sim_time()
-                if self._clock_pub is not None and pace_w - self._clock_wall > 0.05:
-                    self._publish_clock()  # late joiners must see the (paused) clock too
+                if self._tick_time != tick_before:
+                    # the tick's commands were published before its snapshot, on other topics:
+                    # let them arrive before the physics acts on the instant they were meant for
+                    self._spin_until(time.perf_counter() + 0.001)
+                elif pace_w - self._state_wall > self.lockstep_keepalive:
+                    self._publish_state()  # late joiners must see the (paused) state and clock
+                elif self._clock_pub is not None and pace_w - self._clock_wall > 0.05:
+                    self._publish_clock()
                 continue
             self.step()
             simulated = self.sim_time() - s0

@@ -81,6 +81,10 @@ class TopicNames:
     """The sensor network's robot pose estimate (``PoseWithCovarianceStamped``, AMCL re-seed)."""
     markers: str = "/sensor_network/markers"
     anticipated_goal: str = "/anticipate/anticipated_goal"
+    touchscreen: str = "/touchscreen/input"
+    """The baseline's touchscreen (the robot's tablet app): ``std_msgs/String`` JSON
+    ``{"table": id, "side": +1|-1, ...}`` of the person's entry, or ``null`` while there is none;
+    latched (transient local)."""
 
 
 @dataclass
@@ -161,6 +165,8 @@ class BehaviourConfig:
     """Fingers that stop above this position (per finger) are holding something, m."""
     grasp_stall_velocity: float = 0.002
     """Fingers moving slower than this are stopped, m/s."""
+    grasp_stall_time: float = 0.15
+    """Fingers are stalled (a close done, an object held) once they stayed stopped this long, s."""
     goal_update_threshold: float = 0.05
     """``update_goal`` re-sends the Nav2 goal only when it moved this much (m, or rad), m."""
     nav_min_progress: float = 0.05

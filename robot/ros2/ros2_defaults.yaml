@@ -25,6 +25,7 @@ topics:
   robot_estimate: /initialpose
   markers: /sensor_network/markers
   anticipated_goal: /anticipate/anticipated_goal
+  touchscreen: /touchscreen/input
 frames: {map: map, odom: odom, base: base_link, camera: head_front_camera_rgb_optical_frame}
 qos: {sensor_reliability: best_effort, depth: 10, map_transient_local: true}
 joints:
@@ -47,6 +48,6 @@ head:
   tilt_limits: [-0.98, 0.79]
 behaviour: {command_rate: 20.0, joint_tolerance: 0.02, trajectory_time_tolerance: 1.0, trajectory_sample_period: 0.1,
   default_joint_speed: 0.6, gripper_tolerance: 0.002, gripper_duration: 1.0, grasp_min_opening: 0.003,
-  grasp_stall_velocity: 0.002, goal_update_threshold: 0.05, nav_min_progress: 0.05, state_timeout: 5.0,
+  grasp_stall_velocity: 0.002, grasp_stall_time: 0.15, goal_update_threshold: 0.05, nav_min_progress: 0.05, state_timeout: 5.0,
   warn_throttle: 2.0, odom_history: 3.0, use_odom_as_map: false, virtual_cloud_stale: 1.0}
 laser_origin: [0.202, 0.0, 0.099]
