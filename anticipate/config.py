@@ -490,8 +490,12 @@ class PerceptionConfig:
     """Resolution scale of the views re-rendered while furniture moves (start-up views, views of
     unconfirmed tracks and the settle views of moved objects render at full resolution); 0.5
     renders 4x faster at about twice the per-view error (~2 cm instead of ~1 cm for a table).
-    A view in which the object would be too small at this scale (a chair, a far table) renders
-    at full resolution."""
+    A view in which the object would be too small at this scale renders larger: a far table at
+    the smallest scale at which it is large enough, a chair at full resolution."""
+    table_motion_render_period: float = 1.0
+    """A moving table gets a motion view at most once per this long (tables move only when
+    carried, and the track of a carried table moves with its carriers between renders); a
+    chair, pushed by the robot alone, gets one at every object update, s (0: every update)."""
     object_max_views_per_update: int = 1
     """At most this many motion-triggered object views per object update, least recently
     rendered first (0: all that are due); bounds the rendering cost while people move furniture."""

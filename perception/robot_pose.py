@@ -146,6 +146,50 @@ def _project_reference(x: np.ndarray, ref: np.ndarray, R: np.ndarray, t: np.ndar
     return uv, np.stack([du, dv], axis=1)
 
 
+def _stack_observations(obs: list[tuple], ref: np.ndarray) -> dict:
+    """The observations of :func:`_view_observations` as one row per (view, keypoint), in
+    their order: camera rotation/translation, intrinsics, reference point and pixel per row."""
+    counts = [len(o[3]) for o in obs]
+    R = np.repeat(np.array([o[0] for o in obs]), counts, axis=0)
+    t = np.repeat(np.array([o[1] for o in obs]), counts, axis=0)
+    f = np.repeat(np.array([[o[2].fx, o[2].fy] for o in obs], float), counts, axis=0)
+    c = np.repeat(np.array([[o[2].cx, o[2].cy] for o in obs], float), counts, axis=0)
+    return {"R": R, "t": t, "f": f, "c": c, "ref": ref[np.concatenate([o[3] for o in obs])],
+            "uv": np.vstack([o[4] for o in obs])}
+
+
+def _project_stacked(x: np.ndarray, S: dict):
+    """:func:`_project_reference` of every row of :func:`_stack_observations` at once: residuals
+    ``(2N,)`` (u, v per row) and their Jacobian ``(2N, 3)``; ``(None, None)`` when a point is
+    behind its camera."""
+    ref, R = S["ref"], S["R"]
+    c, s = math.cos(x[2]), math.sin(x[2])
+    pw = np.empty_like(ref)
+    pw[:, 0] = x[0] + c * ref[:, 0] - s * ref[:, 1]
+    pw[:, 1] = x[1] + s * ref[:, 0] + c * ref[:, 1]
+    pw[:, 2] = ref[:, 2]
+    dth_x = -s * ref[:, 0] - c * ref[:, 1]
+    dth_y = c * ref[:, 0] - s * ref[:, 1]
+    pc = np.einsum("nij,nj->ni", R, pw) + S["t"]
+    z = pc[:, 2]
+    if np.any(z <= 1e-6):
+        return None, None
+    # d(camera point)/d(x, y, theta): the first two columns of R, then R's xy part times dth
+    dpc = np.empty((len(ref), 3, 3))
+    dpc[:, :, 0] = R[:, :, 0]
+    dpc[:, :, 1] = R[:, :, 1]
+    dpc[:, :, 2] = R[:, :, 0] * dth_x[:, None] + R[:, :, 1] * dth_y[:, None]
+    inv_z = 1.0 / z
+    f, cc = S["f"], S["c"]
+    r = np.empty((len(ref), 2))
+    r[:, 0] = f[:, 0] * pc[:, 0] * inv_z + cc[:, 0] - S["uv"][:, 0]
+    r[:, 1] = f[:, 1] * pc[:, 1] * inv_z + cc[:, 1] - S["uv"][:, 1]
+    J = np.empty((len(ref), 2, 3))
+    J[:, 0, :] = f[:, 0:1] * (dpc[:, 0, :] * inv_z[:, None] - (pc[:, 0] * inv_z ** 2)[:, None] * dpc[:, 2, :])
+    J[:, 1, :] = f[:, 1:2] * (dpc[:, 1, :] * inv_z[:, None] - (pc[:, 1] * inv_z ** 2)[:, None] * dpc[:, 2, :])
+    return r.ravel(), J.reshape(-1, 3)
+
+
 def view_residuals_px(pose: np.ndarray, views: list[KeypointView], reference: np.ndarray) -> np.ndarray:
     """RMS pixel reprojection residual of the reference keypoints at ``pose`` per view.
 
@@ -187,16 +231,10 @@ def refine_pose_multiview(pose: np.ndarray, views: list[KeypointView], reference
     if n_obs < 3:
         return None
     x = np.asarray(pose, float).copy()
+    stacked = _stack_observations(obs, ref)
 
     def linearise(x):
-        rs, Js = [], []
-        for R, t, K, idx, uv in obs:
-            proj = _project_reference(x, ref[idx], R, t, K)
-            if proj is None:
-                return None, None
-            rs.append((proj[0] - uv).ravel())
-            Js.append(proj[1].reshape(-1, 3))
-        return np.concatenate(rs), np.vstack(Js)
+        return _project_stacked(x, stacked)
 
     def weights(r):
         if huber_px is None:

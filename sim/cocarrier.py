@@ -51,6 +51,7 @@ from anticipate.scene import Area, ObjectClass, Slot
 
 __all__ = [
     "PARAM_SCHEMA",
+    "POLICY_RATE",
     "SUBJECTS",
     "MODES",
     "CoCarrierEvent",
@@ -63,6 +64,14 @@ __all__ = [
 BODY_CLEARANCE = 0.4
 """A walking person keeps its root this far from the furniture it walks round (body radius
 0.25 m and a margin), m: people here do not push furniture out of their way."""
+
+POLICY_RATE = 60.0
+"""Ticks per simulated second of the person's policy while no table is in its hands (walking,
+waiting, resting: decisions need no physics rate); while it carries (lift, guide, handover,
+settle, lower) it ticks every physics step, as its hands are in a force loop with the robot's
+compliant arms. The body's own controller (:meth:`SimPerson.update`) runs every step anyway."""
+
+_CARRYING = ("lift", "guide", "handover", "settle", "lower")
 
 STALL_TIME = 2.0
 """A walk that made no 5 cm of progress for this long is over (a wall or furniture stopped the
@@ -338,13 +347,15 @@ class CoCarrier:
         table_width: Width, m (the two hands grip its end edge this far apart, less a margin).
         grip_z: Height of the grip points in the table body's frame, m.
         attach: Register :meth:`tick` as a world step hook.
+        rate: Ticks per simulated second while not carrying (None: every physics step; see
+            :data:`POLICY_RATE`).
     """
 
     def __init__(self, person: Any, world: Any, params: Mapping[str, Any] | None,
                  rng: np.random.Generator, *, tables: Sequence[str], pickup_area: Area,
                  slots: Sequence[Slot], robot_holding: Callable[[str], bool],
                  table_length: float = 1.6, table_width: float = 0.8, grip_z: float = 0.0,
-                 attach: bool = True) -> None:
+                 attach: bool = True, rate: float | None = POLICY_RATE) -> None:
         self.person = person
         self.world = world
         self.params = validate_cocarrier_params(params)
@@ -385,6 +396,7 @@ class CoCarrier:
         self._last_tick_time: float | None = None
         self._walk_progress: tuple[np.ndarray, float] | None = None
         self._retreat_over = False
+        self.rate = rate
         self._begin_approach()
         if attach:
             world.add_step_hook(self.tick)
@@ -613,13 +625,21 @@ class CoCarrier:
         """Advances the policy by one world step of ``dt`` seconds.
 
         Idempotent per world step: a second call at the same world time (the hook registered
-        twice) does nothing, so the person's clocks and random draws do not run double.
+        twice) does nothing, so the person's clocks and random draws do not run double. While
+        not carrying it acts at :attr:`rate` only (other calls return at once), and then with
+        ``dt`` the time since it last acted.
         """
         now = self.now
-        if self._last_tick_time is not None and now == self._last_tick_time:
+        last = self._last_tick_time
+        if last is not None and now == last:
             return
+        carrying = self.state in _CARRYING
+        if (not carrying and last is not None and self.rate
+                and now - last < 1.0 / self.rate - 1e-9):
+            return
+        if last is not None and not carrying:
+            dt = now - last
         self._last_tick_time = now
-        carrying = self.state in ("lift", "guide", "handover", "settle", "lower")
         let_go_at = self.params["let_go_at"]
         if carrying and let_go_at is not None and now >= let_go_at and not self._let_go_done:
             self._let_go_done = True

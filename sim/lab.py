@@ -363,6 +363,10 @@ def build_lab(scenario: Scenario | str, config: Config | None = None, *, seed: i
     return lab
 
 
+TOUCHSCREEN_RATE = 20.0
+"""Updates per simulated second of the simulated touchscreen (a person's input needs no physics
+rate)."""
+
 _TOUCHSCREEN_RESET_STATES = ("approach", "idle", "done")
 """Co-carrier states in which it is on its way to the next table: the old entry is cleared."""
 
@@ -393,7 +397,7 @@ def _connect_touchscreen(lab: SimLab) -> None:
                                float(pose[1] + half * math.sin(pose[2]))]
         entry["value"] = value
 
-    lab.world.add_step_hook(step)
+    lab.world.add_step_hook(step, rate=TOUCHSCREEN_RATE)
     lab.robot.set_touchscreen(lambda: None if entry["value"] is None else dict(entry["value"]))
     lab.extras["touchscreen"] = model
 
@@ -432,5 +436,5 @@ def _make_cocarrier(lab: SimLab, mode: str, params: Any):
     carrier = CoCarrier(person, lab.world, merged, np.random.default_rng(lab.world.seed + 7919),
                         tables=tables, pickup_area=pickup, slots=lab.scenario.layout().slots,
                         robot_holding=robot_holding, table_length=length, table_width=width)
-    lab.world.add_step_hook(carrier.tick)
+    # (the co-carrier registers its own tick, at its policy rate)
     return carrier

@@ -314,94 +314,113 @@ class SimPerson:
 
     # ---- stepping ------------------------------------------------------------------------------
     def update(self, dt: float) -> None:
-        """Advances the person's controller by ``dt`` (called before every physics step)."""
+        """Advances the person's controller by ``dt`` (called before every physics step).
+
+        Plain floats throughout: this runs every physics step for every person (numpy's
+        per-call overhead on 2-vectors cost more than the physics of the body)."""
         self._time += dt
         bp = self.params
-        pos, yaw = self._body_pose()
-        xy = pos[:2]
-        v_des, omega_des = self._desired_motion(xy, yaw)
-        dv = v_des - self._v_cmd
+        cid = self.client
+        pos, orn = p.getBasePositionAndOrientation(self.body_id, physicsClientId=cid)
+        px, py = pos[0], pos[1]
+        qx, qy, qz, qw = orn
+        yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        vdx, vdy, omega_des = self._desired_motion_xy(px, py, yaw)
+        vx, vy = float(self._v_cmd[0]), float(self._v_cmd[1])
+        dvx, dvy = vdx - vx, vdy - vy
         accel = bp.accel * (2.0 if self._mode == "velocity" else 1.0)
-        n = _norm(dv)
+        n = math.hypot(dvx, dvy)
         if n > accel * dt:
-            dv *= accel * dt / n
-        self._v_cmd = self._v_cmd + dv
-        self._omega_cmd = float(np.clip(omega_des, -bp.max_yaw_rate, bp.max_yaw_rate))
-        self._ref = self._ref + self._v_cmd * dt
-        self._ref_yaw = wrap_angle(self._ref_yaw + self._omega_cmd * dt)
-        lag = self._ref - xy
-        d = _norm(lag)
+            k = accel * dt / n
+            dvx, dvy = dvx * k, dvy * k
+        vx, vy = vx + dvx, vy + dvy
+        self._v_cmd = np.array([vx, vy])
+        self._omega_cmd = max(-bp.max_yaw_rate, min(bp.max_yaw_rate, float(omega_des)))
+        rx, ry = float(self._ref[0]) + vx * dt, float(self._ref[1]) + vy * dt
+        ref_yaw = wrap_angle(self._ref_yaw + self._omega_cmd * dt)
+        lx, ly = rx - px, ry - py
+        d = math.hypot(lx, ly)
         if d > bp.leash:
-            self._ref = xy + lag * (bp.leash / d)
-        yaw_lag = wrap_angle(self._ref_yaw - yaw)
+            rx, ry = px + lx * (bp.leash / d), py + ly * (bp.leash / d)
+        self._ref = np.array([rx, ry])
+        yaw_lag = wrap_angle(ref_yaw - yaw)
         if abs(yaw_lag) > 0.3:
-            self._ref_yaw = wrap_angle(yaw + math.copysign(0.3, yaw_lag))
-        p.changeConstraint(self._cid, jointChildPivot=[self._ref[0], self._ref[1], self._z],
-                           jointChildFrameOrientation=p.getQuaternionFromEuler([0, 0, self._ref_yaw]),
-                           maxForce=bp.max_force, physicsClientId=self.client)
-        p.applyExternalForce(self.body_id, -1, [0.0, 0.0, bp.mass * _GRAVITY], pos.tolist(),
-                             p.WORLD_FRAME, physicsClientId=self.client)
-        speed = _norm(self._v_cmd)
+            ref_yaw = wrap_angle(yaw + math.copysign(0.3, yaw_lag))
+        self._ref_yaw = ref_yaw
+        half = 0.5 * ref_yaw
+        p.changeConstraint(self._cid, jointChildPivot=[rx, ry, self._z],
+                           jointChildFrameOrientation=[0.0, 0.0, math.sin(half), math.cos(half)],
+                           maxForce=bp.max_force, physicsClientId=cid)
+        p.applyExternalForce(self.body_id, -1, [0.0, 0.0, bp.mass * _GRAVITY], pos,
+                             p.WORLD_FRAME, physicsClientId=cid)
+        speed = math.hypot(vx, vy)
         self._phase = (self._phase + 2.0 * math.pi * speed * dt / bp.stride) % (2.0 * math.pi)
 
     def _desired_motion(self, xy: np.ndarray, yaw: float) -> tuple[np.ndarray, float]:
+        """Desired map-frame velocity ``(2,)`` and yaw rate of the current mode at ``xy``, ``yaw``."""
+        vx, vy, om = self._desired_motion_xy(float(xy[0]), float(xy[1]), float(yaw))
+        return np.array([vx, vy]), om
+
+    def _desired_motion_xy(self, x: float, y: float, yaw: float) -> tuple[float, float, float]:
         bp = self.params
-        zero = np.zeros(2)
         if self._mode == "velocity":
-            return self._vel_cmd[:2].copy(), float(self._vel_cmd[2])
+            v = self._vel_cmd
+            return float(v[0]), float(v[1]), float(v[2])
         if self._mode == "waypoints":
-            return self._waypoint_motion(xy, yaw)
+            return self._waypoint_motion(x, y, yaw)
         if self._mode == "goal" and self._goal is not None:
-            v, om, done = self._goal_motion(xy, yaw, self._goal, self._goal_speed, self._face_yaw)
+            vx, vy, om, done = self._goal_motion(x, y, yaw, float(self._goal[0]), float(self._goal[1]),
+                                                 self._goal_speed, self._face_yaw)
             if done:
                 self._arrived = True
-            return v, om
+            return vx, vy, om
         if self._turn_yaw is not None:
             err = wrap_angle(self._turn_yaw - yaw)
             if abs(err) < bp.yaw_tolerance:
                 self._arrived = True
-                return zero, 0.0
-            return zero, 4.0 * err
-        return zero, 0.0
+                return 0.0, 0.0, 0.0
+            return 0.0, 0.0, 4.0 * err
+        return 0.0, 0.0, 0.0
 
-    def _goal_motion(self, xy, yaw, goal, speed, face_yaw):
-        """Velocity toward ``goal``: turn toward it first, brake to stop on it. Returns done."""
+    def _goal_motion(self, x: float, y: float, yaw: float, gx: float, gy: float, speed: float,
+                     face_yaw: float | None) -> tuple[float, float, float, bool]:
+        """Velocity ``(vx, vy)`` and yaw rate toward the goal ``(gx, gy)``: turn toward it first,
+        brake to stop on it. Returns ``(vx, vy, omega, done)``."""
         bp = self.params
-        err = goal - xy
-        dist = _norm(err)
+        ex, ey = gx - x, gy - y
+        dist = math.hypot(ex, ey)
         if dist < bp.arrive_tolerance:
             if face_yaw is None:
-                return np.zeros(2), 0.0, True
+                return 0.0, 0.0, 0.0, True
             e = wrap_angle(face_yaw - yaw)
-            return np.zeros(2), 4.0 * e, abs(e) < bp.yaw_tolerance
-        heading = math.atan2(err[1], err[0])
+            return 0.0, 0.0, 4.0 * e, abs(e) < bp.yaw_tolerance
+        heading = math.atan2(ey, ex)
         yaw_err = wrap_angle(heading - yaw)
         omega = 4.0 * yaw_err
         # Walk only roughly facing the goal (people turn, then go); brake to stop on the goal.
         align = max(0.0, math.cos(yaw_err)) ** 2 if abs(yaw_err) < 1.2 else 0.0
         brake = math.sqrt(2.0 * bp.accel * max(dist - 0.5 * bp.arrive_tolerance, 0.0))
-        v = min(speed, brake) * align
-        return err / dist * v, omega, False
+        v = min(speed, brake) * align / dist
+        return ex * v, ey * v, omega, False
 
-    def _waypoint_motion(self, xy, yaw):
-        zero = np.zeros(2)
+    def _waypoint_motion(self, x: float, y: float, yaw: float) -> tuple[float, float, float]:
         if self._time < self._wp_start or not self._waypoints:
-            return zero, 0.0
+            return 0.0, 0.0, 0.0
         if self._wait_until is not None:
             if self._time < self._wait_until:
-                return zero, 0.0
+                return 0.0, 0.0, 0.0
             self._wait_until = None
             self._advance_waypoint()
             if self._arrived:
-                return zero, 0.0
+                return 0.0, 0.0, 0.0
         wp = self._waypoints[self._wp_index]
-        v, om, done = self._goal_motion(xy, yaw, np.asarray(wp.xy, dtype=float), wp.speed, None)
+        vx, vy, om, done = self._goal_motion(x, y, yaw, float(wp.xy[0]), float(wp.xy[1]), wp.speed, None)
         if done:
             if wp.wait_s > 0.0:
                 self._wait_until = self._time + wp.wait_s
             else:
                 self._advance_waypoint()
-        return v, om
+        return vx, vy, om
 
     def _advance_waypoint(self) -> None:
         if self._wp_index + 1 < len(self._waypoints):

@@ -27,12 +27,16 @@ the track lags behind (the robot pulling a chair backwards). Which views are ren
    robot's turn counts 0.5 m per radian); of each object's two best views (largest expected
    image) the one rendered longest ago, at most ``object_max_views_per_update`` views per update,
    least recently rendered first; a view in which the object would be too small at that scale
-   (a chair, a far table) is rendered at full resolution instead, and when the track lags behind
-   its movers the views are ranked by the object's expected image where the movers are. Between
-   updates the track moves with the mean displacement of
-   two or more movers that stayed in contact and moved alike (a table carried between a person
-   and the robot goes where they go), so it stays in the association gate when a view misses it
-   (hidden by its carriers);
+   is rendered larger instead (a far table at the smallest scale at which it covers as many
+   pixels as a near one at the motion scale, a chair at full resolution), and when the track
+   lags behind its movers the views are ranked by the object's expected image where the movers
+   are. Between updates the track moves with the mean displacement of two or more movers that
+   stayed in contact and moved alike (a table carried between a person and the robot goes where
+   they go), so it stays in the association gate when a view misses it (hidden by its
+   carriers); a table gets its motion views only every ``table_motion_render_period`` (tables
+   move only when carried, and then their track goes with the carriers; a table bumped out of
+   the gate between two views is re-found by its identity, see below), a chair (pushed by the
+   robot alone: its track cannot follow it) at every object update;
 3. settle, full resolution: an object that moved, once the movers in contact with it stand still
    (it was set down, or they let go and left): its best view (largest expected image of its
    top), retried after ``render_settle_period`` (then twice, four and eight times as long: its
@@ -113,6 +117,9 @@ _MIN_MOTION_AREA_PX = 1500.0
 """A motion view renders at ``object_motion_render_scale`` when the object covers at least this
 many pixels there, else at full resolution (in the demo, half-resolution views of tables covering
 600-700 px there were biased by ~5 cm, against ~0.5 cm at full resolution)."""
+_MOTION_SCALE_STEP = 0.125
+"""Render scales of table motion views that are too small at ``object_motion_render_scale`` are
+rounded up to multiples of this (a few distinct image sizes)."""
 _OCCLUDER_RADIUS = 1.2
 """A tracked object with a person or the robot this close is not counted as missed when a view
 that should see it finds nothing (they hide it), m."""
@@ -209,6 +216,8 @@ class SensorNetwork:
         self._searches: list[dict] = []
         self._track_names: dict[int, str] = {}
         self._motion_scale: dict[str, float] = {}
+        self._motion_views_of: dict[str, set[int]] = {}
+        self._table_motion_render: dict[int, float] = {}
         self._stamp = float(world.time)
         self._object_stamp = -math.inf
         self._rig: dict | None = None
@@ -248,55 +257,56 @@ class SensorNetwork:
         """
         cams = list(self.world.cameras.values())
         out: dict[str, list[KeypointView]] = {hint: [] for _, _, hint in points_by_body}
-        ray_from, ray_to, meta = [], [], []
-        projected = {}
         rig = self._camera_rig(cams)
+        # (body, camera) pairs that see enough keypoints: one ray per keypoint inside the image
+        meta, ray_cam, ray_to, owner = [], [], [], []
         for bi, (body, pts, hint) in enumerate(points_by_body):
-            uv_all, z_all, inside_all = self._project_all(rig, pts)
-            for ci, cam in enumerate(cams):
-                inside = inside_all[ci]
-                if inside.sum() < _MIN_VISIBLE_KEYPOINTS:
-                    continue
-                ks = np.flatnonzero(inside)
-                projected[(bi, ci)] = (uv_all[ci], ks)
-                ray_from.append(np.repeat(cam.position[None, :], len(ks), axis=0))
+            uv_all, _, inside_all = self._project_all(rig, pts)
+            for ci in np.flatnonzero(inside_all.sum(axis=1) >= _MIN_VISIBLE_KEYPOINTS):
+                ks = np.flatnonzero(inside_all[ci])
+                meta.append((bi, int(ci), ks, uv_all[ci]))
+                ray_cam.append(np.full(len(ks), ci))
                 ray_to.append(pts[ks])
-                meta.append((bi, ci, ks))
+                owner.append(np.full(len(ks), body))
         if not meta:
             return out
-        frm = np.vstack(ray_from)
+        ray_cam = np.concatenate(ray_cam)
+        frm = rig["t"][ray_cam]  # the optical centres
         to = np.vstack(ray_to)
+        owner = np.concatenate(owner)
         hits = []
         batch = 16000
         for s0 in range(0, len(frm), batch):
             hits += p.rayTestBatch(frm[s0:s0 + batch].tolist(), to[s0:s0 + batch].tolist(),
                                    physicsClientId=self.world.client)
-        hit_id = np.array([h[0] for h in hits], dtype=int)
-        frac = np.array([h[2] for h in hits], dtype=float)
-        hit_pos = np.array([h[3] for h in hits], dtype=float)
-        owner = np.concatenate([np.full(len(ks), points_by_body[bi][0]) for bi, _, ks in meta])
+        hit_id = np.fromiter((h[0] for h in hits), dtype=int, count=len(hits))
+        frac = np.fromiter((h[2] for h in hits), dtype=float, count=len(hits))
+        no_hit = hit_id < 0
+        seen_at = to.copy()  # what the depth image reads: the hit, or the joint itself
+        if not no_hit.all():
+            rows = np.flatnonzero(~no_hit)
+            seen_at[rows] = [hits[r][3] for r in rows]
         length = np.linalg.norm(to - frm, axis=1)
         tol = self.cfg.occlusion_tolerance
-        no_hit = hit_id < 0
         visible = no_hit | (hit_id == owner) | ((1.0 - frac) * length <= tol)
-        seen_at = np.where(no_hit[:, None], to, hit_pos)  # what the depth image reads
+        # depth along each camera's optical axis of what the ray reads
+        depth_all = np.einsum("ij,ij->i", seen_at - frm, rig["R"][ray_cam][:, :, 2])
         sigma = self.cfg.keypoint_pixel_noise
         start = 0
-        for bi, ci, ks in meta:
+        for bi, ci, ks, uv in meta:
             n = len(ks)
             vis_k = visible[start:start + n]
-            at = seen_at[start:start + n]
+            d_k = depth_all[start:start + n]
             start += n
-            if vis_k.sum() < _MIN_VISIBLE_KEYPOINTS:
+            kv = ks[vis_k]
+            if len(kv) < _MIN_VISIBLE_KEYPOINTS:
                 continue
             cam = cams[ci]
-            uv = projected[(bi, ci)][0]
             K = len(uv)
             noisy = np.full((K, 2), np.nan)
             depth = np.full(K, np.nan)
-            kv = ks[vis_k]
             noisy[kv] = uv[kv] + self.rng.normal(0.0, sigma, (len(kv), 2))
-            depth[kv] = (at[vis_k] - cam.position) @ cam.pose[:3, 2]
+            depth[kv] = d_k[vis_k]
             hint = points_by_body[bi][2]
             out[hint].append(KeypointView(cam.name, cam.intrinsics, cam.pose, noisy, depth, now,
                                           hint=hint))
@@ -400,13 +410,20 @@ class SensorNetwork:
 
     def _view_scale(self, cam, track, scale: float) -> tuple[float, float]:
         """``(render scale, expected area at it)`` of a motion view of ``track``: the motion
-        scale when the object is large enough there, else full resolution (a small or far object
-        at half resolution gives no estimate), ``(0, 0)`` when even that is too small."""
+        scale when the object is large enough there; else, for a table, the smallest scale on a
+        grid of ``_MOTION_SCALE_STEP`` at which it still covers ``_MIN_MOTION_AREA_PX`` (a far
+        table; the image costs in proportion to its pixels), for a chair full resolution (a
+        small object's pose from a coarse mask is biased); ``(0, 0)`` when even full resolution
+        is too small."""
         full_area = self._expected_area(cam, track)
         if full_area * scale * scale >= _MIN_MOTION_AREA_PX:
             return scale, full_area * scale * scale
         if full_area >= _MIN_OBJECT_AREA_PX:
-            return 1.0, full_area
+            if track.cls != "table":
+                return 1.0, full_area
+            needed = math.sqrt(_MIN_MOTION_AREA_PX / full_area)
+            s = min(1.0, math.ceil(needed / _MOTION_SCALE_STEP - 1e-9) * _MOTION_SCALE_STEP)
+            return s, full_area * s * s
         return 0.0, 0.0
 
     def _movers(self, now: float) -> list[np.ndarray]:
@@ -470,25 +487,29 @@ class SensorNetwork:
         return out
 
     def _carry_along(self, track: ObjectTrack, keys: list[str], previous: dict[str, np.ndarray],
-                     movers: dict[str, np.ndarray]) -> None:
+                     movers: dict[str, np.ndarray]) -> bool:
         """Moves the track of an object carried between movers: when two or more movers have
         been in contact with it since the previous object update and all moved alike (each more
         than ``render_moved_distance``, within it of their mean displacement), the object went
         where they went; its track is shifted by their mean displacement, so it stays within the
         association gate and in contact when a render misses it (hidden by its carriers). The
         next view that sees it corrects the shift. One mover alone (letting go and walking off,
-        or driving away after a push) moves nothing for certain: no shift."""
+        or driving away after a push) moves nothing for certain: no shift.
+
+        Returns:
+            Whether the track was shifted (the object is carried between its movers)."""
         if len(keys) < 2:
-            return
+            return False
         moves = np.array([movers[k][:2] - previous[k][:2] for k in keys])
         shift = moves.mean(axis=0)
         limit = self.cfg.render_moved_distance
         if not np.all(np.isfinite(moves)) or np.any(np.hypot(moves[:, 0], moves[:, 1]) <= limit):
-            return
+            return False
         if np.any(np.hypot(*(moves - shift).T) > limit):
-            return
+            return False
         track.kf.x[0, 0] += float(shift[0])
         track.kf.x[1, 0] += float(shift[1])
+        return True
 
     def cameras_due(self, now: float) -> tuple[list[str], list[str]]:
         """Cameras whose object view must be rendered now (the rule of the module docstring).
@@ -526,6 +547,9 @@ class SensorNetwork:
         scale = cfg.object_motion_render_scale
         motion: dict[str, float] = {}
         self._motion_scale = {}
+        self._motion_views_of = {}
+        self._table_motion_render = {tid: s for tid, s in self._table_motion_render.items()
+                                     if tid in tracks}
         for tid, keys in contacts.items():
             t = tracks[tid]
             if any(self._motion(previous.get(k), movers[k]) > cfg.render_moved_distance for k in keys):
@@ -535,6 +559,9 @@ class SensorNetwork:
                 # (a track not seen for long may be a ghost left by its object: not carried)
                 stayed = [k for k in keys if k in previous and k in previous_contacts.get(tid, ())]
                 self._carry_along(t, stayed, previous, movers)
+            if (t.cls == "table" and now - self._table_motion_render.get(tid, -math.inf)
+                    < cfg.table_motion_render_period - 1e-9):
+                continue  # a table's motion views: one per period (see the module docstring)
             views = [(n,) + self._view_scale(cam, t, scale) for n, cam in cams.items()]
             views = [v for v in views if v[1] > 0]
             if not views:  # the track lags behind: look where its movers are now, with the views
@@ -551,6 +578,7 @@ class SensorNetwork:
                 if any(self._motion(before.get(k), movers[k]) > cfg.render_moved_distance for k in keys):
                     motion[n] = max(motion.get(n, 0.0), area)
                     self._motion_scale[n] = max(self._motion_scale.get(n, 0.0), sc)
+                    self._motion_views_of.setdefault(n, set()).add(tid)
         # settle views: a moved object whose movers in contact stand still (set down, or let go
         # and walked away) is re-rendered at full resolution until it is seen there
         for tid in sorted(self._moved_tracks):
@@ -607,6 +635,9 @@ class SensorNetwork:
             limit = self.cfg.object_max_views_per_update
             if limit > 0:
                 motion = motion[:limit]
+            for n in motion:  # when the carried objects these views show were last rendered
+                for tid in self._motion_views_of.get(n, ()):
+                    self._table_motion_render[tid] = now
             jobs = [(n, 1.0) for n in full] + [
                 (n, self._motion_scale.get(n, self.cfg.object_motion_render_scale)) for n in motion]
         else:

@@ -503,3 +503,22 @@ def test_retreat_stopped_by_a_wall_still_goes_for_the_next_table():
     run(world, cc, lambda c: c.state == "approach", t_max=20.0)
     assert cc.state == "approach" and cc.table_id == "table_2"
     assert any(e.name == "retreat_blocked" for e in cc.events)
+
+
+def test_policy_acts_at_its_rate_while_walking_and_every_step_while_carrying():
+    from anticipate.sim.cocarrier import POLICY_RATE
+
+    world, _, cc = make({"p_switch": 0.0})
+    assert cc.rate == POLICY_RATE and cc.state == "approach"
+    calls = []
+    cc._tick_approach = lambda dt: calls.append((world.time, dt))  # counts, changes nothing
+    for _ in range(240):
+        world.step(1.0 / 240.0)
+    assert len(calls) == pytest.approx(POLICY_RATE, abs=1)
+    assert all(dt == pytest.approx(1.0 / POLICY_RATE, abs=1e-9) for _, dt in calls[1:])
+    cc.state = "settle"  # a carrying state: every physics step, with the step's dt
+    calls.clear()
+    cc._tick_settle = lambda dt: calls.append((world.time, dt))
+    for _ in range(24):
+        world.step(1.0 / 240.0)
+    assert len(calls) == 24 and all(dt == pytest.approx(1.0 / 240.0) for _, dt in calls)

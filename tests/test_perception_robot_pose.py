@@ -316,3 +316,30 @@ def test_lab_drive_correction_beats_drifting_odometry():
     assert np.mean(corrected[25:, 1]) < np.mean(odom[25:, 1])
     assert r["max_step"][0] <= Config().perception.localization_max_step_lin + 1e-9
     assert r["corrections"] >= 80  # about one per external fix (5 Hz, when the robot is seen)
+
+
+def test_stacked_projection_matches_the_per_view_projection():
+    from anticipate.perception.robot_pose import (
+        _project_reference, _project_stacked, _stack_observations, _view_observations,
+    )
+
+    rng = np.random.default_rng(3)
+    ref = np.column_stack([rng.uniform(-0.3, 0.3, (9, 2)), rng.uniform(0.2, 1.4, 9)])
+    pose = np.array([1.0, -0.5, 0.4])
+    views = []
+    for k, pos in enumerate([(-3.0, -3.0, 2.5), (4.0, -2.0, 2.5), (0.5, 4.0, 2.5)]):
+        T = look_at_pose(np.array(pos), np.array([1.0, -0.5, 0.5]))
+        K = default_intrinsics()
+        world = np.column_stack([transform_points(pose, ref[:, :2]), ref[:, 2]])
+        uv, d = project_points(world, K, T)
+        uv = uv + rng.normal(0.0, 1.0, uv.shape)
+        uv[rng.random(len(uv)) < 0.3] = np.nan
+        views.append(KeypointView(f"c{k}", K, T, uv, d, 0.0))
+    obs = _view_observations(views, ref)
+    x = pose + np.array([0.03, -0.02, 0.05])
+    r, J = _project_stacked(x, _stack_observations(obs, ref))
+    r_loop = np.concatenate([(_project_reference(x, ref[idx], R, t, K)[0] - uv).ravel()
+                             for R, t, K, idx, uv in obs])
+    J_loop = np.vstack([_project_reference(x, ref[idx], R, t, K)[1].reshape(-1, 3)
+                        for R, t, K, idx, uv in obs])
+    assert np.allclose(r, r_loop) and np.allclose(J, J_loop)

@@ -277,3 +277,28 @@ def test_a_chair_pulled_and_turned_by_the_robot_alone_is_followed():
         assert np.hypot(*(truth[:2] - np.array([17.5, 2.8]))) > 1.0
     finally:
         world.close()
+
+
+def test_motion_views_render_a_far_table_just_large_enough_and_a_chair_at_full_size(lab):
+    from anticipate.sim.sensor_network import _MIN_MOTION_AREA_PX, _MIN_OBJECT_AREA_PX
+
+    world, _, sn = lab
+    scale = sn.cfg.object_motion_render_scale
+    seen = {"small": 0, "chair": 0}
+    for t in sn.object_tracker.tracks:
+        for cam in world.cameras.values():
+            full = sn._expected_area(cam, t)
+            sc, area = sn._view_scale(cam, t, scale)
+            if full < _MIN_OBJECT_AREA_PX:
+                assert (sc, area) == (0.0, 0.0)
+            elif full * scale ** 2 >= _MIN_MOTION_AREA_PX:
+                assert sc == scale
+            elif t.cls == "table":  # too small at the motion scale: the smallest grid scale
+                seen["small"] += 1
+                assert scale < sc <= 1.0 and area >= _MIN_MOTION_AREA_PX - 1e-6
+                assert area == pytest.approx(full * sc * sc)
+                assert full * (sc - 0.125) ** 2 < _MIN_MOTION_AREA_PX
+            else:
+                seen["chair"] += 1
+                assert sc == 1.0 and area == pytest.approx(full)
+    assert seen["small"] and seen["chair"], seen

@@ -312,6 +312,37 @@ def test_bench_sim_step_reports_the_cost_of_a_simulated_second():
     from anticipate.bench.perf import bench_sim_step
 
     m = bench_sim_step("lab", seconds=0.5)
-    assert set(m) == {"physics_step_ms", "sim_step_ms", "sim_rtf_idle", "sim_renders_per_s"}
+    split = {f"split_{k}_ms_per_s" for k in ("people", "robot", "persons", "robot_pose", "objects",
+                                             "sensors_other", "cocarrier", "other_hooks",
+                                             "physics")}
+    assert set(m) == {"physics_step_ms", "sim_step_ms", "sim_rtf_idle", "sim_renders_per_s"} | split
     assert 0 < m["physics_step_ms"] < m["sim_step_ms"]
     assert m["sim_rtf_idle"] > 0 and m["sim_renders_per_s"] >= 0
+    # every part ran (the sensor pipelines at their rates, the people and the robot every step)
+    assert all(m[k] > 0 for k in split - {"split_other_hooks_ms_per_s", "split_objects_ms_per_s"})
+    # the parts and physics add up to the wall time of the stepped seconds
+    total = sum(m[k] for k in split)
+    assert total == pytest.approx(m["sim_step_ms"] * 240.0, rel=1e-6)
+
+
+def test_step_hooks_run_at_their_own_rate_with_the_elapsed_time():
+    with SimWorld(load_scenario("carry")) as w:
+        t0 = w.time
+        every, slow = [], []
+        w.add_step_hook(lambda dt: every.append((w.time, dt)))
+        w.add_step_hook(lambda dt: slow.append((w.time, dt)), rate=60.0)
+        w.step(240)
+        assert len(every) == 240 and all(dt == pytest.approx(w.dt) for _, dt in every)
+        assert len(slow) == 60
+        assert slow[0] == (t0, pytest.approx(w.dt))  # first call before the first step
+        gaps = np.diff([t for t, _ in slow])
+        assert np.allclose(gaps, 4 * w.dt)  # every 4th physics step
+        assert all(dt == pytest.approx(4 * w.dt) for _, dt in slow[1:])  # the time since the last
+        # a rate at or above the physics rate runs every step; removal works for rated hooks
+        fast = []
+        hook = lambda dt: fast.append(dt)  # noqa: E731
+        w.add_step_hook(hook, rate=1000.0)
+        w.step(3)
+        w.remove_step_hook(hook)
+        w.step(3)
+        assert len(fast) == 3

@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 
-__all__ = ["bench_alg1", "bench_table_view", "bench_sim_step", "run"]
+__all__ = ["bench_alg1", "bench_table_view", "bench_sim_step", "StepSplit", "run"]
 
 
 def _alg1_scene(num_persons: int, seed: int = 0):
@@ -106,6 +106,66 @@ def bench_table_view(scenario: str = "lab", repeats: int = 5, seed: int = 0) -> 
     }
 
 
+class StepSplit:
+    """Wall time of a simulated lab's per-step parts, by part (see :meth:`attach`).
+
+    Parts: ``people`` (the persons' own controllers), ``robot`` (the robot's per-step hook:
+    control, odometry, compliance, grippers), ``persons`` / ``robot_pose`` / ``objects`` (the
+    sensor network's person, external robot pose and object pipelines, rendering included),
+    ``sensors_other`` (the sensor network's scheduling), ``cocarrier`` (the co-carrier's
+    policy), ``other_hooks`` (every other step hook); what remains of the wall time is physics
+    (``stepSimulation``) and the stepping loop.
+    """
+
+    PARTS = ("people", "robot", "persons", "robot_pose", "objects", "sensors_other", "cocarrier",
+             "other_hooks")
+
+    def __init__(self) -> None:
+        self.seconds = {k: 0.0 for k in self.PARTS}
+
+    def _timed(self, part: str, fn):
+        seconds = self.seconds
+
+        def timed(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                seconds[part] += time.perf_counter() - t0
+        return timed
+
+    def attach(self, lab) -> None:
+        """Wraps the parts of ``lab`` (a :class:`~anticipate.sim.lab.SimLab`) with timers."""
+        world, sensors = lab.world, lab.sensors
+        for person in world.people.values():
+            person.update = self._timed("people", person.update)
+        inner = {}
+        for name, part in (("update_persons", "persons"), ("update_robot", "robot_pose"),
+                           ("update_objects", "objects")):
+            fn = self._timed(part, getattr(sensors, name))
+            setattr(sensors, name, fn)
+            inner[part] = fn
+        owners = {getattr(lab.robot, "_on_step", None): "robot",
+                  getattr(sensors, "step_hook", None): "sensors",
+                  getattr(lab.cocarrier, "tick", None): "cocarrier"}
+        for k, entry in enumerate(world._hook_rates):
+            part = owners.get(entry[0], "other_hooks")
+            if part == "sensors":
+                part = "sensors_other"  # (minus its pipelines: see split())
+            wrapped = self._timed(part, entry[0])
+            entry[0] = wrapped
+            world._hooks[k] = wrapped
+
+    def split(self, simulated: float, wall: float) -> dict:
+        """``split_<part>_ms_per_s``: wall ms per simulated second of each part, and
+        ``split_physics_ms_per_s`` for the rest of ``wall``."""
+        s = dict(self.seconds)
+        s["sensors_other"] -= s["persons"] + s["robot_pose"] + s["objects"]
+        out = {f"split_{k}_ms_per_s": 1e3 * v / simulated for k, v in s.items()}
+        out["split_physics_ms_per_s"] = 1e3 * (wall - sum(s.values())) / simulated
+        return out
+
+
 def bench_sim_step(scenario: str = "lab", seconds: float = 10.0, seed: int = 0) -> dict:
     """The simulated lab without a mission: what a simulated second costs in wall time.
 
@@ -116,7 +176,9 @@ def bench_sim_step(scenario: str = "lab", seconds: float = 10.0, seed: int = 0) 
     Returns:
         ``physics_step_ms`` (``stepSimulation`` alone, median of 240 steps), ``sim_step_ms``
         (one world step with every hook, mean), ``sim_rtf_idle`` (simulated / wall time) and
-        ``sim_renders_per_s`` (object-view renders per simulated second after start-up).
+        ``sim_renders_per_s`` (object-view renders per simulated second after start-up), and
+        the per-step cost split of those ``seconds`` (:class:`StepSplit`:
+        ``split_<part>_ms_per_s``, wall ms per simulated second).
     """
     import pybullet as p
 
@@ -127,6 +189,8 @@ def bench_sim_step(scenario: str = "lab", seconds: float = 10.0, seed: int = 0) 
         world.run(1.0)
         renders0 = lab.sensors.stats.renders
         n = max(int(round(seconds / world.dt)), 1)
+        split = StepSplit()
+        split.attach(lab)
         t0 = time.perf_counter()
         world.step(n)
         wall = time.perf_counter() - t0
@@ -141,6 +205,7 @@ def bench_sim_step(scenario: str = "lab", seconds: float = 10.0, seed: int = 0) 
         "sim_step_ms": 1e3 * wall / n,
         "sim_rtf_idle": n * world.dt / wall,
         "sim_renders_per_s": renders / (n * world.dt),
+        **split.split(n * world.dt, wall),
     }
 
 
@@ -161,7 +226,8 @@ def run(args) -> dict:
     budgets = {"alg1_median_ms": 0.5, "tick_median_ms": 0.5, "table_ms_per_view": 15.0}
     rows = []
     for name in ("alg1_median_ms", "alg1_naive_ratio", "tick_median_ms", "table_ms_per_view",
-                 "physics_step_ms", "sim_step_ms", "sim_rtf_idle", "sim_renders_per_s"):
+                 "physics_step_ms", "sim_step_ms", "sim_rtf_idle", "sim_renders_per_s",
+                 *sorted(k for k in metrics if k.startswith("split_"))):
         budget = budgets.get(name)
         verdict = "" if budget is None else ("ok" if metrics[name] <= budget else "OVER")
         rows.append([name, metrics[name], "" if budget is None else f"<= {budget}", verdict])
