@@ -239,11 +239,12 @@ class ChairConfig:
     off near the slot, of 10-18 cm): their mean is acted on, m."""
     perception_fallback_yaw_spread: float = math.radians(2.0)
     """Final check: ... and within this yaw of their mean, rad."""
-    verify_tolerance: float = 0.03
+    verify_tolerance: float = 0.04
     """After letting go and backing off, the chair seen by the sensor network (the robot no
     longer hides it, the grippers no longer hold it) farther than this from its slot is grasped
     again and corrected. A re-grasp cannot do better than the push's goal tolerance
-    (``tau_goal``) plus the estimate's scatter (~1 cm), m."""
+    (``tau_goal``) plus the estimate's error, which next to a table reaches 2-3 cm (its top
+    hides the seat from some views: chairs truly 1.9 cm off were seen 2.9-3.8 cm off), m."""
     verify_yaw_tolerance: float = math.radians(2.5)
     """... or with a larger yaw error (``tau_goal_yaw`` plus the estimate's yaw scatter of
     ~0.5-1 deg; at 1.5-2 deg re-grasps came for chairs truly 1.5 deg off that they could not
@@ -276,6 +277,12 @@ class RobotLimits:
     """Force limit of the base's planar x/y motors, N: a harder push moves the base."""
     base_max_torque: float = 100.0
     """Torque limit of the base's yaw motor, N m."""
+    base_hold_slip: float = 0.02
+    """A stopped base holds its pose (wheels braked in a position loop, within the same force
+    limits) instead of creeping under a steady load such as a held chair; pushed farther than
+    this from the held pose, it holds where it was pushed, m."""
+    base_hold_slip_yaw: float = 0.035
+    """The same for the heading, rad."""
     control_rate: float = 50.0
     """Rate of the backend's base controllers (navigator, watchdogs), Hz."""
     torso_height: float = 0.0

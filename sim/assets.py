@@ -58,10 +58,11 @@ FURNITURE_FRICTION = 0.5
 """Lateral friction of furniture feet (with the floor's 1.0: mu = 0.5; a 15 kg table needs ~75 N
 to slide, more than a nudge and less than a determined pull)."""
 CHAIR_FRICTION = 0.2
-"""Lateral friction of chair feet (glides on a smooth floor: mu = 0.2). Held by the backrest's top
-0.9 m up, a chair whose feet grip harder than half its footprint over that height (~0.23) tips
-onto two legs when the robot turns it: with 0.5 it rolled +-25 deg while turned and sprang
-5-12 cm / up to 12 deg when let go."""
+"""Lateral friction of chair feet (glides on a smooth floor: mu = 0.2). Held by the top of its
+backrest, 0.9 m up, a chair whose feet grip harder than its footprint over that height allows
+tips onto two legs: turned, it rolls (sideways limit ~0.23); pulled backwards, it tips onto its
+rear legs (~0.2: the seat's centre lies 0.2 m ahead of them). With 0.5 a held chair rolled
++-25 deg and sprang 5-12 cm when let go, and next to the placed tables ended 13-25 cm off."""
 
 _TABLE_LEG_MASS_FRACTION = 0.06  # each of 4 legs
 _CHAIR_BACK_MASS_FRACTION = 0.25

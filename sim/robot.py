@@ -53,6 +53,20 @@ __all__ = [
 
 MODELS_DIR = Path(__file__).resolve().parent / "models"
 
+FINGER_CLEARANCE = 0.02
+"""Opened this much wider than where they held an object, fingers collide with it again, m."""
+
+GRIPPER_STILL_SPEED = 5e-3
+"""Fingers slower than this (m/s) count as still: closed on a light chair that the squeeze
+creeps over a low-friction floor, they never get slower than ~2 mm/s."""
+
+GRAVITY_REUSE_TOLERANCE = 0.00025
+"""The compliance's gravity torques are reused while no arm, torso or head joint moved more than
+this since they were computed, rad (see ``SimRobot._gravity_torques``): with a held table the
+gravity torque's gradient (~55 N m/rad at the shoulder) exceeds the compliance stiffness
+(15 N m/rad), so the tolerance must keep the error (~0.014 N m) far below what the carry reads
+from the hands (about 1 mrad, under a millimetre at the hand)."""
+
 
 @dataclass(frozen=True)
 class RobotSpec:
@@ -238,19 +252,24 @@ class SimRobot:
 
         # --- base
         self._cmd_target = np.zeros(3)  # commanded (vx, vy, w) in base_link
-        self._cmd = np.zeros(3)  # acceleration-limited command being sent
+        self._cmd = (0.0, 0.0, 0.0)  # acceleration-limited command being sent
         self._base_stopped = False
+        self._base_q = (0.0, 0.0, 0.0)  # (x, y, yaw) joint positions of the last step
+        self._base_hold: tuple[float, float, float] | None = None
         # --- compliance
         self._compliant = False
         self._payload = 0.0
         self._compliance_setpoint: dict[str, float] = {}
         self._gain_caps: tuple[np.ndarray, np.ndarray] | None = None
         self._gain_caps_time = -1.0
+        self._gravity_cache: tuple[tuple, np.ndarray, np.ndarray] | None = None
         # --- grippers
         self._gripper_closed = {a: False for a in self.arms}
         self._gripper_change_time = {a: -1.0 for a in self.arms}
         self._grasp: dict[str, dict] = {}
         self._slipped = {a: False for a in self.arms}
+        # per arm, while a grasp keeps fingers and object from colliding: (opening, body, pairs)
+        self._uncollided: dict[str, tuple[float, int, list[tuple[int, int]]]] = {}
         self._gripper_settled = {a: True for a in self.arms}
         self._still_steps = {a: 0 for a in self.arms}
         for arm in self.arms:
@@ -263,9 +282,9 @@ class SimRobot:
         self._odom_scale_lin = 1.0 + float(self.rng.normal(0.0, drift.odom_drift_lin))
         self._odom_scale_rot = 1.0 + float(self.rng.normal(0.0, drift.odom_drift_rot))
         self._odom_yaw_per_m = float(self.rng.normal(0.0, drift.odom_yaw_drift)) if drift.odom_yaw_drift > 0 else 0.0
-        self._odom = start.copy()
+        self._odom = (float(start[0]), float(start[1]), float(start[2]))  # plain floats: per step
         self._map_from_odom = np.zeros(3)
-        self._velocity = np.zeros(3)
+        self._velocity = (0.0, 0.0, 0.0)
         self._yaw = float(start[2])
         self.intrinsics = CameraIntrinsics.from_fov(self.config.robot.head_camera_width,
                                                     self.config.robot.head_camera_height,
@@ -308,7 +327,7 @@ class SimRobot:
     @property
     def base_command(self) -> np.ndarray:
         """The (acceleration-limited) command currently sent to the base, ``base_link``."""
-        return self._cmd.copy()
+        return np.array(self._cmd, dtype=float)
 
     def _update_base(self, dt: float) -> None:
         # Plain floats: this runs every physics step.
@@ -323,14 +342,34 @@ class SimRobot:
         max_rot = lim.max_rot_acc * dt
         dw = max(-max_rot, min(max_rot, dw))
         vx, vy, w = cx + dx, cy + dy, cw + dw
-        if vx == 0.0 and vy == 0.0 and w == 0.0 and self._base_stopped:
-            return  # the motors already hold zero velocity
-        self._base_stopped = vx == 0.0 and vy == 0.0 and w == 0.0
-        self._cmd = np.array([vx, vy, w])
+        if vx == 0.0 and vy == 0.0 and w == 0.0:
+            self._hold_base(lim)
+            return
+        self._base_stopped = False
+        self._base_hold = None
+        self._cmd = (vx, vy, w)
         c, s = math.cos(self._yaw), math.sin(self._yaw)
         p.setJointMotorControlArray(
             self.body, self._base_idx, p.VELOCITY_CONTROL,
             targetVelocities=[c * vx - s * vy, s * vx + c * vy, w],
+            forces=[lim.base_max_force, lim.base_max_force, lim.base_max_torque], **self._cid)
+
+    def _hold_base(self, lim) -> None:
+        """Holds a stopped base where it stands: a velocity loop at zero yields a steady creep
+        under a steady load (a chair held against the floor's friction); a position loop does
+        not. Pushed beyond ``base_hold_slip`` the hold moves to where the push left the base."""
+        q = self._base_q
+        hold = self._base_hold
+        if hold is not None and self._base_stopped:
+            if (math.hypot(q[0] - hold[0], q[1] - hold[1]) <= lim.base_hold_slip
+                    and abs(math.remainder(q[2] - hold[2], 2.0 * math.pi)) <= lim.base_hold_slip_yaw):
+                return  # the motors already hold it
+        self._base_stopped = True
+        self._cmd = (0.0, 0.0, 0.0)
+        self._base_hold = q
+        p.setJointMotorControlArray(
+            self.body, self._base_idx, p.POSITION_CONTROL, targetPositions=list(q),
+            targetVelocities=[0.0, 0.0, 0.0],
             forces=[lim.base_max_force, lim.base_max_force, lim.base_max_torque], **self._cid)
 
     def ground_truth_pose(self) -> np.ndarray:
@@ -340,22 +379,23 @@ class SimRobot:
 
     def measured_velocity(self) -> np.ndarray:
         """Measured ``(vx, vy, omega)`` in ``base_link`` (from the planar joints)."""
-        return self._velocity.copy()
+        return np.array(self._velocity, dtype=float)
 
     def _update_odometry(self, dt: float) -> None:
-        (_, vxw, *_), (_, vyw, *_), (yaw, w, *_) = p.getJointStates(self.body, self._base_idx, **self._cid)
+        (qx, vxw, *_), (qy, vyw, *_), (yaw, w, *_) = p.getJointStates(self.body, self._base_idx, **self._cid)
         self._yaw = yaw
+        self._base_q = (qx, qy, yaw)
         c, s = math.cos(yaw), math.sin(yaw)
         vx, vy = c * vxw + s * vyw, -s * vxw + c * vyw
-        self._velocity = np.array([vx, vy, w])
+        self._velocity = (vx, vy, w)
         sx, sy = vx * self._odom_scale_lin * dt, vy * self._odom_scale_lin * dt
         dth = w * self._odom_scale_rot * dt + self._odom_yaw_per_m * sx
         # Midpoint integration of the body-frame increment.
         ox, oy, oth = self._odom
         mid = oth + 0.5 * dth
         c, s = math.cos(mid), math.sin(mid)
-        self._odom = np.array([ox + c * sx - s * sy, oy + s * sx + c * sy,
-                               math.remainder(oth + dth, 2.0 * math.pi)])
+        self._odom = (ox + c * sx - s * sy, oy + s * sx + c * sy,
+                      math.remainder(oth + dth, 2.0 * math.pi))
 
     @property
     def odometry_errors(self) -> tuple[float, float, float]:
@@ -372,18 +412,18 @@ class SimRobot:
 
     def odometry_pose(self) -> np.ndarray:
         """Pose by odometry alone (in the odom frame, which starts equal to ``map``)."""
-        return self._odom.copy()
+        return np.array(self._odom, dtype=float)
 
     def estimated_pose(self) -> np.ndarray:
         """The pose the robot believes, in ``map``: correction composed with odometry."""
-        return se2_compose(self._map_from_odom, self._odom)
+        return se2_compose(self._map_from_odom, np.array(self._odom, dtype=float))
 
     def correct_localization(self, pose: Sequence[float]) -> None:
         """Sets the map->odom correction so that the believed pose becomes ``pose``."""
         pose = np.asarray(pose, dtype=float)
         if pose.shape != (3,) or not np.all(np.isfinite(pose)):
             return
-        self._map_from_odom = se2_compose(pose, se2_inverse(self._odom))
+        self._map_from_odom = se2_compose(pose, se2_inverse(np.array(self._odom, dtype=float)))
         self.state_version += 1
 
     def base_pose_matrix(self) -> np.ndarray:
@@ -440,6 +480,8 @@ class SimRobot:
         self.set_joint_targets(names, [positions[n] for n in names])
         if "base_yaw_joint" in positions:
             self._yaw = float(positions["base_yaw_joint"])
+        if any(n in positions for n in ("base_x_joint", "base_y_joint", "base_yaw_joint")):
+            self._base_hold = None  # a stopped base holds the teleported pose, not the old one
 
     def set_joint_targets(self, names: Sequence[str], positions: Sequence[float],
                           velocities: Sequence[float] | None = None) -> None:
@@ -551,6 +593,20 @@ class SimRobot:
         eff = 1.0 / np.maximum(np.diag(np.linalg.inv(m)), 1e-12)
         return 0.2 * eff / self.dt ** 2, 0.3 * eff / self.dt
 
+    def _gravity_torques(self, q: np.ndarray, pos: np.ndarray, holding: list[str]) -> np.ndarray:
+        """Gravity (and payload) torques at ``q``, recomputed only when a joint other than the
+        planar base moved more than ``GRAVITY_REUSE_TOLERANCE`` since the last computation or the
+        payload changed (arms held still, the usual case between motions, cost no rigid-body
+        algorithm per step)."""
+        key = (self._payload if holding else 0.0, tuple(holding))
+        cache = self._gravity_cache
+        if (cache is not None and cache[0] == key
+                and float(np.max(np.abs(pos[3:] - cache[1]))) <= GRAVITY_REUSE_TOLERANCE):
+            return cache[2]
+        tau_g = self.dynamics.gravity_vector(q, key[0], holding)
+        self._gravity_cache = (key, pos[3:].copy(), tau_g)
+        return tau_g
+
     def compliance_setpoint(self) -> dict[str, float]:
         return dict(self._compliance_setpoint)
 
@@ -562,7 +618,7 @@ class SimRobot:
         q = np.zeros(self.dynamics.model.nq)
         q[self._dyn_q_index] = pos
         holding = [a for a in self.arms if a in self._grasp]
-        tau_g = self.dynamics.gravity_vector(q, self._payload if holding else 0.0, holding)
+        tau_g = self._gravity_torques(q, pos, holding)
         if self._gain_caps is None or self.time - self._gain_caps_time > 0.1:
             k_cap, d_cap = self._explicit_gain_caps(q)
             c = self._comp
@@ -591,6 +647,8 @@ class SimRobot:
         self._apply_gripper(arm)
 
     def _apply_gripper(self, arm: str) -> None:
+        if self._gripper_closed[arm] and arm in self._grasp:
+            return  # holding: the fingers stay where they closed on the object (see _attach)
         lim = self.config.robot
         target = 0.0 if self._gripper_closed[arm] else 0.045
         for n in self._finger_names[arm]:
@@ -644,7 +702,7 @@ class SimRobot:
             if not self._gripper_settled[arm]:
                 idx = [self.joint_index[n] for n in self._finger_names[arm]]
                 vel = max(abs(s[1]) for s in p.getJointStates(self.body, idx, **self._cid))
-                self._still_steps[arm] = self._still_steps[arm] + 1 if vel < 1e-3 else 0
+                self._still_steps[arm] = self._still_steps[arm] + 1 if vel < GRIPPER_STILL_SPEED else 0
                 if self._still_steps[arm] >= 12 and self.time - self._gripper_change_time[arm] > 0.05:
                     self._gripper_settled[arm] = True
             if self._gripper_closed[arm] and arm not in self._grasp and not self._slipped[arm]:
@@ -655,15 +713,34 @@ class SimRobot:
                         body = min(common)
                         # The link the fingers touch (a chair's backrest is a link of its own).
                         links = sorted(l for b, l in left | right if b == body)
-                        self._attach(arm, body, links[0])
+                        self._attach(arm, body, links[0], touched=links)
             elif arm in self._grasp:
                 self._check_slip(arm)
+            if arm in self._uncollided and not self._gripper_closed[arm] and (
+                    self.gripper_opening(arm) > self._uncollided[arm][0] + FINGER_CLEARANCE
+                    or self.time - self._gripper_change_time[arm] > 1.0):
+                self._restore_finger_collisions(arm)
 
     def _grasp_frame_world(self, arm: str) -> tuple[tuple, tuple]:
         st = p.getLinkState(self.body, self._grasp_link[arm], computeForwardKinematics=True, **self._cid)
         return st[0], st[1]
 
-    def _attach(self, arm: str, body: int, link: int = -1) -> None:
+    def _attach(self, arm: str, body: int, link: int = -1, touched: Sequence[int] = ()) -> None:
+        """Joins the grasped link to the gripper with a fixed constraint (the grasp). The fingers
+        stop where they closed on it and stop colliding with it: the constraint is the grasp,
+        and fingers pressing on the same link fought it (jitter that opened a finger, lifted and
+        tipped a held chair, and jammed the fingers on opening)."""
+        idx = [self.joint_index[n] for n in self._finger_names[arm]]
+        held = [st[0] for st in p.getJointStates(self.body, idx, **self._cid)]
+        lim = self.config.robot
+        for j, q in zip(idx, held):
+            p.setJointMotorControl2(self.body, j, p.POSITION_CONTROL, targetPosition=q,
+                                    force=lim.gripper_force, maxVelocity=lim.gripper_speed,
+                                    positionGain=0.5, **self._cid)
+        pairs = [(f, l) for f in sorted(self._finger_links[arm]) for l in sorted(set(touched) | {link})]
+        for f, l in pairs:
+            p.setCollisionFilterPair(self.body, body, f, l, 0, **self._cid)
+        self._uncollided[arm] = (float(sum(held)), body, pairs)
         gpos, gorn = self._grasp_frame_world(arm)
         opos, oorn = self._com_pose(body, link)
         inv_pos, inv_orn = p.invertTransform(opos, oorn)
@@ -679,6 +756,15 @@ class SimRobot:
         if g is not None:
             p.removeConstraint(g["constraint"], **self._cid)
 
+    def _restore_finger_collisions(self, arm: str) -> None:
+        """Fingers collide with a released object again once they opened clear of it."""
+        _, body, pairs = self._uncollided.pop(arm)
+        try:
+            for f, l in pairs:
+                p.setCollisionFilterPair(self.body, body, f, l, 1, **self._cid)
+        except p.error:  # the object was removed from the world
+            pass
+
     def _check_slip(self, arm: str) -> None:
         g = self._grasp[arm]
         gpos, gorn = self._grasp_frame_world(arm)
@@ -689,7 +775,9 @@ class SimRobot:
             return
         inv_pos, inv_orn = p.invertTransform(opos, oorn)
         rel_pos, _ = p.multiplyTransforms(inv_pos, inv_orn, gpos, gorn)
-        if np.linalg.norm(np.array(rel_pos) - g["rel_pos"]) > self.config.robot.grasp_slip_distance:
+        r0 = g["rel_pos"]
+        slip = math.dist(rel_pos, (float(r0[0]), float(r0[1]), float(r0[2])))
+        if slip > self.config.robot.grasp_slip_distance:
             self._release(arm)
             self._slipped[arm] = True
 

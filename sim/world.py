@@ -7,7 +7,7 @@ the external cameras (:class:`~anticipate.sim.cameras.ExternalCamera`). Furnitur
 sleeps (PyBullet deactivation: its resting contacts cost no solver time) until a contact or a grip
 constraint wakes it (:meth:`SimWorld.wake_object` before pushing it with an external force).
 Other parts of the simulator (the robot, the co-carrier's policy) plug in through
-:meth:`SimWorld.add_step_hook`, which runs before every physics step.
+:meth:`SimWorld.add_step_hook`, which runs before every physics step or at a slower rate of its own.
 
 Ground truth (:meth:`SimWorld.object_pose`, :meth:`SimWorld.ground_truth`) exists for metrics
 and tests only; perception must work from rendered images.
@@ -35,7 +35,7 @@ from anticipate.scenario import FurnitureSpec, Scenario
 from anticipate.scene import (
     ObjectClass, Person, RobotModelState, SceneModel, SceneObject, StaticMap,
 )
-from anticipate.sim.assets import FURNITURE_FRICTION, furniture_model
+from anticipate.sim.assets import CHAIR_FRICTION, FURNITURE_FRICTION, furniture_model
 from anticipate.sim.cameras import ExternalCamera, register_labeler
 from anticipate.sim.people import SimPerson
 
@@ -85,6 +85,7 @@ class SimWorld:
         if gui:
             p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=cid)
         self._hooks: list[Callable[[float], None]] = []
+        self._hook_rates: list[list] = []
         self._labels: dict[tuple[int, int], tuple[str, str]] = {}   # (body, link) or (body, -2)
         self._label_ids: dict[tuple[str, str], int] = {}
         self.floor_id = self._make_floor()
@@ -149,8 +150,12 @@ class SimWorld:
         for link in [-1] + list(range(p.getNumJoints(body, physicsClientId=self.client))):
             # Furniture at rest sleeps (its floor contacts leave the solver) until something
             # touches it or a grip constraint joins it to a moving body.
-            p.changeDynamics(body, link, lateralFriction=FURNITURE_FRICTION, spinningFriction=0.001,
-                             rollingFriction=0.0, activationState=p.ACTIVATION_STATE_ENABLE_SLEEPING,
+            # Two calls: PyBullet drops every other argument of a link's changeDynamics that
+            # also sets activationState (the legs kept the URDF's friction of 0.5).
+            p.changeDynamics(body, link, lateralFriction=CHAIR_FRICTION if spec.cls == "chair"
+                             else FURNITURE_FRICTION, spinningFriction=0.001,
+                             rollingFriction=0.0, physicsClientId=self.client)
+            p.changeDynamics(body, link, activationState=p.ACTIVATION_STATE_ENABLE_SLEEPING,
                              physicsClientId=self.client)
             if spec.cls == "table":
                 cls = "table" if link == -1 else "table_leg"
@@ -222,26 +227,56 @@ class SimWorld:
         return {idx: label for label, idx in self._label_ids.items()}
 
     # ---- stepping ------------------------------------------------------------------------------
-    def add_step_hook(self, fn: Callable[[float], None]) -> None:
-        """Calls ``fn(dt)`` before every physics step (after the people's own update)."""
+    def add_step_hook(self, fn: Callable[[float], None], rate: float | None = None) -> None:
+        """Calls ``fn(dt)`` before physics steps (after the people's own update).
+
+        Args:
+            fn: The hook, called with ``dt``: the simulated time since its previous call (one
+                physics step at its first call).
+            rate: Calls per simulated second; None (or at least the physics rate) calls it before
+                every physics step. A slower hook (work that needs no 240 Hz: a person's policy)
+                runs before the first step and then before the first step at or after each
+                period; the steps are the same for the same rate and ``dt`` (deterministic).
+        """
+        period = 0.0 if rate is None or rate <= 0 else 1.0 / float(rate)
+        if period <= self.dt * (1.0 + 1e-9):
+            period = 0.0
         self._hooks.append(fn)
+        # [fn, period, next due time, time of the previous call]
+        self._hook_rates.append([fn, period, -math.inf, None])
 
     def remove_step_hook(self, fn: Callable[[float], None]) -> None:
         """Removes a hook added with :meth:`add_step_hook` (no-op if absent)."""
         if fn in self._hooks:
-            self._hooks.remove(fn)
+            k = self._hooks.index(fn)
+            del self._hooks[k]
+            del self._hook_rates[k]
 
     def step(self, n: int = 1) -> None:
-        """Runs ``n`` physics steps: people, hooks, ``stepSimulation``; advances :attr:`time`."""
+        """Runs ``n`` physics steps: people, hooks (each at its rate), ``stepSimulation``;
+        advances :attr:`time`."""
         cid = self.client
         people = list(self.people.values())
+        dt = self.dt
+        step_sim = p.stepSimulation
         for _ in range(int(n)):
             for person in people:
-                person.update(self.dt)
-            for hook in self._hooks:
-                hook(self.dt)
-            p.stepSimulation(physicsClientId=cid)
-            self.time += self.dt
+                person.update(dt)
+            now = self.time
+            for entry in list(self._hook_rates):
+                fn, period = entry[0], entry[1]
+                if not period:
+                    fn(dt)
+                    continue
+                if now + 1e-9 < entry[2]:
+                    continue
+                last = entry[3]
+                entry[3] = now
+                # due times on a fixed grid from the first call: no drift from step rounding
+                entry[2] = now + period if last is None else max(entry[2] + period, now + 0.5 * dt)
+                fn(dt if last is None else now - last)
+            step_sim(physicsClientId=cid)
+            self.time += dt
 
     def run(self, seconds: float) -> None:
         """Steps for ``seconds`` of simulated time."""

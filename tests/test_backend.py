@@ -311,15 +311,22 @@ def test_grasps_a_chair_backrest_from_above():
         body = world.object_bodies["chair_1"]
         links = {p.getJointInfo(body, j, physicsClientId=world.client)[12].decode(): j
                  for j in range(p.getNumJoints(body, physicsClientId=world.client))}
-        lo, hi = p.getAABB(body, links["backrest"], physicsClientId=world.client)
-        x, top = 0.5 * (lo[0] + hi[0]), hi[2]
-
-        def from_above(y, z):  # approach straight down, fingers opening across the backrest
+        def from_above(x, y, z):  # approach straight down, fingers opening across the backrest
             t = np.eye(4)
             t[:3, 0], t[:3, 1], t[:3, 2], t[:3, 3] = [0, 1, 0], [1, 0, 0], [0, 0, -1], [x, y, z]
             return t
 
-        paths = {arm: [from_above(s * 0.12, top + 0.08), from_above(s * 0.12, top - 0.02)]
+        def backrest():
+            lo, hi = p.getAABB(body, links["backrest"], physicsClientId=world.client)
+            return 0.5 * (lo[0] + hi[0]), hi[2]
+
+        # Above the backrest first, then down onto it where it stands then (the way there may
+        # nudge the chair on its glides, as the mission re-perceives after the pre-grasp).
+        x, top = backrest()
+        above = {arm: [from_above(x - 0.05, s * 0.11, top + 0.15)] for arm, s in (("left", 1.0), ("right", -1.0))}
+        assert wait(robot, robot.move_arm_cartesian(above), 20.0).state is ActionState.SUCCEEDED
+        x, top = backrest()
+        paths = {arm: [from_above(x, s * 0.11, top + 0.06), from_above(x, s * 0.11, top - 0.02)]
                  for arm, s in (("left", 1.0), ("right", -1.0))}
         assert wait(robot, robot.move_arm_cartesian(paths), 20.0).state is ActionState.SUCCEEDED
         assert wait(robot, robot.set_grippers(["left", "right"], True), 3.0).state is ActionState.SUCCEEDED
