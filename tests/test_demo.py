@@ -35,9 +35,8 @@ def test_short_demo_places_a_table_and_a_chair(tmp_path):
     assert set(by_class) == {"table", "chair"}
     table, chair = by_class["table"], by_class["chair"]
     assert table["trans_error_m"] <= 0.05 and table["yaw_error_deg"] <= 3.0, table
-    # SPEC target for chairs too: 5 cm / 3 deg. The simulated chair still slides in the grasp while
-    # the base turns it (about 10 cm): checked here against a looser bound until that is fixed.
-    assert chair["trans_error_m"] <= 0.15 and chair["yaw_error_deg"] <= 6.0, chair
+    # SPEC target for chairs too: 5 cm / 3 deg (this run: about 3 cm / 0.5 deg).
+    assert chair["trans_error_m"] <= 0.05 and chair["yaw_error_deg"] <= 3.0, chair
     assert report["collisions"] == 0
     assert report["sim_time_s"] > 0 and report["wall_time_s"] > 0
     assert math.isclose(report["rtf"], report["sim_time_s"] / report["wall_time_s"], rel_tol=0.01)
