@@ -253,9 +253,8 @@ class SimRobot:
         # --- base
         self._cmd_target = np.zeros(3)  # commanded (vx, vy, w) in base_link
         self._cmd = (0.0, 0.0, 0.0)  # acceleration-limited command being sent
-        self._base_stopped = False
         self._base_q = (0.0, 0.0, 0.0)  # (x, y, yaw) joint positions of the last step
-        self._base_hold: tuple[float, float, float] | None = None
+        self._base_hold: tuple[float, float, float] | None = None  # pose held while stopped
         # --- compliance
         self._compliant = False
         self._payload = 0.0
@@ -345,7 +344,6 @@ class SimRobot:
         if vx == 0.0 and vy == 0.0 and w == 0.0:
             self._hold_base(lim)
             return
-        self._base_stopped = False
         self._base_hold = None
         self._cmd = (vx, vy, w)
         c, s = math.cos(self._yaw), math.sin(self._yaw)
@@ -360,11 +358,10 @@ class SimRobot:
         not. Pushed beyond ``base_hold_slip`` the hold moves to where the push left the base."""
         q = self._base_q
         hold = self._base_hold
-        if hold is not None and self._base_stopped:
+        if hold is not None:
             if (math.hypot(q[0] - hold[0], q[1] - hold[1]) <= lim.base_hold_slip
                     and abs(math.remainder(q[2] - hold[2], 2.0 * math.pi)) <= lim.base_hold_slip_yaw):
                 return  # the motors already hold it
-        self._base_stopped = True
         self._cmd = (0.0, 0.0, 0.0)
         self._base_hold = q
         p.setJointMotorControlArray(

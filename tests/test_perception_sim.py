@@ -13,6 +13,13 @@ from anticipate.scenario import load_scenario  # noqa: E402
 pytestmark = pytest.mark.sim
 
 
+def _advance(world, sn, updates: int) -> None:
+    """``updates`` times: 8 physics steps, then a sensor-network update."""
+    for _ in range(updates):
+        world.step(8)
+        sn.update()
+
+
 @pytest.fixture(scope="module")
 def lab():
     from anticipate.sim.robot import SimRobot
@@ -26,9 +33,7 @@ def lab():
     world.add_step_hook(robot.step)
     world.attach_robot(robot.body, pose_fn=robot.ground_truth_pose)
     sn = SensorNetwork(world, robot=robot)
-    for _ in range(48):  # 1.6 s: three object updates at 2 Hz
-        world.step(8)
-        sn.update()
+    _advance(world, sn, 48)  # 1.6 s: three object updates at 2 Hz
     yield world, robot, sn
     world.close()
 
@@ -73,9 +78,7 @@ def test_persons_and_robot(lab):
 def test_static_scene_is_not_rerendered(lab):
     world, _, sn = lab
     before = sn.stats.renders
-    for _ in range(30):  # 1 s more: nobody within 2 m of a piece of furniture
-        world.step(8)
-        sn.update()
+    _advance(world, sn, 30)  # 1 s more: nobody within 2 m of a piece of furniture
     assert sn.stats.renders == before
     assert len(sn.scene_model().objects) == 6
     # a camera that sees nothing (cam_6 in the lab looks at an empty corner) is harmless
@@ -89,9 +92,7 @@ def _settled_network():
 
     world = SimWorld(load_scenario("lab"))
     sn = SensorNetwork(world)
-    for _ in range(48):
-        world.step(8)
-        sn.update()
+    _advance(world, sn, 48)
     return world, sn
 
 
@@ -102,15 +103,11 @@ def test_moved_table_is_followed_while_someone_in_contact_moves():
     try:
         op = world.people["operator"]
         op.walk_to((5.8, 7.6), 1.2)  # at table_4's near end: in contact with it
-        for _ in range(150):  # walking up to it may move it: rendered, then settled at rest
-            world.step(8)
-            sn.update()
+        _advance(world, sn, 150)  # walking up to it may move it: rendered, then settled at rest
         body = world.object_bodies["table_4"]
         pos, orn = pb.getBasePositionAndOrientation(body, physicsClientId=world.client)
         renders = sn.stats.renders
-        for _ in range(30):  # standing at the table moves nothing: no renders
-            world.step(8)
-            sn.update()
+        _advance(world, sn, 30)  # standing at the table moves nothing: no renders
         assert sn.stats.renders == renders
         op.walk_to((6.4, 7.6), 0.3)  # the person drags the table 0.6 m along +x in 2 s
         for k in range(60):
@@ -122,9 +119,7 @@ def test_moved_table_is_followed_while_someone_in_contact_moves():
         assert moving_renders >= 2  # re-rendered while it moved (not every update: 1 view each)
         est = sn.scene_model().object("table_4")
         assert est is not None and abs(est.pose[0] - world.object_pose("table_4")[0]) < 0.25
-        for _ in range(45):  # at rest: the settle view at full resolution
-            world.step(8)
-            sn.update()
+        _advance(world, sn, 45)  # at rest: the settle view at full resolution
         est = sn.scene_model().object("table_4")
         truth = world.object_pose("table_4")
         assert est is not None
@@ -138,9 +133,7 @@ def test_moved_table_is_followed_while_someone_in_contact_moves():
             sn.update()
         assert not sn._moved_tracks  # settled: no more renders
         renders = sn.stats.renders
-        for _ in range(30):
-            world.step(8)
-            sn.update()
+        _advance(world, sn, 30)
         assert sn.stats.renders == renders
     finally:
         world.close()
@@ -162,9 +155,7 @@ def test_a_table_moved_out_of_its_gate_gets_a_fresh_track_and_the_old_one_goes()
         op.walk_to((7.3, 7.6), 1.0)
         pb.resetBasePositionAndOrientation(body, (pos[0] + 1.5, pos[1], pos[2]), orn,
                                            physicsClientId=world.client)
-        for _ in range(150):  # 5 s
-            world.step(8)
-            sn.update()
+        _advance(world, sn, 150)  # 5 s
         objs = sn.scene_model().objects
         tables = [o for o in objs if o.cls.value == "table"]
         truth = world.object_pose("table_4")
@@ -183,9 +174,7 @@ def test_people_walking_past_furniture_do_not_trigger_renders():
         renders = sn.stats.renders
         op = world.people["operator"]
         op.walk_to((7.5, 6.5), 1.0)  # past the pickup area, > 0.8 m from every table
-        for _ in range(90):
-            world.step(8)
-            sn.update()
+        _advance(world, sn, 90)
         assert sn.stats.renders == renders
     finally:
         world.close()
@@ -250,9 +239,7 @@ def test_a_chair_pulled_and_turned_by_the_robot_alone_is_followed():
         world.add_step_hook(robot.step)
         world.attach_robot(robot.body, pose_fn=robot.ground_truth_pose)
         sn = SensorNetwork(world, robot=robot)
-        for _ in range(48):
-            world.step(8)
-            sn.update()
+        _advance(world, sn, 48)
         body = world.object_bodies["chair_2"]
         z = pb.getBasePositionAndOrientation(body, physicsClientId=world.client)[0][2]
         grip = se2_between(robot.ground_truth_pose(), np.asarray(world.object_pose("chair_2")))

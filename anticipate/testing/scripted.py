@@ -216,13 +216,13 @@ class ScriptedRobot(RobotInterface):
         self._ee_base_store = {arm: T[:2, 3].copy() for arm, T in self.ee_poses.items()}
         self.hand_offset = np.zeros(2)
         # The arms start stowed, as a robot starts a mission.
-        from anticipate.behaviors.manipulation import HOME_JOINTS, mirror_for_left
+        from anticipate.behaviors.manipulation import HOME_JOINTS, arm_targets
 
+        home = arm_targets(self.arms, HOME_JOINTS)
         self.joint_positions: dict[str, float] = {}
         for arm in self.arms:
             names = self.arm_joint_names(arm)
-            home = mirror_for_left(HOME_JOINTS) if arm == "left" else HOME_JOINTS
-            values = home if len(names) == len(home) else (0.0,) * len(names)
+            values = home[arm] if len(names) == len(HOME_JOINTS) else [0.0] * len(names)
             self.joint_positions.update(zip(names, (float(v) for v in values)))
         self.held: tuple[str, np.ndarray] | None = None
         self.frozen_state = False
