@@ -572,12 +572,16 @@ def _finish_mission(run: SimpleNamespace, timeout: float = 420.0) -> tuple[dict,
 
 
 def _assert_placement_matches(ros_p: dict, local_p: dict) -> None:
-    """Within 10 % of the in-process error, or 1.5 cm / 1.5 deg: two in-process runs started
-    1.5 s apart already differ by 1.2 cm (0.020 vs 0.032 m), so DDS timing alone moves it that
-    much."""
+    """Within 10 % of the in-process error, or 1.5 cm / ``chair.verify_yaw_tolerance``: two
+    in-process runs started 1.5 s apart already differ by 1.2 cm (0.020 vs 0.032 m), so DDS timing
+    alone moves it that much; and the mission accepts a chair anywhere within that yaw of its slot
+    (the push stops within ``tau_goal_yaw``, the check after the release lets up to it pass), so
+    two correct runs differ by up to it (seen: 2.29 vs 0.62 deg)."""
+    from anticipate.config import Config
+
     print("over ROS", ros_p, "\nin process", local_p)
     tol = max(0.1 * local_p["trans_error_m"], 0.015)
-    yaw_tol = max(0.1 * local_p["yaw_error_deg"], 1.5)
+    yaw_tol = max(0.1 * local_p["yaw_error_deg"], math.degrees(Config().chair.verify_yaw_tolerance))
     assert abs(ros_p["trans_error_m"] - local_p["trans_error_m"]) <= tol, (ros_p, local_p)
     assert abs(ros_p["yaw_error_deg"] - local_p["yaw_error_deg"]) <= yaw_tol, (ros_p, local_p)
 
