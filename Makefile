@@ -13,10 +13,12 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
 venv: $(STAMP)
 
-$(STAMP): pyproject.toml setup.py
+$(STAMP): pyproject.toml setup.py .ci/install-pybullet
 	@PY312="$$(bash .ci/find-python312)" || exit 1; \
 	if [ ! -x $(PY) ]; then echo "creating $(VENV) with $$PY312"; "$$PY312" -m venv $(VENV) || exit 1; fi
 	$(PY) -m pip install --upgrade pip setuptools wheel >/dev/null
+	$(PY) -m pip install 'numpy>=1.26'
+	bash .ci/install-pybullet $(PY)
 	$(PY) -m pip install -e '.[test]'
 	@touch $(STAMP)
 

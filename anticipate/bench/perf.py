@@ -176,8 +176,10 @@ def bench_sim_step(scenario: str = "lab", seconds: float = 10.0, seed: int = 0) 
     Returns:
         ``physics_step_ms`` (``stepSimulation`` alone, median of 240 steps), ``sim_step_ms``
         (one world step with every hook, mean), ``sim_rtf_idle`` (simulated / wall time) and
-        ``sim_renders_per_s`` (object-view renders per simulated second after start-up), and
-        the per-step cost split of those ``seconds`` (:class:`StepSplit`:
+        ``sim_renders_per_s`` (object-view renders per simulated second after start-up),
+        ``camera_frame_ms`` (one full external camera frame: colour, depth, segmentation,
+        median of 3), ``pybullet_numpy`` (1 when PyBullet returns images as numpy arrays, see
+        ``.ci/install-pybullet``) and the per-step cost split of those ``seconds`` (:class:`StepSplit`:
         ``split_<part>_ms_per_s``, wall ms per simulated second).
     """
     import pybullet as p
@@ -200,7 +202,14 @@ def bench_sim_step(scenario: str = "lab", seconds: float = 10.0, seed: int = 0) 
             t1 = time.perf_counter()
             p.stepSimulation(physicsClientId=world.client)
             physics.append(time.perf_counter() - t1)
+        frames = []
+        for name in list(world.cameras)[:3]:
+            t1 = time.perf_counter()
+            world.render_camera(name)
+            frames.append(time.perf_counter() - t1)
     return {
+        "camera_frame_ms": 1e3 * float(np.median(frames)),
+        "pybullet_numpy": int(p.isNumpyEnabled()),
         "physics_step_ms": 1e3 * float(np.median(physics)),
         "sim_step_ms": 1e3 * wall / n,
         "sim_rtf_idle": n * world.dt / wall,
@@ -226,7 +235,8 @@ def run(args) -> dict:
     budgets = {"alg1_median_ms": 0.5, "tick_median_ms": 0.5, "table_ms_per_view": 15.0}
     rows = []
     for name in ("alg1_median_ms", "alg1_naive_ratio", "tick_median_ms", "table_ms_per_view",
-                 "physics_step_ms", "sim_step_ms", "sim_rtf_idle", "sim_renders_per_s",
+                 "physics_step_ms", "camera_frame_ms", "pybullet_numpy", "sim_step_ms",
+                 "sim_rtf_idle", "sim_renders_per_s",
                  *sorted(k for k in metrics if k.startswith("split_"))):
         budget = budgets.get(name)
         verdict = "" if budget is None else ("ok" if metrics[name] <= budget else "OVER")
