@@ -112,6 +112,33 @@ def read_recording(path: str | Path) -> list[dict]:
     return out
 
 
+class _Tree(py_trees.trees.BehaviourTree):
+    """py_trees' tree without its walk over every node after each tick for ``full`` visitors
+    when it has none (the runner's snapshot visitor sees only the nodes ticked): that walk,
+    through the mission's ~160 nodes and their nesting, cost ~10 ms per simulated second."""
+
+    def tick(self, pre_tick_handler=None, post_tick_handler=None) -> None:
+        if any(visitor.full for visitor in self.visitors):
+            super().tick(pre_tick_handler, post_tick_handler)
+            return
+        if pre_tick_handler is not None:
+            pre_tick_handler(self)
+        for handler in self.pre_tick_handlers:
+            handler(self)
+        for visitor in self.visitors:
+            visitor.initialise()
+        for node in self.root.tick():
+            for visitor in self.visitors:
+                node.visit(visitor)
+        for visitor in self.visitors:
+            visitor.finalise()
+        for handler in self.post_tick_handlers:
+            handler(self)
+        if post_tick_handler is not None:
+            post_tick_handler(self)
+        self.count += 1
+
+
 class MissionRunner:
     """Runs a behavior tree on a robot.
 
@@ -150,7 +177,7 @@ class MissionRunner:
             self._bb.set(key, value)
         for key in (Keys.FAILURE, Keys.FAILURE_MESSAGE, Keys.EVENTS, Keys.PLACEMENTS):
             self._bb.register_key(key, access=py_trees.common.Access.WRITE)
-        self.tree = py_trees.trees.BehaviourTree(tree_root)
+        self.tree = _Tree(tree_root)
         self.snapshot = py_trees.visitors.SnapshotVisitor()
         self.tree.add_visitor(self.snapshot)
         self.tree.add_pre_tick_handler(self._pre_tick)
