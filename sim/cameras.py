@@ -26,6 +26,7 @@ __all__ = [
     "projection_matrix",
     "view_matrix",
     "linearise_depth",
+    "crop_intrinsics",
     "render_rgbd",
     "project_points",
     "ExternalCamera",
@@ -108,6 +109,20 @@ def view_matrix(camera_pose_optical: np.ndarray) -> list[float]:
     """OpenGL view matrix (column-major) of an optical-frame pose (OpenGL looks along -z, y up)."""
     T_gl = np.asarray(camera_pose_optical, dtype=float) @ _OPTICAL_TO_GL
     return np.linalg.inv(T_gl).T.reshape(-1).tolist()
+
+
+def crop_intrinsics(intrinsics: CameraIntrinsics, window: Sequence[int]) -> CameraIntrinsics:
+    """The intrinsics of the pixel window ``(u0, v0, u1, v1)`` (columns ``u0..u1-1``, rows
+    ``v0..v1-1``) of an image: the same focal lengths, the principal point shifted.
+
+    Rendered with them (:func:`projection_matrix` takes any principal point), the frame holds
+    exactly those pixels of the whole image, at a cost that falls with the window's pixels.
+    """
+    u0, v0, u1, v1 = (int(x) for x in window)
+    if not (0 <= u0 < u1 <= intrinsics.width and 0 <= v0 < v1 <= intrinsics.height):
+        raise ValueError(f"window {tuple(window)} is not inside a {intrinsics.width}x{intrinsics.height} image")
+    return CameraIntrinsics(u1 - u0, v1 - v0, intrinsics.fx, intrinsics.fy,
+                            intrinsics.cx - u0, intrinsics.cy - v0)
 
 
 def linearise_depth(zbuffer: np.ndarray, near: float, far: float) -> np.ndarray:

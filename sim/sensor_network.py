@@ -49,6 +49,17 @@ the track lags behind (the robot pulling a chair backwards). Which views are ren
    each mover last in contact with it (where the object went), every ``render_settle_period``
    until a track of that object in contact with them is confirmed anew (at most 10 s).
 
+Windows: a view rendered for particular objects (the tentative tracks of rule 1, rules 2 and 3)
+renders only the window of its image in which those objects can be - their tracked boxes grown by
+``_WINDOW_MARGIN``, projected - with the intrinsics of that window
+(:func:`anticipate.sim.cameras.crop_intrinsics`): the very pixels of the whole image there, at a
+cost that falls with the window's pixels (a table 8 m away: ~5 % of them). A motion view whose
+window has no more pixels than the whole image at the motion scale renders at full resolution
+(as cheap, and sharper). A detection that reaches a window edge inside the image is dropped (its
+object goes on beyond the window); a settle view's retries, start-up and search views render the
+whole image. Only the movers in contact with a window's objects count their motion from a window
+render.
+
 An object moved out of its track's association gate between two sightings (a fast push, a carry
 whose views were blocked) keeps its track: an observation naming the object (the detector's
 instance hint, standing in for re-identification by appearance) re-seeds the track of that name
@@ -92,7 +103,7 @@ from anticipate.perception.robot_pose import RobotPoseTracker, robot_pose_from_v
 from anticipate.perception.tables import detect_tables
 from anticipate.robot.interface import CameraIntrinsics
 from anticipate.scene import SceneModel
-from anticipate.sim.cameras import render_rgbd
+from anticipate.sim.cameras import crop_intrinsics, render_rgbd
 
 __all__ = ["SensorNetwork", "SensorNetworkStats", "ROBOT_BASE_KEYPOINTS", "ROBOT_LINK_KEYPOINTS"]
 
@@ -120,6 +131,15 @@ many pixels there, else at full resolution (in the demo, half-resolution views o
 _MOTION_SCALE_STEP = 0.125
 """Render scales of table motion views that are too small at ``object_motion_render_scale`` are
 rounded up to multiples of this (a few distinct image sizes)."""
+_WINDOW_MARGIN = 0.4
+"""A view rendered for some objects only covers the window of the image in which they can be:
+their tracked boxes grown by this much on the ground (what a carried object moves between two
+object updates, or a pushed chair ahead of its lagging track), m."""
+_WINDOW_HEIGHT_MARGIN = 0.3
+"""... and this much upward (a table lifted by its carriers), m."""
+_WINDOW_PAD_PX = 8
+_WINDOW_MAX_FRACTION = 0.6
+"""A window larger than this fraction of the image is rendered as the whole image."""
 _OCCLUDER_RADIUS = 1.2
 """A tracked object with a person or the robot this close is not counted as missed when a view
 that should see it finds nothing (they hide it), m."""
@@ -149,6 +169,10 @@ class SensorNetworkStats:
     table_ms: list[float] = field(default_factory=list)
     """Per table estimate, per view: table pipeline wall time, ms (rendering excluded)."""
     render_s: float = 0.0
+    pixels: int = 0
+    """Pixels rendered."""
+    window_renders: int = 0
+    """Renders of an image window (see :meth:`SensorNetwork.cameras_due`)."""
 
 
 @dataclass
@@ -218,6 +242,8 @@ class SensorNetwork:
         self._motion_scale: dict[str, float] = {}
         self._motion_views_of: dict[str, set[int]] = {}
         self._table_motion_render: dict[int, float] = {}
+        self._view_windows: dict[str, tuple[int, int, int, int] | None] = {}
+        self._view_keys: dict[str, set[str]] = {}
         self._stamp = float(world.time)
         self._object_stamp = -math.inf
         self._rig: dict | None = None
@@ -386,11 +412,12 @@ class SensorNetwork:
         return bool(np.isfinite(u) and cam.near < d[0] < cam.far
                     and 0 <= u < cam.intrinsics.width and 0 <= v < cam.intrinsics.height)
 
-    def _expected_area(self, cam, track: ObjectTrack, scale: float = 1.0) -> float:
+    def _expected_area(self, cam, track: ObjectTrack, scale: float = 1.0,
+                       window: tuple[int, int, int, int] | None = None) -> float:
         """Pixels the object would cover in ``cam`` rendered at ``scale`` (0 if unseen): the
         convex hull of its projected bounding box - a table's tabletop slab, a chair's whole
         box (its top face alone, 0.45 m square, would badly underrate the backrest and seat a
-        camera sees)."""
+        camera sees) - within the image, or within ``window`` (full-resolution pixels) of it."""
         if not self._sees(cam, track):
             return 0.0
         L, W = track.size[0], track.size[1]
@@ -403,10 +430,38 @@ class SensorNetwork:
         if not np.all(np.isfinite(uv)) or np.any(d <= cam.near):
             return 0.0
         hull = cv2.convexHull(uv.astype(np.float32))
-        w, h = cam.intrinsics.width, cam.intrinsics.height
-        image = np.array([[0, 0], [w, 0], [w, h], [0, h]], np.float32).reshape(-1, 1, 2)
+        u0, v0, u1, v1 = window or (0, 0, cam.intrinsics.width, cam.intrinsics.height)
+        image = np.array([[u0, v0], [u1, v0], [u1, v1], [u0, v1]], np.float32).reshape(-1, 1, 2)
         area, _ = cv2.intersectConvexConvex(hull, image)  # the part inside the image
         return float(area) * scale * scale
+
+    def _window(self, cam, regions: list) -> tuple[int, int, int, int] | None:
+        """The window ``(u0, v0, u1, v1)`` (full-resolution pixels, ``u1``/``v1`` exclusive) of
+        ``cam``'s image in which the objects of ``regions`` (tracks, or :class:`_TrackAt` where
+        a lagging track's movers are) can be: their boxes grown by ``_WINDOW_MARGIN`` on the
+        ground and ``_WINDOW_HEIGHT_MARGIN`` upward, projected, padded by ``_WINDOW_PAD_PX``.
+        None (the whole image) without regions, for a box reaching behind the camera, or for a
+        window larger than ``_WINDOW_MAX_FRACTION`` of the image."""
+        if not regions:
+            return None
+        boxes = []
+        for r in regions:
+            corners = rectangle_corners(r.pose, r.size[0] + 2.0 * _WINDOW_MARGIN,
+                                        r.size[1] + 2.0 * _WINDOW_MARGIN)
+            top = (r.size[2] if len(r.size) > 2 else 0.5) + _WINDOW_HEIGHT_MARGIN
+            boxes += [np.column_stack([corners, np.full(4, top)]),
+                      np.column_stack([corners, np.zeros(4)])]
+        uv, d = project_points(np.vstack(boxes), cam.intrinsics, cam.pose)
+        if not np.all(np.isfinite(uv)) or np.any(d <= cam.near):
+            return None
+        w, h = cam.intrinsics.width, cam.intrinsics.height
+        u0 = max(0, int(math.floor(uv[:, 0].min())) - _WINDOW_PAD_PX)
+        v0 = max(0, int(math.floor(uv[:, 1].min())) - _WINDOW_PAD_PX)
+        u1 = min(w, int(math.ceil(uv[:, 0].max())) + 1 + _WINDOW_PAD_PX)
+        v1 = min(h, int(math.ceil(uv[:, 1].max())) + 1 + _WINDOW_PAD_PX)
+        if u1 - u0 < 2 or v1 - v0 < 2 or (u1 - u0) * (v1 - v0) > _WINDOW_MAX_FRACTION * w * h:
+            return None
+        return u0, v0, u1, v1
 
     def _view_scale(self, cam, track, scale: float) -> tuple[float, float]:
         """``(render scale, expected area at it)`` of a motion view of ``track``: the motion
@@ -538,12 +593,19 @@ class SensorNetwork:
         cams = self.world.cameras
         full: list[str] = [n for n in cams if n not in self._rendered]
         full += [n for n in self._search_views(now, movers) if n not in full]
+        whole = set(full)  # start-up and search views: the whole image
+        regions: dict[str, list] = {}  # the objects a view is rendered for (its window)
+        keys_of: dict[str, set[str]] = {}  # the movers in contact with them
         for t in tracks.values():
             if t.confirmed or t.track_id in contacts:
                 continue  # (one being moved is rendered by the motion rule below)
             # a tentative track: its two best views until it is confirmed or dropped
             views = sorted(((self._expected_area(cam, t), n) for n, cam in cams.items()), reverse=True)
-            full += [n for a, n in views[:2] if a >= _MIN_OBJECT_AREA_PX and n not in full]
+            for a, n in views[:2]:
+                if a >= _MIN_OBJECT_AREA_PX:
+                    if n not in full:
+                        full.append(n)
+                    regions.setdefault(n, []).append(t)
         scale = cfg.object_motion_render_scale
         motion: dict[str, float] = {}
         self._motion_scale = {}
@@ -564,11 +626,12 @@ class SensorNetwork:
                 continue  # a table's motion views: one per period (see the module docstring)
             views = [(n,) + self._view_scale(cam, t, scale) for n, cam in cams.items()]
             views = [v for v in views if v[1] > 0]
+            target = t
             if not views:  # the track lags behind: look where its movers are now, with the views
                 # that would show the object there best
                 centre = np.mean([movers[k][:2] for k in keys], axis=0)
-                there = _TrackAt(np.array([centre[0], centre[1], t.pose[2]]), t.size, t.cls)
-                views = [(n,) + self._view_scale(cam, there, scale) for n, cam in cams.items()]
+                target = _TrackAt(np.array([centre[0], centre[1], t.pose[2]]), t.size, t.cls)
+                views = [(n,) + self._view_scale(cam, target, scale) for n, cam in cams.items()]
                 views = [v for v in views if v[1] > 0]
             # the two views that show it best, alternately: one of them may be blocked by the
             # people carrying it (ranked by the object's image at full resolution)
@@ -579,6 +642,8 @@ class SensorNetwork:
                     motion[n] = max(motion.get(n, 0.0), area)
                     self._motion_scale[n] = max(self._motion_scale.get(n, 0.0), sc)
                     self._motion_views_of.setdefault(n, set()).add(tid)
+                    regions.setdefault(n, []).append(target)
+                    keys_of.setdefault(n, set()).update(keys)
         # settle views: a moved object whose movers in contact stand still (set down, or let go
         # and walked away) is re-rendered at full resolution until it is seen there
         for tid in sorted(self._moved_tracks):
@@ -599,29 +664,85 @@ class SensorNetwork:
                 self._settling[tid] = best[1]
                 if best[1] not in full:
                     full.append(best[1])
+                if tries == 0:  # first the window around the track, then the whole image (the
+                    # object may have gone beyond the window while nobody saw it)
+                    regions.setdefault(best[1], []).append(t)
+                    keys_of.setdefault(best[1], set()).update(keys)
+                else:
+                    whole.add(best[1])
             else:  # no camera sees where it is tracked: nothing to verify
                 self._moved_tracks.discard(tid)
         ordered = sorted((n for n in motion if n not in full),
                          key=lambda n: (self._rendered.get(n, -math.inf), -motion[n]))
+        self._view_windows = {n: None if n in whole else self._window(cams[n], regions.get(n, []))
+                              for n in full + ordered}
+        self._view_keys = keys_of
         return full, ordered
 
-    def _render(self, name: str, scale: float):
+    def _image_window(self, name: str, scale: float,
+                      window: tuple[int, int, int, int] | None) -> tuple[CameraIntrinsics, tuple | None]:
+        """The intrinsics of ``name``'s image at ``scale`` and ``window`` (full-resolution
+        pixels) in that image's pixels (None: the whole image)."""
+        cam = self.world.cameras[name]
+        i = cam.intrinsics
+        if scale < 0.999:
+            i = CameraIntrinsics.from_fov(max(16, int(round(i.width * scale))),
+                                          max(12, int(round(i.height * scale))), cam.fov)
+        if window is None:
+            return i, None
+        sx, sy = i.width / cam.intrinsics.width, i.height / cam.intrinsics.height
+        u0, v0 = int(math.floor(window[0] * sx)), int(math.floor(window[1] * sy))
+        u1 = min(i.width, int(math.ceil(window[2] * sx)))
+        v1 = min(i.height, int(math.ceil(window[3] * sy)))
+        return i, (u0, v0, u1, v1)
+
+    def _render(self, name: str, scale: float, window: tuple[int, int, int, int] | None = None,
+                movers: set[str] | None = None):
+        """Renders view ``name`` at ``scale``, the whole image or ``window`` of it; the motion
+        of ``movers`` (default: all) counts from now for that view."""
         cam = self.world.cameras[name]
         t0 = time.perf_counter()
-        if scale >= 0.999:
+        if scale >= 0.999 and window is None:
             frame = self.world.render_camera(name)
         else:
-            i = cam.intrinsics
-            intr = CameraIntrinsics.from_fov(max(16, int(round(i.width * scale))),
-                                             max(12, int(round(i.height * scale))), cam.fov)
+            intr, win = self._image_window(name, scale, window)
+            if win is not None:
+                intr = crop_intrinsics(intr, win)
+                self.stats.window_renders += 1
             frame = render_rgbd(self.world.client, cam.pose, intr, cam.near, cam.far,
                                 self.world.label_link, label_id=self.world.label_id,
                                 frame_id="map", stamp=self.world.time, camera=name)
         self.stats.render_s += time.perf_counter() - t0
         self.stats.renders += 1
+        self.stats.pixels += frame.intrinsics.width * frame.intrinsics.height
         self._rendered[name] = self.world.time
-        self._movers_at_render[name] = {k: m.copy() for k, m in self._keyed_movers(self.world.time).items()}
+        now_movers = self._keyed_movers(self.world.time)
+        if movers is None:
+            self._movers_at_render[name] = {k: m.copy() for k, m in now_movers.items()}
+        else:
+            before = self._movers_at_render.setdefault(name, {})
+            before.update({k: now_movers[k].copy() for k in movers if k in now_movers})
         return frame
+
+    def _motion_render_scale(self, name: str, window: tuple[int, int, int, int] | None) -> float:
+        """A motion view's scale: full resolution when its window has no more pixels than the
+        whole image at the motion scale (as cheap, and sharper), else the motion scale."""
+        scale = self._motion_scale.get(name, self.cfg.object_motion_render_scale)
+        if window is not None:
+            i = self.world.cameras[name].intrinsics
+            if (window[2] - window[0]) * (window[3] - window[1]) <= scale * scale * i.width * i.height:
+                return 1.0
+        return scale
+
+    @staticmethod
+    def _cut_by_window(det, image: CameraIntrinsics, window: tuple[int, int, int, int]) -> bool:
+        """Whether detection ``det`` of a window frame reaches an edge of the window inside the
+        image (the object goes on beyond the window: its pose from this part would be wrong)."""
+        u0, v0, u1, v1 = det.box
+        h, w = det.mask.shape
+        return ((u0 < 1 and window[0] > 0) or (v0 < 1 and window[1] > 0)
+                or (u1 >= w - 1 and window[2] < image.width)
+                or (v1 >= h - 1 and window[3] < image.height))
 
     def update_objects(self, now: float, cameras: list[str] | None = None) -> None:
         """Renders the due cameras, estimates tables and chairs per view, fuses and tracks.
@@ -638,16 +759,23 @@ class SensorNetwork:
             for n in motion:  # when the carried objects these views show were last rendered
                 for tid in self._motion_views_of.get(n, ()):
                     self._table_motion_render[tid] = now
-            jobs = [(n, 1.0) for n in full] + [
-                (n, self._motion_scale.get(n, self.cfg.object_motion_render_scale)) for n in motion]
+            windows = self._view_windows
+            jobs = [(n, 1.0) for n in full] + [(n, self._motion_render_scale(n, windows.get(n)))
+                                               for n in motion]
         else:
             jobs = [(n, 1.0) for n in cameras if n in self.world.cameras]
+            windows = {}
         observations = []
         rendered = []
         for name, scale in jobs:
-            frame = self._render(name, scale)
-            rendered.append((self.world.cameras[name], scale))
+            window = windows.get(name)
+            frame = self._render(name, scale, window,
+                                 None if window is None else self._view_keys.get(name, set()))
+            rendered.append((self.world.cameras[name], scale, window))
             dets = self.detector.detect(frame)
+            if window is not None:
+                image, win = self._image_window(name, scale, window)
+                dets = [d for d in dets if not self._cut_by_window(d, image, win)]
             table_dets = [d for d in dets if d.cls == "table"]
             t0 = time.perf_counter()
             tables = detect_tables(frame, table_dets, self.cfg, sizes=self.object_sizes)
@@ -667,8 +795,8 @@ class SensorNetwork:
             # nor is a view where the object would be too small to be estimated.
             if any(np.hypot(*(track.pose[:2] - m)) < _OCCLUDER_RADIUS for m in movers):
                 return False
-            return any(self._expected_area(c, track, sc) >= _MIN_OBJECT_AREA_PX
-                       for c, sc in rendered)
+            return any(self._expected_area(c, track, sc, win) >= _MIN_OBJECT_AREA_PX
+                       for c, sc, win in rendered)
 
         near = self.cfg.render_near_distance
 
@@ -686,7 +814,7 @@ class SensorNetwork:
         self.stats.object_updates += 1
         self._restore_identities(now)
         # a moved object seen again in its settle view at full resolution is settled
-        full_views = {c.name for c, sc in rendered if sc >= 0.999}
+        full_views = {c.name for c, sc, _ in rendered if sc >= 0.999}
         alive = {t.track_id: t for t in self.object_tracker.tracks}
         for tid in list(self._moved_tracks):
             t = alive.get(tid)

@@ -270,6 +270,8 @@ def _sensor_stats(stats) -> dict | None:
         return None
     table_ms = list(getattr(stats, "table_ms", []))
     return {"renders": stats.renders, "render_s": round(stats.render_s, 3),
+            "window_renders": getattr(stats, "window_renders", 0),
+            "render_mpx": round(getattr(stats, "pixels", 0) / 1e6, 1),
             "object_updates": stats.object_updates, "person_updates": stats.person_updates,
             "robot_updates": stats.robot_updates,
             "table_ms_median": round(float(np.median(table_ms)), 3) if table_ms else None}
