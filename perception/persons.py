@@ -13,6 +13,11 @@ keypoints (NaN where not detected) and the depth at those pixels. The backend he
    ``(x, y, z, vx, vy, vz)`` (F and H built here) giving the root velocity and its covariance,
    coasting while unseen and dropped after ``track_lost_after`` seconds.
 4. :func:`filter_outlier` - Algorithm 1, line 2.
+
+:meth:`PersonTracker.update` stacks a step's views once (pixels, depths, the cached geometry of
+each camera) and triangulates the keypoints of all persons in one batch of 3x3 normal equations;
+the points agree with :func:`triangulate_keypoints` person by person to rounding (the batch's
+sums have zero terms for the views a person lacks, ~1e-13 m).
 """
 
 from __future__ import annotations
@@ -29,7 +34,7 @@ from anticipate.config import Alg1Config, Config, PerceptionConfig
 from anticipate.robot.interface import CameraIntrinsics
 from anticipate.scene import NUM_KEYPOINTS, ROOT_KEYPOINTS, Person, person_root
 from anticipate.perception.pointcloud import projection_matrix
-from anticipate.perception.tracking import cv_measurement, cv_process_noise, cv_transition
+from anticipate.perception.tracking import CV3_MEASUREMENT, CVPredictor, kf_update_many
 
 __all__ = [
     "KeypointView",
@@ -72,23 +77,113 @@ class KeypointView:
         return np.all(np.isfinite(self.keypoints_px), axis=1)
 
 
-_PROJECTION_CACHE: dict[tuple, np.ndarray] = {}
-_PROJECTION_CACHE_SIZE = 256
+_GEOMETRY_CACHE: dict[tuple, "_ViewGeometry"] = {}
+_GEOMETRY_CACHE_SIZE = 256
 
 
-def _projection(view: KeypointView) -> np.ndarray:
-    """The view's ``(3, 4)`` projection matrix, cached per camera pose and intrinsics (the
-    external cameras do not move: the same few matrices serve every update)."""
+@dataclass(frozen=True)
+class _ViewGeometry:
+    """What a camera's pose and intrinsics give, computed once per camera: the ``(3, 4)``
+    projection, the optical frame's rotation and origin in ``map``, ``(fx, fy, cx, cy)``, and
+    the ``map``-to-optical-frame rotation and translation."""
+
+    P: np.ndarray
+    R: np.ndarray
+    t: np.ndarray
+    intr: np.ndarray
+    Rw: np.ndarray
+    tw: np.ndarray
+
+
+def _geometry(view: KeypointView) -> _ViewGeometry:
+    """The view's :class:`_ViewGeometry`, cached per camera pose and intrinsics (the external
+    cameras do not move: the same few serve every update)."""
     T = np.asarray(view.camera_pose, dtype=float)
     i = view.intrinsics
     key = (T.tobytes(), i.fx, i.fy, i.cx, i.cy)
-    P = _PROJECTION_CACHE.get(key)
-    if P is None:
-        if len(_PROJECTION_CACHE) >= _PROJECTION_CACHE_SIZE:
-            _PROJECTION_CACHE.clear()
-        P = projection_matrix(i, T)
-        _PROJECTION_CACHE[key] = P
-    return P
+    g = _GEOMETRY_CACHE.get(key)
+    if g is None:
+        if len(_GEOMETRY_CACHE) >= _GEOMETRY_CACHE_SIZE:
+            _GEOMETRY_CACHE.clear()
+        g = _ViewGeometry(projection_matrix(i, T), T[:3, :3].copy(), T[:3, 3].copy(),
+                          np.array([i.fx, i.fy, i.cx, i.cy], dtype=float),
+                          T[:3, :3].T.copy(), -T[:3, :3].T @ T[:3, 3])
+        _GEOMETRY_CACHE[key] = g
+    return g
+
+
+class _ViewBatch:
+    """Views stacked for vectorised work: pixels ``px (V, K, 2)`` and ``depth (V, K)`` (NaN
+    padded to the longest view), per-view geometry ``P (V, 3, 4)``, ``R (V, 3, 3)``,
+    ``t (V, 3)``, ``intr (V, 4)``, each view's own keypoint count ``k (V,)`` and
+    ``seen (V, K)`` (both pixel coordinates finite)."""
+
+    def __init__(self, views: list[KeypointView]):
+        self.views = views
+        self.geometry = geos = [_geometry(v) for v in views]
+        self.P = np.array([g.P for g in geos]).reshape(-1, 3, 4)
+        self.R = np.array([g.R for g in geos]).reshape(-1, 3, 3)
+        self.t = np.array([g.t for g in geos]).reshape(-1, 3)
+        self.intr = np.array([g.intr for g in geos]).reshape(-1, 4)
+        pxs = [np.asarray(v.keypoints_px, dtype=float) for v in views]
+        ds = [np.asarray(v.depth, dtype=float) for v in views]
+        self.k = np.array([len(a) if a.ndim == 2 else 0 for a in pxs], dtype=int)
+        K = int(self.k.max()) if len(views) else 0
+        if pxs and all(a.shape == (K, 2) for a in pxs) and all(d.shape == (K,) for d in ds):
+            px = np.array(pxs, dtype=float)  # the usual case: one stack
+            depth = np.array(ds, dtype=float)
+        else:
+            px = np.full((len(views), K, 2), np.nan)
+            depth = np.full((len(views), K), np.nan)
+            for i, (a, d) in enumerate(zip(pxs, ds)):
+                if a.ndim == 2 and a.shape[1] == 2:
+                    px[i, :len(a)] = a
+                if d.ndim == 1:
+                    n = min(len(d), len(a) if a.ndim == 2 else 0)
+                    depth[i, :n] = d[:n]
+        self.px = px
+        self.depth = depth
+        self.seen = np.isfinite(px[..., 0]) & np.isfinite(px[..., 1])
+
+    @cached_property
+    def world_to_camera(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(V, 3, 3)`` rotations and ``(V, 3)`` translations from ``map`` to each optical
+        frame."""
+        return (np.array([g.Rw for g in self.geometry]).reshape(-1, 3, 3),
+                np.array([g.tw for g in self.geometry]).reshape(-1, 3))
+
+    @cached_property
+    def points(self) -> np.ndarray:
+        """``(V, K, 3)`` every keypoint in ``map`` from its pixel and the depth there (NaN where
+        unknown; see :func:`backproject_keypoints`)."""
+        d = self.depth
+        f = self.intr
+        ok = self.seen & np.isfinite(d) & (d > 0)
+        local = np.empty(d.shape + (3,))
+        # depth is along the optical axis: the optical-frame point is (x/z, y/z, 1) * depth
+        local[..., 0] = (self.px[..., 0] - f[:, 2:3]) / f[:, 0:1] * d
+        local[..., 1] = (self.px[..., 1] - f[:, 3:4]) / f[:, 1:2] * d
+        local[..., 2] = d
+        out = np.matmul(local, self.R.transpose(0, 2, 1)) + self.t[:, None, :]
+        out[~ok] = np.nan
+        return out
+
+    def roots(self) -> np.ndarray:
+        """``(V, 3)`` each view's rough 3D root from its depth: the hip centre when both hips
+        have depth, else the mean of every keypoint with depth (NaN without any)."""
+        V, K = self.depth.shape
+        if V == 0 or K == 0:
+            return np.full((V, 3), np.nan)
+        pts = self.points
+        ok = np.isfinite(pts[..., 0])
+        n = ok.sum(axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out = np.where(ok[..., None], pts, 0.0).sum(axis=1) / n[:, None]
+        if K > _HIPS.max():
+            hips_ok = ok[:, _HIPS[0]] & ok[:, _HIPS[1]]
+            if hips_ok.any():
+                out[hips_ok] = 0.5 * (pts[hips_ok, _HIPS[0]] + pts[hips_ok, _HIPS[1]])
+        return out
 
 
 def backproject_keypoints(view: KeypointView, rows: np.ndarray | None = None) -> np.ndarray:
@@ -122,6 +217,110 @@ def backproject_keypoints(view: KeypointView, rows: np.ndarray | None = None) ->
     return out
 
 
+def _solve_normal(N: np.ndarray, b: np.ndarray, groups: np.ndarray) -> np.ndarray:
+    """``(M, 3)`` solutions of the ``(M, 3, 3)`` systems ``N X = b``; should one be singular
+    (parallel rays), each group (person) with a singular system is solved in the least-squares
+    sense instead, as a whole."""
+    try:
+        return np.linalg.solve(N, b)[:, :, 0]
+    except np.linalg.LinAlgError:
+        X = np.empty((len(N), 3))
+        for gi in np.unique(groups):
+            r = np.flatnonzero(groups == gi)
+            try:
+                X[r] = np.linalg.solve(N[r], b[r])[:, :, 0]
+            except np.linalg.LinAlgError:
+                X[r] = np.matmul(np.linalg.pinv(N[r]), b[r])[:, :, 0]
+        return X
+
+
+def _triangulate_batch(batch: _ViewBatch, clusters: list[np.ndarray]
+                       ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """:func:`triangulate_keypoints` of several persons at once: ``clusters`` are index arrays
+    into ``batch``'s views (one person each). All keypoints of all persons are solved together:
+    the views of each person are padded to the largest cluster with views that see nothing
+    (zero-weight rows), and the reweighting stops per person exactly where it would for that
+    person alone."""
+    C = len(clusters)
+    K = batch.px.shape[1]
+    Vmax = max((len(c) for c in clusters), default=0)
+    if C == 0 or Vmax == 0 or K == 0:
+        return [(np.full((NUM_KEYPOINTS, 3), np.nan), np.zeros(NUM_KEYPOINTS, int)) for _ in clusters]
+    slot = np.full((C, Vmax), -1, dtype=int)  # view index per (person, slot); -1: padding
+    for ci, c in enumerate(clusters):
+        slot[ci, :len(c)] = c
+    pad = slot < 0
+    slot_v = np.where(pad, 0, slot)
+    seen = batch.seen[slot_v] & ~pad[:, :, None]  # (C, Vmax, K)
+    n_views = seen.sum(axis=1)  # (C, K)
+    out = np.full((C, K, 3), np.nan)
+    mc, mk = np.nonzero(n_views >= 2)
+    if len(mc):
+        M = len(mc)
+        vis = seen[mc, :, mk]  # (M, Vmax)
+        views_m = slot_v[mc]  # (M, Vmax)
+        uv = np.where(vis[:, :, None], batch.px[views_m, mk[:, None]], 0.0)  # (M, Vmax, 2)
+        Ps = batch.P[views_m]  # (M, Vmax, 3, 4)
+        active = np.ones(C, bool)
+        one_person = C == 1
+        P3one = batch.P[slot_v[0], 2, :]  # (Vmax, 4) the third rows of the first person's views
+        # rows u P3 - P1 and v P3 - P2 per view: (M, Vmax, 2, 4); views that miss weigh 0
+        A = uv[..., None] * Ps[:, :, 2:3, :] - Ps[:, :, :2, :]
+        P3 = Ps[:, :, 2, :]  # (M, Vmax, 4)
+        w = vis.astype(float)  # per view
+        X = np.full((M, 3), np.nan)
+        rows = None  # all rows (every person still reweighted), else their indices
+        for _ in range(3):
+            if rows is None:
+                Aw = (A * w[:, :, None, None]).reshape(M, 2 * Vmax, 4)
+                groups, P3r, vr = mc, P3, vis
+            else:
+                Aw = (A[rows] * w[rows][:, :, None, None]).reshape(len(rows), 2 * Vmax, 4)
+                groups, P3r, vr = mc[rows], P3[rows], vis[rows]
+            M3t = Aw[:, :, :3].transpose(0, 2, 1)
+            if one_person:  # (the products of one person's own triangulation)
+                N, b = np.matmul(M3t, Aw[:, :, :3]), -np.matmul(M3t, Aw[:, :, 3:])
+            else:
+                NB = np.matmul(M3t, Aw)  # [N | -b] in one product
+                N, b = NB[:, :, :3], -NB[:, :, 3:]
+            Xr = _solve_normal(N, b, groups)
+            if one_person:  # every row has the same views: one product (as for one person)
+                depth = Xr @ P3one[:, :3].T + P3one[:, 3][None, :]
+            else:
+                depth = np.matmul(P3r[:, :, :3], Xr[:, :, None])[:, :, 0] + P3r[:, :, 3]
+            if rows is None:
+                X = Xr
+            else:
+                X[rows] = Xr
+            bad = (vr & ~(np.isfinite(depth) & (depth > 1e-6))).any(axis=1)
+            if bad.any():  # a person with a keypoint behind a view stops reweighting
+                active[groups[bad]] = False
+                keep = active[groups]
+                rows = np.flatnonzero(keep) if rows is None else rows[keep]
+                depth, vr = depth[keep], vr[keep]
+                if not len(rows):
+                    break
+            wr = np.where(vr, 1.0 / np.where(vr, depth, 1.0), 0.0)
+            if rows is None:
+                w = wr
+            else:
+                w[rows] = wr
+        out[mc, mk] = X
+    sc, sk = np.nonzero(n_views == 1)
+    if len(sc):  # a keypoint seen by one view: back-projected with the depth at its pixel
+        sv = slot_v[sc, np.argmax(seen[sc, :, sk], axis=1)]
+        out[sc, sk] = batch.points[sv, sk]
+    n_views = np.where(np.isfinite(out).all(axis=2), n_views, 0)
+    result = []
+    for ci, c in enumerate(clusters):
+        k = int(batch.k[c[0]]) if len(c) else NUM_KEYPOINTS
+        if not len(c):
+            result.append((np.full((k, 3), np.nan), np.zeros(k, int)))
+        else:
+            result.append((out[ci, :k], n_views[ci, :k]))
+    return result
+
+
 def triangulate_keypoints(views: list[KeypointView]) -> tuple[np.ndarray, np.ndarray]:
     """Multi-view keypoints: DLT over the views seeing each keypoint, depth for single views.
 
@@ -129,73 +328,52 @@ def triangulate_keypoints(views: list[KeypointView]) -> tuple[np.ndarray, np.nda
     rows of those views are solved in the least-squares sense for the inhomogeneous point,
     iteratively reweighted by each view's depth of the current estimate, which turns the
     algebraic error into the pixel reprojection error (Hartley & Sturm); all keypoints are
-    solved at once through their 3x3 normal equations.
+    solved at once through their 3x3 normal equations (and several persons at once by
+    :meth:`PersonTracker.update`).
 
     Returns:
         ``(points (K, 3), n_views (K,))``; NaN rows where no view (with depth) saw a keypoint.
     """
     if not views:
         return np.full((NUM_KEYPOINTS, 3), np.nan), np.zeros(NUM_KEYPOINTS, int)
-    K = len(views[0].keypoints_px)
-    Ps = np.stack([_projection(v) for v in views])  # (V, 3, 4)
-    px = np.stack([np.asarray(v.keypoints_px, float) for v in views])  # (V, K, 2)
-    seen = np.isfinite(px[..., 0]) & np.isfinite(px[..., 1])  # (V, K)
-    n_views = seen.sum(axis=0)
-    out = np.full((K, 3), np.nan)
-    multi = np.flatnonzero(n_views >= 2)
-    if len(multi):
-        uv = np.nan_to_num(px[:, multi])  # (V, M, 2)
-        vis = seen[:, multi]  # (V, M)
-        # rows u P3 - P1 and v P3 - P2 per view: (V, M, 2, 4); views that miss get zero rows
-        A = uv[..., None] * Ps[:, None, None, 2, :] - Ps[:, None, :2, :]
-        A = A.transpose(1, 0, 2, 3).reshape(len(multi), -1, 4)  # (M, 2V, 4)
-        vis_m = vis.T  # (M, V)
-        w = np.repeat(vis_m, 2, axis=1).astype(float)  # rows of views that miss weigh 0
-        X = np.full((len(multi), 3), np.nan)
-        for _ in range(3):
-            Aw = A * w[:, :, None]
-            M3 = Aw[:, :, :3]
-            N = np.matmul(M3.transpose(0, 2, 1), M3)
-            b = -np.matmul(M3.transpose(0, 2, 1), Aw[:, :, 3:])
-            try:
-                X = np.linalg.solve(N, b)[:, :, 0]
-            except np.linalg.LinAlgError:  # a degenerate keypoint (parallel rays): least squares
-                X = np.matmul(np.linalg.pinv(N), b)[:, :, 0]
-            depth = X @ Ps[:, 2, :3].T + Ps[:, 2, 3][None, :]  # (M, V)
-            dv = depth[vis_m]
-            if not np.all(np.isfinite(dv)) or np.any(dv <= 1e-6):
-                break
-            w = np.repeat(np.where(vis_m, 1.0 / np.where(vis_m, depth, 1.0), 0.0), 2, axis=1)
-        out[multi] = X
-    single = np.flatnonzero(n_views == 1)
-    if len(single):
-        for vi, v in enumerate(views):
-            ks = single[seen[vi, single]]
-            if len(ks):
-                out[ks] = backproject_keypoints(v, ks)[ks]
-    n_views = np.where(np.all(np.isfinite(out), axis=1), n_views, 0)
-    return out, n_views
+    batch = _ViewBatch(list(views))
+    return _triangulate_batch(batch, [np.arange(len(views))])[0]
 
 
 _HIPS = np.array(ROOT_KEYPOINTS)
 
 
-def _view_root(view: KeypointView) -> np.ndarray:
-    """The view's rough 3D root from its depth: the hips when both have depth, else the mean
-    of every keypoint with depth (as :func:`person_root` of the full back-projection)."""
-    px = np.asarray(view.keypoints_px, dtype=float)
-    d = np.asarray(view.depth, dtype=float)
-    if px.ndim == 2 and len(px) > _HIPS.max() and d.shape == px.shape[:1]:
-        (u1, v1), (u2, v2) = px[_HIPS[0]], px[_HIPS[1]]
-        d1, d2 = float(d[_HIPS[0]]), float(d[_HIPS[1]])
-        if d1 > 0 and d2 > 0 and math.isfinite(u1 + v1 + u2 + v2 + d1 + d2):
-            i = view.intrinsics
-            T = np.asarray(view.camera_pose, dtype=float)
-            local = np.array([0.5 * ((u1 - i.cx) * d1 + (u2 - i.cx) * d2) / i.fx,
-                              0.5 * ((v1 - i.cy) * d1 + (v2 - i.cy) * d2) / i.fy,
-                              0.5 * (d1 + d2)])
-            return T[:3, :3] @ local + T[:3, 3]
-    return person_root(backproject_keypoints(view))
+def _cluster_indices(batch: _ViewBatch, gate: float) -> list[np.ndarray]:
+    """:func:`cluster_views` on a batch: index arrays of the views of each person."""
+    if not len(batch.views):
+        return []
+    n_valid = batch.seen.sum(axis=1)
+    roots = batch.roots()
+    placed = (n_valid > 0) & np.isfinite(roots).all(axis=1)
+    counts = n_valid.tolist()
+    order = sorted(np.flatnonzero(placed).tolist(), key=lambda i: -counts[i])
+    xs, ys = roots[:, 0].tolist(), roots[:, 1].tolist()
+    cams = [v.camera for v in batch.views]
+    # per cluster: [view indices, sum x, sum y, cameras]
+    clusters: list[list] = []
+    for i in order:
+        x, y, cam = xs[i], ys[i], cams[i]
+        best, best_d = None, gate
+        for cl in clusters:
+            if cam in cl[3]:
+                continue
+            n = len(cl[0])
+            d = math.hypot(cl[1] / n - x, cl[2] / n - y)
+            if d <= best_d:
+                best, best_d = cl, d
+        if best is None:
+            clusters.append([[i], x, y, {cam}])
+        else:
+            best[0].append(i)
+            best[1] += x
+            best[2] += y
+            best[3].add(cam)
+    return [np.array(c[0], dtype=int) for c in clusters]
 
 
 def cluster_views(views: list[KeypointView], gate: float = 0.6) -> list[list[KeypointView]]:
@@ -205,36 +383,9 @@ def cluster_views(views: list[KeypointView], gate: float = 0.6) -> list[list[Key
     the mean root of its views) that has no view of the same camera yet, else starts a cluster.
     Views without any keypoint depth cannot be placed and are dropped.
     """
-    items = []
-    for v in views:
-        if v is None:
-            continue
-        n_valid = int(np.count_nonzero(v.valid))
-        if n_valid == 0:
-            continue
-        r = _view_root(v)
-        if np.all(np.isfinite(r)):
-            items.append((n_valid, v, float(r[0]), float(r[1])))
-    items.sort(key=lambda t: -t[0])
-    # per cluster: [views, sum x, sum y, cameras]
-    clusters: list[list] = []
-    for _, v, x, y in items:
-        best, best_d = None, gate
-        for cl in clusters:
-            if v.camera in cl[3]:
-                continue
-            n = len(cl[0])
-            d = math.hypot(cl[1] / n - x, cl[2] / n - y)
-            if d <= best_d:
-                best, best_d = cl, d
-        if best is None:
-            clusters.append([[v], x, y, {v.camera}])
-        else:
-            best[0].append(v)
-            best[1] += x
-            best[2] += y
-            best[3].add(v.camera)
-    return [c[0] for c in clusters]
+    views = [v for v in views if v is not None]
+    batch = _ViewBatch(views)
+    return [[views[i] for i in c] for c in _cluster_indices(batch, gate)]
 
 
 @dataclass
@@ -257,8 +408,14 @@ class TriangulatedPerson:
 
     @cached_property
     def root(self) -> np.ndarray:
-        """The hip centre (computed once: the keypoints are not changed after triangulation)."""
-        return person_root(self.keypoints)
+        """The hip centre (computed once: the keypoints are not changed after triangulation;
+        :func:`person_root`)."""
+        kp = self.keypoints
+        if kp.ndim == 2 and len(kp) > _HIPS.max():
+            hips = kp[_HIPS[0]:_HIPS[1] + 1]
+            if np.isfinite(hips).all():
+                return (hips[0] + hips[1]) / 2.0  # the hips' mean
+        return person_root(kp)
 
     @cached_property
     def track_point(self) -> np.ndarray:
@@ -268,17 +425,40 @@ class TriangulatedPerson:
         root = self.root
         kp = self.keypoints
         if len(kp) > 12:
-            sh = kp[[5, 6]]
-            hips = kp[[11, 12]]
-            if np.all(np.isfinite(sh)) and np.all(np.isfinite(hips)):
-                xy = 0.5 * (sh.mean(axis=0)[:2] + hips.mean(axis=0)[:2])
-                return np.array([xy[0], xy[1], root[2]])
+            torso = kp[[5, 6, 11, 12]]  # the shoulders and hips
+            if np.isfinite(torso).all():
+                (sx0, sy0, _), (sx1, sy1, _), (hx0, hy0, _), (hx1, hy1, _) = torso.tolist()
+                # the mean of the shoulder centre and the hip centre, in that order
+                return np.array([0.5 * ((sx0 + sx1) / 2.0 + (hx0 + hx1) / 2.0),
+                                 0.5 * ((sy0 + sy1) / 2.0 + (hy0 + hy1) / 2.0), root[2]])
         return root
 
     @property
     def multi_view(self) -> bool:
-        hips = self.n_views[[11, 12]] if len(self.n_views) > 12 else self.n_views
-        return bool(np.all(hips >= 2))
+        nv = self.n_views
+        if len(nv) > 12:
+            return bool(nv[11] >= 2 and nv[12] >= 2)
+        return bool(np.all(nv >= 2))
+
+
+def _numpy_sum(values: list[float]) -> float:
+    """``float(np.sum(values))`` of fewer than 16 values in plain Python, summed in numpy's order
+    (sequential below 8 values, else eight partial sums added pairwise)."""
+    n = len(values)
+    if n < 8:
+        total = 0.0 if not n else values[0]
+        for v in values[1:]:
+            total += v
+        return total
+    r = values[:8]
+    i = 8
+    while i < n - n % 8:
+        r = [a + b for a, b in zip(r, values[i:i + 8])]
+        i += 8
+    total = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    for v in values[i:]:
+        total += v
+    return total
 
 
 @dataclass
@@ -332,27 +512,20 @@ class PersonTracker:
         self.sigma_single = sigma_single
         self.tracks: list[PersonTrack] = []
         self._next_id = 1
-        self._models: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._predictor = CVPredictor(3, accel_noise)
 
     def _predict(self, t: PersonTrack, now: float) -> None:
         dt = now - t.last_predict
         if dt <= 0:
             return
-        key = round(dt, 9)
-        model = self._models.get(key)
-        if model is None:  # the person rate is fixed: a few step lengths cover every update
-            if len(self._models) > 64:
-                self._models.clear()
-            model = self._models[key] = (cv_transition(3, dt), cv_process_noise(3, dt, self.accel_noise))
-        t.kf.F, t.kf.Q = model
-        t.kf.predict()
+        self._predictor.predict(t.kf, dt)
         t.last_predict = now
 
     def _sigma(self, p: TriangulatedPerson) -> float:
         if not p.multi_view:
             return self.sigma_single
-        if np.isfinite(p.sigma):
-            return float(np.clip(p.sigma, 0.015, self.sigma_single))
+        if math.isfinite(p.sigma):
+            return float(min(max(p.sigma, 0.015), self.sigma_single))
         return self.sigma_multi
 
     def _new(self, p: TriangulatedPerson, now: float) -> PersonTrack:
@@ -361,7 +534,7 @@ class PersonTracker:
         kf.x = np.concatenate([root, np.zeros(3)]).reshape(6, 1)
         s = self._sigma(p)
         kf.P = np.diag([s ** 2] * 3 + [1.0] * 3)
-        kf.H = cv_measurement(3)
+        kf.H = CV3_MEASUREMENT
         t = PersonTrack(track_id=self._next_id, kf=kf, keypoints=p.keypoints.copy(),
                         keypoints_root=root.copy(), last_update=now, last_predict=now,
                         hint=p.hint)
@@ -381,6 +554,19 @@ class PersonTracker:
         inv = float(np.sum(1.0 / np.maximum(s, 1e-4) ** 2))
         return 1.0 / math.sqrt(inv) if inv > 0 else float("nan")
 
+    def _batch_sigma(self, batch: _ViewBatch, views: np.ndarray, point: np.ndarray) -> float:
+        """:meth:`_multiview_sigma` of the views ``views`` (indices) of ``batch``."""
+        if not 0 < len(views) < 16:
+            return self._multiview_sigma([batch.views[i] for i in views], point)
+        px, py, pz = point.tolist()
+        terms = []
+        for (tx, ty, tz), (fx, fy) in zip(batch.t[views].tolist(), batch.intr[views, :2].tolist()):
+            dx, dy, dz = tx - px, ty - py, tz - pz
+            s = self.pixel_noise * math.sqrt(dx * dx + dy * dy + dz * dz) / max(1e-6, 0.5 * (fx + fy))
+            terms.append(1.0 / max(s, 1e-4) ** 2)
+        inv = _numpy_sum(terms)
+        return 1.0 / math.sqrt(inv) if inv > 0 else float("nan")
+
     def update(self, views: list[KeypointView], now: float) -> list[TriangulatedPerson]:
         """One step: cluster views, triangulate, associate, filter; drops tracks unseen too long.
 
@@ -388,32 +574,40 @@ class PersonTracker:
             The triangulated persons of this step (for diagnostics and benchmarks).
         """
         people: list[TriangulatedPerson] = []
-        for cl in cluster_views([v for v in views if v is not None]):
-            kp, nv = triangulate_keypoints(cl)
-            tp = TriangulatedPerson(kp, nv, now, hint=next((v.hint for v in cl if v.hint), None))
-            if np.all(np.isfinite(tp.root)):
-                tp.sigma = self._multiview_sigma(cl, tp.root)
+        views = [v for v in views if v is not None]
+        batch = _ViewBatch(views)
+        clusters = _cluster_indices(batch, 0.6)
+        for cl, (kp, nv) in zip(clusters, _triangulate_batch(batch, clusters)):
+            tp = TriangulatedPerson(kp, nv, now,
+                                    hint=next((views[i].hint for i in cl if views[i].hint), None))
+            if np.isfinite(tp.root).all():
+                tp.sigma = self._batch_sigma(batch, cl, tp.root)
                 people.append(tp)
         for t in self.tracks:
             self._predict(t, now)
         matched_t, matched_p = set(), set()
         if self.tracks and people:
             cost = np.full((len(self.tracks), len(people)), 1e6)
+            gate = self.cfg.person_max_gate
+            roots = [p.root[:2] for p in people]
             for i, t in enumerate(self.tracks):
-                for j, p in enumerate(people):
-                    d = float(np.linalg.norm(t.predicted_root()[:2] - p.root[:2]))
-                    if d <= self.cfg.person_max_gate:
+                predicted = t.kf.x[:2, 0]
+                for j, r in enumerate(roots):
+                    diff = predicted - r
+                    d = math.sqrt(diff.dot(diff))  # (as np.linalg.norm)
+                    if d <= gate:
                         cost[i, j] = d
             rows, cols = linear_sum_assignment(cost)
-            for i, j in zip(rows, cols):
-                if cost[i, j] >= 1e6:
-                    continue
+            pairs = [(i, j) for i, j in zip(rows.tolist(), cols.tolist()) if cost[i, j] < 1e6]
+            sigmas = [self._sigma(people[j]) for _, j in pairs]
+            for (i, j), s in zip(pairs, sigmas):
+                self.tracks[i].kf.R = np.eye(3) * s ** 2
+            kf_update_many([self.tracks[i].kf for i, _ in pairs],
+                            [people[j].track_point.reshape(3, 1) for _, j in pairs])
+            for (i, j), s in zip(pairs, sigmas):
                 t, p = self.tracks[i], people[j]
-                s = self._sigma(p)
-                t.kf.R = np.eye(3) * s ** 2
                 root = p.track_point
                 dt = now - t.last_update
-                t.kf.update(root.reshape(3, 1))
                 if t.hits == 1 and dt > 1e-3:
                     # two-point start: the first velocity is the finite difference
                     t.kf.x[3:, 0] = (root - t.keypoints_root) / dt

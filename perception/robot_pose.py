@@ -28,8 +28,8 @@ from anticipate.config import PerceptionConfig
 from anticipate.geometry import se2_compose, wrap_angle
 from anticipate.scene import RobotModelState
 from anticipate.perception.icp import rigid_fit_2d
-from anticipate.perception.persons import KeypointView, triangulate_keypoints
-from anticipate.perception.tracking import cv_process_noise, cv_transition, make_cv_filter
+from anticipate.perception.persons import KeypointView, _triangulate_batch, _ViewBatch
+from anticipate.perception.tracking import CV3_MEASUREMENT, CVPredictor, kf_update, make_cv_filter
 
 __all__ = ["RobotPoseFit", "robot_pose_from_keypoints", "refine_pose_multiview", "view_residuals_px",
            "robot_pose_from_views", "RobotPoseTracker", "LocalizationFilter"]
@@ -110,17 +110,38 @@ def robot_pose_from_keypoints(observed: np.ndarray, reference: np.ndarray,
 
 def _view_observations(views: list[KeypointView], reference: np.ndarray) -> list[tuple]:
     """Per view that sees any keypoint: ``(R, t, intrinsics, keypoint indices, pixels)``."""
+    return [o[1:] for o in _indexed_view_observations(views, reference)]
+
+
+_WORLD_TO_CAMERA: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _world_to_camera(camera_pose) -> tuple[np.ndarray, np.ndarray]:
+    """``(R, t)`` of the map-to-optical-frame transform of a camera pose, cached (the external
+    cameras do not move)."""
+    T = np.asarray(camera_pose, float)
+    key = T.tobytes()
+    Rt = _WORLD_TO_CAMERA.get(key)
+    if Rt is None:
+        if len(_WORLD_TO_CAMERA) >= 256:
+            _WORLD_TO_CAMERA.clear()
+        Rt = _WORLD_TO_CAMERA[key] = (T[:3, :3].T.copy(), -T[:3, :3].T @ T[:3, 3])
+    return Rt
+
+
+def _indexed_view_observations(views: list[KeypointView], reference: np.ndarray) -> list[tuple]:
+    """:func:`_view_observations` with each view's index in ``views`` first."""
     ref = np.asarray(reference, float)
+    ref_ok = np.isfinite(ref).all(axis=1)
     obs = []
-    for v in views:
+    for i, v in enumerate(views):
         px = np.asarray(v.keypoints_px, float)
         if px.shape != (len(ref), 2):
             continue
-        ok = np.all(np.isfinite(px), axis=1) & np.all(np.isfinite(ref), axis=1)
+        ok = np.isfinite(px).all(axis=1) & ref_ok
         if ok.any():
-            T = np.asarray(v.camera_pose, float)
-            R, t = T[:3, :3].T, -T[:3, :3].T @ T[:3, 3]
-            obs.append((R, t, v.intrinsics, np.flatnonzero(ok), px[ok]))
+            R, t = _world_to_camera(v.camera_pose)
+            obs.append((i, R, t, v.intrinsics, np.flatnonzero(ok), px[ok]))
     return obs
 
 
@@ -163,30 +184,29 @@ def _project_stacked(x: np.ndarray, S: dict):
     ``(2N,)`` (u, v per row) and their Jacobian ``(2N, 3)``; ``(None, None)`` when a point is
     behind its camera."""
     ref, R = S["ref"], S["R"]
+    if "r0" not in S:  # per-row constants (the stacked rows do not change during a fit)
+        S["r0"], S["r1"] = ref[:, 0:1], ref[:, 1:2]
+        S["R01"] = np.ascontiguousarray(R[:, :, :2])
+    r0, r1 = S["r0"], S["r1"]
     c, s = math.cos(x[2]), math.sin(x[2])
     pw = np.empty_like(ref)
-    pw[:, 0] = x[0] + c * ref[:, 0] - s * ref[:, 1]
-    pw[:, 1] = x[1] + s * ref[:, 0] + c * ref[:, 1]
+    # x + c r0 - s r1, y + s r0 + c r1 (the same operations as per axis)
+    pw[:, :2] = x[:2] + r0 * np.array([c, s]) - r1 * np.array([s, -c])
     pw[:, 2] = ref[:, 2]
-    dth_x = -s * ref[:, 0] - c * ref[:, 1]
-    dth_y = c * ref[:, 0] - s * ref[:, 1]
+    dth = r0 * np.array([-s, c]) - r1 * np.array([c, s])  # d(world xy)/d theta
     pc = np.einsum("nij,nj->ni", R, pw) + S["t"]
     z = pc[:, 2]
-    if np.any(z <= 1e-6):
+    if (z <= 1e-6).any():
         return None, None
     # d(camera point)/d(x, y, theta): the first two columns of R, then R's xy part times dth
     dpc = np.empty((len(ref), 3, 3))
-    dpc[:, :, 0] = R[:, :, 0]
-    dpc[:, :, 1] = R[:, :, 1]
-    dpc[:, :, 2] = R[:, :, 0] * dth_x[:, None] + R[:, :, 1] * dth_y[:, None]
+    dpc[:, :, :2] = S["R01"]
+    dpc[:, :, 2] = R[:, :, 0] * dth[:, 0:1] + R[:, :, 1] * dth[:, 1:2]
     inv_z = 1.0 / z
-    f, cc = S["f"], S["c"]
-    r = np.empty((len(ref), 2))
-    r[:, 0] = f[:, 0] * pc[:, 0] * inv_z + cc[:, 0] - S["uv"][:, 0]
-    r[:, 1] = f[:, 1] * pc[:, 1] * inv_z + cc[:, 1] - S["uv"][:, 1]
-    J = np.empty((len(ref), 2, 3))
-    J[:, 0, :] = f[:, 0:1] * (dpc[:, 0, :] * inv_z[:, None] - (pc[:, 0] * inv_z ** 2)[:, None] * dpc[:, 2, :])
-    J[:, 1, :] = f[:, 1:2] * (dpc[:, 1, :] * inv_z[:, None] - (pc[:, 1] * inv_z ** 2)[:, None] * dpc[:, 2, :])
+    f = S["f"]
+    r = f * pc[:, :2] * inv_z[:, None] + S["c"] - S["uv"]
+    J = f[:, :, None] * (dpc[:, :2, :] * inv_z[:, None, None]
+                         - (pc[:, :2] * (inv_z ** 2)[:, None])[:, :, None] * dpc[:, 2:3, :])
     return r.ravel(), J.reshape(-1, 3)
 
 
@@ -227,14 +247,20 @@ def refine_pose_multiview(pose: np.ndarray, views: list[KeypointView], reference
     """
     ref = np.asarray(reference, float)
     obs = _view_observations(views, ref)
-    n_obs = sum(len(o[3]) for o in obs)
+    if sum(len(o[3]) for o in obs) < 3:
+        return None
+    out = _refine_stacked(pose, _stack_observations(obs, ref), iterations, huber_px)
+    return None if out is None else out[:4]
+
+
+def _refine_stacked(pose: np.ndarray, stacked: dict, iterations: int = 8,
+                    huber_px: float | None = 4.0):
+    """:func:`refine_pose_multiview` on :func:`_stack_observations` rows; also returns the
+    pixel residuals ``(2N,)`` at the refined pose (u, v per row)."""
+    n_obs = len(stacked["ref"])
     if n_obs < 3:
         return None
     x = np.asarray(pose, float).copy()
-    stacked = _stack_observations(obs, ref)
-
-    def linearise(x):
-        return _project_stacked(x, stacked)
 
     def weights(r):
         if huber_px is None:
@@ -245,33 +271,65 @@ def refine_pose_multiview(pose: np.ndarray, views: list[KeypointView], reference
     def cost(r, w):
         return float(np.sum(w * r ** 2))
 
-    r, J = linearise(x)
+    r, J = _project_stacked(x, stacked)
     if r is None:
         return None
     w = weights(r)
+    current = cost(r, w)
+    ridge = 1e-9 * np.eye(3)
     for _ in range(iterations):
         JtW = J.T * w
         try:
-            delta = -np.linalg.solve(JtW @ J + 1e-9 * np.eye(3), JtW @ r)
+            delta = -np.linalg.solve(JtW @ J + ridge, JtW @ r)
         except np.linalg.LinAlgError:
             return None
         x_new = x + delta
-        r_new, J_new = linearise(x_new)
-        if r_new is None or cost(r_new, w) > cost(r, w):
+        r_new, J_new = _project_stacked(x_new, stacked)
+        if r_new is None or cost(r_new, w) > current:
             break
         x, r, J = x_new, r_new, J_new
         w = weights(r)
+        current = cost(r, w)
         if np.abs(delta).max() < 1e-8:
             break
     rms = float(np.sqrt(np.mean(r ** 2)))
     dof = max(1, len(r) - 3)
-    sigma2 = max(cost(r, w) / dof, 0.25)
+    sigma2 = max(current / dof, 0.25)
     try:
         cov = sigma2 * np.linalg.inv((J.T * w) @ J)
     except np.linalg.LinAlgError:
         return None
     x[2] = wrap_angle(x[2])
-    return x, cov, rms, n_obs
+    return x, cov, rms, n_obs, r
+
+
+def _median(values: list[float]) -> float:
+    """``np.median`` of a few floats (infinite when empty)."""
+    if not values:
+        return math.inf
+    v = sorted(values)
+    n = len(v)
+    return v[n // 2] if n % 2 else (v[n // 2 - 1] + v[n // 2]) / 2.0
+
+
+def _batch_observations(batch: _ViewBatch, ref: np.ndarray) -> tuple[np.ndarray, dict]:
+    """:func:`_stack_observations` of :func:`_view_observations` of a batch of views: the view
+    index of each row and the stacked rows (view by view, keypoints in order)."""
+    K = len(ref)
+    ok = np.zeros((len(batch.views), K), bool)
+    k = min(K, batch.px.shape[1])
+    ok[:, :k] = batch.seen[:, :k] & np.isfinite(ref[:k]).all(axis=1)
+    ok &= (batch.k == K)[:, None]  # a view with another number of keypoints is not the robot's
+    vi, ki = np.nonzero(ok)
+    Rw, tw = batch.world_to_camera
+    f = batch.intr[vi]
+    return vi, {"R": Rw[vi], "t": tw[vi], "f": f[:, :2], "c": f[:, 2:], "ref": ref[ki],
+                "uv": batch.px[vi, ki]}
+
+
+def _subset_stacked(stacked: dict, rows: np.ndarray) -> dict:
+    """The rows ``rows`` of :func:`_stack_observations` output (as if stacked from fewer views)."""
+    return {k: v[rows] for k, v in stacked.items()}
 
 
 def robot_pose_from_views(views: list[KeypointView], reference: np.ndarray,
@@ -286,31 +344,43 @@ def robot_pose_from_views(views: list[KeypointView], reference: np.ndarray,
     times the views' median (a wrong detection, another body taken for the robot) is dropped
     and the pose refined again without it.
     """
-    views = [v for v in views if v is not None and np.any(v.valid)]
+    views = [v for v in views if v is not None]
+    batch = _ViewBatch(views)
+    if len(views) and not batch.seen.any(axis=1).all():  # views that see nothing are dropped
+        views = [v for v, s in zip(views, batch.seen.any(axis=1)) if s]
+        batch = _ViewBatch(views)
     if not views:
         return None
-    pts, n_views = triangulate_keypoints(views)
+    pts, n_views = _triangulate_batch(batch, [np.arange(len(views))])[0]
     w = np.where(n_views >= 2, 1.0, np.where(n_views == 1, 0.25, 0.0))
     init = robot_pose_from_keypoints(pts, reference, w, min_keypoints)
     if init is None:
         return None
     init.n_views = len(views)
-    ref = refine_pose_multiview(init.pose, views, reference)
+    ref_pts = np.asarray(reference, float)
+    obs_view, stacked = _batch_observations(batch, ref_pts)
+    ref = _refine_stacked(init.pose, stacked) if len(obs_view) else None
     if ref is None:
         return init
     rejected: tuple[str, ...] = ()
     if len(views) >= 3:
-        res = view_residuals_px(ref[0], views, reference)
-        med = float(np.nanmedian(res)) if np.any(np.isfinite(res)) else math.inf
+        # per view RMS pixel residual at the refined pose (NaN: the view sees no keypoint), from
+        # the refinement's own residuals (:func:`view_residuals_px` of the same pose)
+        sq = ref[4][0::2] ** 2 + ref[4][1::2] ** 2
+        counts = np.bincount(obs_view, minlength=len(views))
+        res = np.full(len(views), np.nan)
+        has = counts > 0
+        res[has] = np.sqrt(np.add.reduceat(sq, (np.cumsum(counts) - counts)[has]) / counts[has])
+        med = _median([r for r in res.tolist() if math.isfinite(r)])
         bad = np.isfinite(res) & (res > outlier_px) & (res > 3.0 * med)
         if bad.any() and (~bad).sum() >= 2:
             kept = [v for v, b in zip(views, bad) if not b]
-            again = refine_pose_multiview(ref[0], kept, reference)
+            again = _refine_stacked(ref[0], _subset_stacked(stacked, ~bad[obs_view]))
             if again is not None:
                 ref = again
                 rejected = tuple(v.camera for v, b in zip(views, bad) if b)
                 views = kept
-    pose, cov, rms, n_obs = ref
+    pose, cov, rms, n_obs, _ = ref
     if np.hypot(*(pose[:2] - init.pose[:2])) > 0.5:  # diverged: keep the closed-form start
         return init
     return RobotPoseFit(pose, cov, init.n_keypoints, init.rms, len(views), rejected)
@@ -347,18 +417,18 @@ class RobotPoseTracker:
         self.rejected = 0
         self._rejected_in_row = 0
         self._latest: tuple[RobotPoseFit, float] | None = None
+        self._predictor = CVPredictor(3, self.accel_noise)
 
     def _predict(self, now: float) -> None:
         dt = now - self.last_predict
         if self.kf is None or dt <= 0:
             return
-        self.kf.F = cv_transition(3, dt)
-        self.kf.Q = cv_process_noise(3, dt, self.accel_noise)
-        self.kf.predict()
+        self._predictor.predict(self.kf, dt)
         self.last_predict = now
 
     def _start(self, fit: RobotPoseFit, now: float) -> None:
         self.kf = make_cv_filter(fit.pose, np.diag(fit.covariance) + 1e-6, 0.25)
+        self.kf.H = CV3_MEASUREMENT  # (the same [I 0]: lets the update use its structure)
         self.last_update = self.last_predict = now
         self._rejected_in_row = 0
 
@@ -388,7 +458,7 @@ class RobotPoseTracker:
             return
         self._rejected_in_row = 0
         self.kf.R = R
-        self.kf.update(z.reshape(3, 1))
+        kf_update(self.kf, z.reshape(3, 1))
         self.kf.x[2, 0] = wrap_angle(self.kf.x[2, 0])
         self.last_update = now
 

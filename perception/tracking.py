@@ -9,7 +9,8 @@ from __future__ import annotations
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
-__all__ = ["cv_transition", "cv_process_noise", "cv_measurement", "make_cv_filter"]
+__all__ = ["cv_transition", "cv_process_noise", "cv_measurement", "make_cv_filter", "CV3_MEASUREMENT",
+           "kf_predict", "kf_update", "kf_update_many", "CVPredictor"]
 
 
 def cv_transition(n: int, dt: float) -> np.ndarray:
@@ -46,3 +47,95 @@ def make_cv_filter(position: np.ndarray, position_var, velocity_var) -> KalmanFi
     kf.H = cv_measurement(n)
     kf.F = cv_transition(n, 0.0)
     return kf
+
+
+def kf_predict(kf: KalmanFilter) -> None:
+    """``kf.predict()`` of filterpy (no control input, no fading memory) without its
+    bookkeeping: the same products in the same order."""
+    F = kf.F
+    kf.x = np.dot(F, kf.x)
+    kf.P = np.dot(np.dot(F, kf.P), F.T) + kf.Q
+
+
+CV3_MEASUREMENT = cv_measurement(3)
+CV3_MEASUREMENT.setflags(write=False)
+"""H of a 3D constant-velocity filter measuring the position (``[I 0]``): :func:`kf_update`
+recognises it by identity and uses its structure."""
+
+
+def kf_update_many(kfs: list[KalmanFilter], zs: list[np.ndarray]) -> None:
+    """:func:`kf_update` of several filters measuring with :data:`CV3_MEASUREMENT` at once:
+    stacked products, each the same as the filter's own (the others one by one)."""
+    fast = [k for k, kf in enumerate(kfs) if kf.H is CV3_MEASUREMENT and kf.x.shape == (6, 1)]
+    for k in sorted(set(range(len(kfs))) - set(fast)):
+        kf_update(kfs[k], zs[k])
+    if len(fast) < 2:
+        for k in fast:
+            kf_update(kfs[k], zs[k])
+        return
+    x = np.array([kfs[k].x for k in fast])
+    P = np.array([kfs[k].P for k in fast])
+    R = np.array([kfs[k].R for k in fast])
+    y = np.array([zs[k] for k in fast]) - x[:, :3]
+    PHT = P[:, :, :3]
+    K = np.matmul(PHT, np.linalg.inv(P[:, :3, :3] + R))
+    x = x + np.matmul(K, y)
+    I_KH = np.repeat(np.eye(6)[None], len(fast), axis=0)
+    I_KH[:, :, :3] -= K
+    P = (np.matmul(np.matmul(I_KH, P), I_KH.transpose(0, 2, 1))
+         + np.matmul(np.matmul(K, R), K.transpose(0, 2, 1)))
+    for n, k in enumerate(fast):
+        kfs[k].x, kfs[k].P = x[n], P[n]
+
+
+def kf_update(kf: KalmanFilter, z: np.ndarray) -> None:
+    """``kf.update(z)`` of filterpy (``z`` a column, ``kf.R`` and ``kf.H`` set) without its
+    bookkeeping: the same products in the same order. With ``kf.H`` :data:`CV3_MEASUREMENT`
+    the products with H are selections (``H x`` is ``x[:3]``, ``P H^T`` is ``P[:, :3]``,
+    ``K H`` is ``[K 0]``: each sum has one non-zero term, the same value)."""
+    H, P, R = kf.H, kf.P, kf.R
+    if H is CV3_MEASUREMENT:
+        y = z - kf.x[:3]
+        PHT = P[:, :3]
+        S = P[:3, :3] + R
+        K = np.dot(PHT, np.linalg.inv(S))
+        kf.x = kf.x + np.dot(K, y)
+        I_KH = kf._I.copy()
+        I_KH[:, :3] -= K
+    else:
+        y = z - np.dot(H, kf.x)
+        PHT = np.dot(P, H.T)
+        S = np.dot(H, PHT) + R
+        K = np.dot(PHT, np.linalg.inv(S))
+        kf.x = kf.x + np.dot(K, y)
+        I_KH = kf._I - np.dot(K, H)
+    kf.P = np.dot(np.dot(I_KH, P), I_KH.T) + np.dot(np.dot(K, R), K.T)
+
+
+class CVPredictor:
+    """The predict step of constant-velocity filters updated at a fixed rate: F and Q built once
+    per step length (such a tracker sees only a few distinct ones, equal to 1e-9 s).
+
+    Args:
+        n: Position dimensions.
+        accel_noise: Spectral density of the white acceleration per axis.
+    """
+
+    MAX_MODELS = 64
+
+    def __init__(self, n: int, accel_noise) -> None:
+        self.n = int(n)
+        self.accel_noise = accel_noise
+        self._models: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+
+    def predict(self, kf: KalmanFilter, dt: float) -> None:
+        """Predicts ``kf`` by ``dt`` seconds (:func:`kf_predict`)."""
+        key = round(dt, 9)
+        model = self._models.get(key)
+        if model is None:
+            if len(self._models) >= self.MAX_MODELS:
+                self._models.clear()
+            model = self._models[key] = (cv_transition(self.n, dt),
+                                         cv_process_noise(self.n, dt, self.accel_noise))
+        kf.F, kf.Q = model
+        kf_predict(kf)

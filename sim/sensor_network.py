@@ -76,7 +76,8 @@ Occlusion test of a keypoint: the depth the camera would read at its pixel, obta
 cast from the optical centre toward the joint (what a full-resolution depth image reads there,
 without rendering one); a hit on something other than the body itself nearer than the joint by
 more than ``occlusion_tolerance`` hides the keypoint. That depth is also what the single-view
-fallback of the triangulation uses.
+fallback of the triangulation uses. All bodies of an update are projected at once and cast in one
+``rayTestBatch``, with the noise drawn in the order of separate detections: the same views.
 
 Ground truth is read only to simulate the detectors (joint positions, the robot's link
 positions); the scene model is built from the detections and rendered images alone.
@@ -87,6 +88,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from itertools import chain
 
 import cv2
 import numpy as np
@@ -283,59 +285,84 @@ class SensorNetwork:
         """
         cams = list(self.world.cameras.values())
         out: dict[str, list[KeypointView]] = {hint: [] for _, _, hint in points_by_body}
-        rig = self._camera_rig(cams)
-        # (body, camera) pairs that see enough keypoints: one ray per keypoint inside the image
-        meta, ray_cam, ray_to, owner = [], [], [], []
-        for bi, (body, pts, hint) in enumerate(points_by_body):
-            uv_all, _, inside_all = self._project_all(rig, pts)
-            for ci in np.flatnonzero(inside_all.sum(axis=1) >= _MIN_VISIBLE_KEYPOINTS):
-                ks = np.flatnonzero(inside_all[ci])
-                meta.append((bi, int(ci), ks, uv_all[ci]))
-                ray_cam.append(np.full(len(ks), ci))
-                ray_to.append(pts[ks])
-                owner.append(np.full(len(ks), body))
-        if not meta:
+        if not points_by_body:
             return out
-        ray_cam = np.concatenate(ray_cam)
+        rig = self._camera_rig(cams)
+        # every body's keypoints projected into every camera at once
+        pts_all = [np.asarray(pts, dtype=float).reshape(-1, 3) for _, pts, _ in points_by_body]
+        sizes = [len(pts) for pts in pts_all]
+        offsets = np.cumsum([0] + sizes)
+        all_pts = np.concatenate(pts_all) if len(pts_all) > 1 else pts_all[0]
+        uv_all, _, inside_all = self._project_all(rig, all_pts)
+        # (body, camera) pairs that see enough keypoints: one ray per keypoint inside the image,
+        # ordered by body, camera, keypoint
+        B, K = len(sizes), max(sizes)
+        if min(sizes) == K:  # every body has K keypoints: (camera, body, keypoint) at once
+            inside = inside_all.reshape(len(cams), B, K)
+            counts = inside.sum(axis=2)  # (C, B)
+            enough = (counts >= _MIN_VISIBLE_KEYPOINTS).T  # (B, C)
+            ray_b, ray_cam, ray_k = np.nonzero(inside.transpose(1, 0, 2) & enough[:, :, None])
+            pair_b, pair_c = np.nonzero(enough)
+            n_rays = counts.T[pair_b, pair_c]
+        else:
+            ray_b, ray_cam, ray_k, pair_b, pair_c, n_rays = [], [], [], [], [], []
+            for bi in range(B):
+                inside = inside_all[:, offsets[bi]:offsets[bi + 1]]
+                n_in = inside.sum(axis=1)
+                cs = np.flatnonzero(n_in >= _MIN_VISIBLE_KEYPOINTS)
+                ci, ki = np.nonzero(inside[cs])
+                ray_b.append(np.full(len(ki), bi))
+                ray_cam.append(cs[ci])
+                ray_k.append(ki)
+                pair_b.append(np.full(len(cs), bi))
+                pair_c.append(cs)
+                n_rays.append(n_in[cs])
+            ray_b, ray_cam, ray_k, pair_b, pair_c, n_rays = map(
+                np.concatenate, (ray_b, ray_cam, ray_k, pair_b, pair_c, n_rays))
+        if not len(pair_b):
+            return out
+        ray_pt = offsets[ray_b] + ray_k
+        owner = np.array([body for body, _, _ in points_by_body])[ray_b]
         frm = rig["t"][ray_cam]  # the optical centres
-        to = np.vstack(ray_to)
-        owner = np.concatenate(owner)
+        to = all_pts[ray_pt]
+        centres, points = rig["t_list"], all_pts.tolist()
+        frm_l = [centres[c] for c in ray_cam.tolist()]
+        to_l = [points[i] for i in ray_pt.tolist()]
         hits = []
         batch = 16000
-        for s0 in range(0, len(frm), batch):
-            hits += p.rayTestBatch(frm[s0:s0 + batch].tolist(), to[s0:s0 + batch].tolist(),
+        for s0 in range(0, len(frm_l), batch):
+            hits += p.rayTestBatch(frm_l[s0:s0 + batch], to_l[s0:s0 + batch],
                                    physicsClientId=self.world.client)
-        hit_id = np.fromiter((h[0] for h in hits), dtype=int, count=len(hits))
-        frac = np.fromiter((h[2] for h in hits), dtype=float, count=len(hits))
+        hit_id, _, frac, hit_pos, _ = zip(*hits)
+        hit_id = np.array(hit_id)
         no_hit = hit_id < 0
-        seen_at = to.copy()  # what the depth image reads: the hit, or the joint itself
-        if not no_hit.all():
-            rows = np.flatnonzero(~no_hit)
-            seen_at[rows] = [hits[r][3] for r in rows]
-        length = np.linalg.norm(to - frm, axis=1)
+        # what the depth image reads: the hit, or the joint itself
+        seen_at = np.fromiter(chain.from_iterable(hit_pos), float, 3 * len(hits)).reshape(-1, 3)
+        seen_at[no_hit] = to[no_hit]
+        d = to - frm
+        length = np.sqrt((d * d).sum(axis=1))  # (np.linalg.norm's sum)
         tol = self.cfg.occlusion_tolerance
-        visible = no_hit | (hit_id == owner) | ((1.0 - frac) * length <= tol)
+        visible = no_hit | (hit_id == owner) | ((1.0 - np.array(frac)) * length <= tol)
         # depth along each camera's optical axis of what the ray reads
         depth_all = np.einsum("ij,ij->i", seen_at - frm, rig["R"][ray_cam][:, :, 2])
-        sigma = self.cfg.keypoint_pixel_noise
-        start = 0
-        for bi, ci, ks, uv in meta:
-            n = len(ks)
-            vis_k = visible[start:start + n]
-            d_k = depth_all[start:start + n]
-            start += n
-            kv = ks[vis_k]
-            if len(kv) < _MIN_VISIBLE_KEYPOINTS:
-                continue
+        # the pairs that still see enough keypoints; their noise in one draw, in pair order
+        pair_of_ray = np.repeat(np.arange(len(n_rays)), n_rays)
+        n_vis = np.bincount(pair_of_ray[visible], minlength=len(n_rays))
+        good = n_vis >= _MIN_VISIBLE_KEYPOINTS
+        if not good.any():
+            return out
+        kept = visible & good[pair_of_ray]
+        noise = self.rng.normal(0.0, self.cfg.keypoint_pixel_noise, (int(kept.sum()), 2))
+        slot = (np.cumsum(good) - 1)[pair_of_ray[kept]]
+        noisy = np.full((int(good.sum()), K, 2), np.nan)
+        depth = np.full((int(good.sum()), K), np.nan)
+        noisy[slot, ray_k[kept]] = uv_all[ray_cam[kept], ray_pt[kept]] + noise
+        depth[slot, ray_k[kept]] = depth_all[kept]
+        for j, (bi, ci) in enumerate(zip(pair_b[good].tolist(), pair_c[good].tolist())):
             cam = cams[ci]
-            K = len(uv)
-            noisy = np.full((K, 2), np.nan)
-            depth = np.full(K, np.nan)
-            noisy[kv] = uv[kv] + self.rng.normal(0.0, sigma, (len(kv), 2))
-            depth[kv] = d_k[vis_k]
             hint = points_by_body[bi][2]
-            out[hint].append(KeypointView(cam.name, cam.intrinsics, cam.pose, noisy, depth, now,
-                                          hint=hint))
+            out[hint].append(KeypointView(cam.name, cam.intrinsics, cam.pose, noisy[j, :sizes[bi]],
+                                          depth[j, :sizes[bi]], now, hint=hint))
         return out
 
     def _camera_rig(self, cams) -> dict:
@@ -347,7 +374,7 @@ class SensorNetwork:
             t = np.array([np.asarray(c.pose, float)[:3, 3] for c in cams]).reshape(-1, 3)
             intr = [c.intrinsics for c in cams]
             self._rig = {
-                "key": key, "R": R, "t": t,
+                "key": key, "R": R, "t": t, "t_list": t.tolist(),
                 "f": np.array([[i.fx, i.fy] for i in intr], float).reshape(-1, 2),
                 "c": np.array([[i.cx, i.cy] for i in intr], float).reshape(-1, 2),
                 "size": np.array([[i.width - 1, i.height - 1] for i in intr], float).reshape(-1, 2),
@@ -366,9 +393,10 @@ class SensorNetwork:
         with np.errstate(divide="ignore", invalid="ignore"):
             uv = rig["f"][:, None, :] * local[:, :, :2] / z[:, :, None] + rig["c"][:, None, :]
             uv[~(z > 1e-9)] = np.nan
-            inside = (np.all(np.isfinite(uv), axis=2) & (z > rig["near"][:, None])
-                      & (z < rig["far"][:, None]) & np.all(uv >= 0.0, axis=2)
-                      & np.all(uv <= rig["size"][:, None, :], axis=2))
+            # (a NaN pixel fails the comparisons: inside implies finite)
+            u, v = uv[:, :, 0], uv[:, :, 1]
+            inside = ((z > rig["near"][:, None]) & (z < rig["far"][:, None]) & (u >= 0.0)
+                      & (v >= 0.0) & (u <= rig["size"][:, 0:1]) & (v <= rig["size"][:, 1:2]))
         return uv, z, inside
 
     # ---- persons -------------------------------------------------------------------------------
@@ -389,11 +417,15 @@ class SensorNetwork:
             ref.append(np.array([T[:3, 3] for T in self.robot.link_poses_in_base(self._robot_links)]))
         return np.vstack(ref)
 
-    def update_robot(self, now: float) -> None:
-        """Simulated detections of the robot's keypoints -> SE(2) pose -> robot track."""
+    def _robot_body(self) -> tuple[np.ndarray, np.ndarray]:
+        """The robot's reference keypoints (``base_link``) and where they truly are in ``map``."""
         ref = self.robot_reference_keypoints()
         T = self.robot.base_pose_matrix()  # the simulated detector sees the true robot
-        world_pts = ref @ T[:3, :3].T + T[:3, 3]
+        return ref, ref @ T[:3, :3].T + T[:3, 3]
+
+    def update_robot(self, now: float) -> None:
+        """Simulated detections of the robot's keypoints -> SE(2) pose -> robot track."""
+        ref, world_pts = self._robot_body()
         views = self._detect_keypoints([(self.robot.body, world_pts, "robot")], now).get("robot", [])
         fit = robot_pose_from_views(views, ref, outlier_px=self.cfg.robot_fit_outlier_px)
         self.robot_tracker.update(fit, now)

@@ -162,3 +162,147 @@ def test_clustering_without_hip_depth_uses_the_other_keypoints():
     assert sorted(len(c) for c in clusters) == [2, 2]
     for c in clusters:
         assert len({v.camera for v in c}) == 2
+
+
+# ---- the batched pipeline against straightforward per-keypoint / per-person references --------
+def _reference_triangulation(views):
+    """Per keypoint, one view at a time: DLT rows of the views that see it, three solves
+    reweighted by each view's depth of the estimate; one view: its depth back-projected."""
+    from anticipate.perception.persons import backproject_keypoints
+    from anticipate.perception.pointcloud import projection_matrix
+
+    K = len(views[0].keypoints_px)
+    out, n_views = np.full((K, 3), np.nan), np.zeros(K, int)
+    for k in range(K):
+        seen = [v for v in views if np.all(np.isfinite(v.keypoints_px[k]))]
+        if len(seen) == 1:
+            out[k] = backproject_keypoints(seen[0], [k])[k]
+        elif len(seen) >= 2:
+            Ps = [projection_matrix(v.intrinsics, v.camera_pose) for v in seen]
+            w = [1.0] * len(seen)
+            for _ in range(3):
+                rows = []
+                for P, v, wi in zip(Ps, seen, w):
+                    u, vv = v.keypoints_px[k]
+                    rows += [wi * (u * P[2] - P[0]), wi * (vv * P[2] - P[1])]
+                A = np.array(rows)
+                X = np.linalg.solve(A[:, :3].T @ A[:, :3], -A[:, :3].T @ A[:, 3])
+                w = [1.0 / (P[2, :3] @ X + P[2, 3]) for P in Ps]
+            out[k] = X
+        if np.all(np.isfinite(out[k])):
+            n_views[k] = len(seen)
+    return out, n_views
+
+
+def _walking_views(rng, t):
+    """Three people (two walking) seen by the three cameras, with pixel noise and dropouts."""
+    people = [body((0.6 * np.cos(t), 0.6 * np.sin(t))), body((2.2, -1.0 + 0.4 * t)), body((-1.8, 1.2))]
+    views = []
+    for i, kp in enumerate(people):
+        for v in views_of(kp, t, CAMS, rng, noise=1.5, drop=rng.choice(17, 3, replace=False)):
+            v.hint = f"p{i}"
+            views.append(v)
+    return views
+
+
+def test_batched_triangulation_matches_per_keypoint_reference():
+    from anticipate.perception.persons import _ViewBatch, _triangulate_batch
+
+    rng = np.random.default_rng(11)
+    for t in np.linspace(0.0, 3.0, 8):
+        views = _walking_views(rng, t)
+        views[0].keypoints_px[[0, 1]] = np.nan  # keypoints seen by two views, one view
+        persons = [[v for v in views if v.hint == f"p{i}"] for i in range(3)]
+        persons[2] = persons[2][:1]  # a person seen by one camera only: depth alone
+        for views_i in persons:
+            ref, ref_n = _reference_triangulation(views_i)
+            pts, n = triangulate_keypoints(views_i)
+            assert np.array_equal(n, ref_n)
+            assert np.array_equal(np.isfinite(pts), np.isfinite(ref))
+            assert np.nanmax(np.abs(pts - ref)) < 1e-9
+        # all persons in one batch (padded to the largest view count): the same points
+        flat = [v for vs in persons for v in vs]
+        idx = np.cumsum([0] + [len(vs) for vs in persons])
+        batched = _triangulate_batch(_ViewBatch(flat), [np.arange(idx[i], idx[i + 1]) for i in range(3)])
+        for views_i, (pts, n) in zip(persons, batched):
+            alone, alone_n = triangulate_keypoints(views_i)
+            assert np.array_equal(n, alone_n)
+            assert np.nanmax(np.abs(pts - alone)) < 1e-9
+
+
+def test_tracker_step_matches_per_person_pipeline():
+    """PersonTracker.update (views stacked once, all persons triangulated together) gives the
+    persons of cluster_views + triangulate_keypoints + _multiview_sigma person by person."""
+    rng = np.random.default_rng(12)
+    tr = PersonTracker(CFG)
+    for k in range(10):
+        t = k / 15.0
+        views = _walking_views(rng, t)
+        people = tr.update(views, now=t)
+        clusters = cluster_views(views)
+        assert len(people) == len(clusters) == 3
+        for p, cl in zip(people, clusters):
+            kp, n = triangulate_keypoints(cl)
+            assert np.array_equal(p.n_views, n)
+            assert np.nanmax(np.abs(p.keypoints - kp)) < 1e-9
+            assert p.hint == cl[0].hint
+            assert p.sigma == tr._multiview_sigma(cl, p.root)
+    assert len(tr.persons(now=10 / 15.0)) == 3
+
+
+def test_kalman_steps_match_filterpy():
+    from filterpy.kalman import KalmanFilter
+
+    from anticipate.perception.tracking import CV3_MEASUREMENT, kf_predict, kf_update
+    from anticipate.perception.tracking import cv_measurement, cv_process_noise, cv_transition
+
+    rng = np.random.default_rng(13)
+    for H in (CV3_MEASUREMENT, cv_measurement(3)):
+        a, b = KalmanFilter(dim_x=6, dim_z=3), KalmanFilter(dim_x=6, dim_z=3)
+        L = rng.normal(size=(6, 6))
+        for kf in (a, b):
+            kf.x = rng.normal(size=(6, 1)) if kf is a else a.x.copy()
+            kf.P = L @ L.T + np.eye(6)
+            kf.H = H
+        for _ in range(5):
+            dt = rng.uniform(0.01, 0.2)
+            for kf in (a, b):
+                kf.F, kf.Q = cv_transition(3, dt), cv_process_noise(3, dt, 0.5)
+                kf.R = np.eye(3) * rng.uniform(0.01, 0.1) if kf is a else a.R.copy()
+            a.predict()
+            kf_predict(b)
+            z = rng.normal(size=(3, 1))
+            a.update(z)
+            kf_update(b, z)
+            assert np.array_equal(a.x, b.x) and np.array_equal(a.P, b.P)
+
+
+def test_numpy_order_sum_and_view_sigma():
+    from anticipate.perception.persons import _numpy_sum
+
+    rng = np.random.default_rng(14)
+    for n in range(16):
+        v = (rng.uniform(0, 1, n) * 10.0 ** rng.uniform(-3, 6, n)).tolist()
+        assert _numpy_sum(v) == (float(np.sum(np.array(v))) if n else 0.0)
+
+
+def test_stacked_kalman_updates_match_filterpy():
+    from filterpy.kalman import KalmanFilter
+
+    from anticipate.perception.tracking import CV3_MEASUREMENT, kf_update_many
+
+    rng = np.random.default_rng(15)
+    for n in (1, 2, 4):
+        ours, theirs, zs = [], [], []
+        for _ in range(n):
+            L = rng.normal(size=(6, 6))
+            x, P, R = rng.normal(size=(6, 1)), L @ L.T + np.eye(6), np.eye(3) * rng.uniform(0.01, 0.1)
+            for lst in (ours, theirs):
+                kf = KalmanFilter(dim_x=6, dim_z=3)
+                kf.x, kf.P, kf.R, kf.H = x.copy(), P.copy(), R.copy(), CV3_MEASUREMENT
+                lst.append(kf)
+            zs.append(rng.normal(size=(3, 1)))
+        kf_update_many(ours, zs)
+        for a, b, z in zip(ours, theirs, zs):
+            b.update(z)
+            assert np.array_equal(a.x, b.x) and np.array_equal(a.P, b.P)

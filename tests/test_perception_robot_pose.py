@@ -343,3 +343,57 @@ def test_stacked_projection_matches_the_per_view_projection():
     J_loop = np.vstack([_project_reference(x, ref[idx], R, t, K)[1].reshape(-1, 3)
                         for R, t, K, idx, uv in obs])
     assert np.allclose(r, r_loop) and np.allclose(J, J_loop)
+
+
+def _reference_fit(views, ref, outlier_px=8.0):
+    """robot_pose_from_views composed of the public steps, one view at a time for the residuals:
+    triangulation + Procrustes, refinement, per-view residuals, refinement without outliers."""
+    from anticipate.perception.persons import triangulate_keypoints
+
+    views = [v for v in views if v is not None and np.any(v.valid)]
+    pts, n = triangulate_keypoints(views)
+    init = robot_pose_from_keypoints(pts, ref, np.where(n >= 2, 1.0, np.where(n == 1, 0.25, 0.0)))
+    out = refine_pose_multiview(init.pose, views, ref)
+    rejected = ()
+    res = view_residuals_px(out[0], views, ref)
+    bad = np.isfinite(res) & (res > outlier_px) & (res > 3.0 * np.nanmedian(res))
+    if len(views) >= 3 and bad.any() and (~bad).sum() >= 2:
+        kept = [v for v, b in zip(views, bad) if not b]
+        out = refine_pose_multiview(out[0], kept, ref)
+        rejected = tuple(v.camera for v, b in zip(views, bad) if b)
+    return out[0], out[1], rejected
+
+
+def test_fit_with_a_wrong_view_matches_the_per_view_reference():
+    rng = np.random.default_rng(21)
+    ref = reference(0.15)
+    pose = np.array([0.4, -0.3, 0.8])
+    cams = CAMS + [look_at_pose([0.5, 4.5, 2.5], [0.0, 0.0, 0.5]), look_at_pose([-4.5, 1.0, 2.2], [0.0, 0.0, 0.5])]
+    for trial in range(4):
+        views = []
+        for i, cam in enumerate(cams):
+            uv, z = project_points(world_points(pose, ref), INTR, cam)
+            uv = uv + rng.normal(0, 1.0, uv.shape)
+            if i == 2 and trial % 2 == 0:  # another body taken for the robot in one view
+                uv = uv + np.array([35.0, -20.0])
+            if i == 3:
+                uv[rng.choice(len(uv), 2, replace=False)] = np.nan
+            views.append(KeypointView(f"c{i}", INTR, cam, uv, z, 0.0))
+        views.append(KeypointView("blind", INTR, cams[0], np.full((len(ref), 2), np.nan),
+                                  np.full(len(ref), np.nan), 0.0))
+        fit = robot_pose_from_views(views, ref)
+        want_pose, want_cov, want_rejected = _reference_fit(views, ref)
+        assert fit.rejected_views == want_rejected == (("c2",) if trial % 2 == 0 else ())
+        assert np.abs(fit.pose - want_pose).max() < 1e-12
+        assert np.abs(fit.covariance - want_cov).max() < 1e-12 * np.abs(want_cov).max()
+        assert fit.n_views == 4 - len(want_rejected)
+
+
+def test_small_median_is_numpys():
+    from anticipate.perception.robot_pose import _median
+
+    rng = np.random.default_rng(22)
+    for n in range(1, 10):
+        v = rng.normal(size=n).tolist()
+        assert _median(v) == float(np.median(v))
+    assert _median([]) == math.inf

@@ -289,3 +289,70 @@ def test_motion_views_render_a_far_table_just_large_enough_and_a_chair_at_full_s
                 seen["chair"] += 1
                 assert sc == 1.0 and area == pytest.approx(full)
     assert seen["small"] and seen["chair"], seen
+
+
+def _reference_detection(sn, world, bodies, rng):
+    """The simulated keypoint detector written plainly: per body, per camera, per keypoint (one
+    ray each); noise drawn per (body, camera) pair in that order."""
+    import pybullet as pb
+
+    from anticipate.perception.pointcloud import project_points
+
+    out = {hint: [] for _, _, hint in bodies}
+    for body, pts, hint in bodies:
+        for cam in world.cameras.values():
+            uv, z = project_points(pts, cam.intrinsics, cam.pose)
+            i = cam.intrinsics
+            inside = [k for k in range(len(pts)) if np.all(np.isfinite(uv[k])) and cam.near < z[k] < cam.far
+                      and 0 <= uv[k, 0] <= i.width - 1 and 0 <= uv[k, 1] <= i.height - 1]
+            if len(inside) < 3:
+                continue
+            origin = cam.pose[:3, 3]
+            visible, depth = [], {}
+            for k in inside:
+                hit_id, _, frac, pos, _ = pb.rayTest(origin.tolist(), pts[k].tolist(),
+                                                     physicsClientId=world.client)[0]
+                length = np.linalg.norm(pts[k] - origin)
+                if hit_id < 0 or hit_id == body or (1.0 - frac) * length <= sn.cfg.occlusion_tolerance:
+                    visible.append(k)
+                    depth[k] = float(((np.array(pos) if hit_id >= 0 else pts[k]) - origin) @ cam.pose[:3, 2])
+            if len(visible) < 3:
+                continue
+            px = np.full((len(pts), 2), np.nan)
+            d = np.full(len(pts), np.nan)
+            px[visible] = uv[visible] + rng.normal(0.0, sn.cfg.keypoint_pixel_noise, (len(visible), 2))
+            d[visible] = [depth[k] for k in visible]
+            out[hint].append((cam.name, px, d))
+    return out
+
+
+def test_batched_detector_matches_plain_detector(lab):
+    """All bodies (the people and the robot) in one projection and one ray batch give the views
+    of a plain per-body, per-camera, per-keypoint detector with the same noise draws."""
+    world, robot, sn = lab
+    now = world.time
+    bodies = [(pp.body_id, np.asarray(pp.keypoints(), float), pid) for pid, pp in world.people.items()]
+    bodies.append((robot.body, sn._robot_body()[1], "robot"))
+    state = sn.rng.bit_generator.state
+    got = sn._detect_keypoints(bodies, now)
+    after = sn.rng.bit_generator.state
+    rng = np.random.default_rng()
+    rng.bit_generator.state = state
+    want = _reference_detection(sn, world, bodies, rng)
+    assert rng.bit_generator.state == after
+    # one body at a time: the same views, the same draws
+    sn.rng.bit_generator.state = state
+    apart = {}
+    for b in bodies:
+        apart.update(sn._detect_keypoints([b], now))
+    assert sn.rng.bit_generator.state == after
+    sn.rng.bit_generator.state = state  # (the other tests draw as if this one had not run)
+    assert sum(len(v) for v in got.values()) >= 6
+    for hint, views in got.items():
+        assert [v.camera for v in views] == [c for c, _, _ in want[hint]] == [v.camera for v in apart[hint]]
+        for v, (_, px, d), a in zip(views, want[hint], apart[hint]):
+            assert np.array_equal(v.keypoints_px, a.keypoints_px, equal_nan=True)
+            assert np.array_equal(v.depth, a.depth, equal_nan=True)
+            assert np.array_equal(np.isfinite(v.keypoints_px), np.isfinite(px))
+            assert np.nanmax(np.abs(v.keypoints_px - px)) < 1e-9
+            assert np.nanmax(np.abs(v.depth - d)) < 1e-9
