@@ -359,7 +359,11 @@ class PyBulletRobot(RobotInterface):
         if now >= self._dropout_until:  # during a simulated dropout the estimate goes stale
             self._pose_stamp = now
         if now + 1e-9 >= self._next_control:
-            self._next_control = now + self._control_period
+            # Due times on a fixed grid: the controllers run at control_rate on average whatever
+            # the physics step (now + period would round each period up to whole steps: 48 Hz at
+            # 240 Hz physics, 40 Hz at 120 Hz).
+            self._next_control = max(self._next_control + self._control_period,
+                                     now + 0.5 * self.world.dt)
             self._control(now)
         self.robot.step(dt)
 

@@ -474,7 +474,9 @@ class CoCarrier:
         return wrap_angle(table_pose[2] + (math.pi if side > 0 else 0.0))
 
     def grip_points(self) -> np.ndarray:
-        """The two hand points ``(2, 3)`` in the table body's frame, on its ``side`` end edge."""
+        """The two hand points ``(2, 3)`` on its ``side`` end edge, relative to the table's origin
+        in the frame of the table as the person sees it (:meth:`table_pose`, continuous yaw: the
+        body's own frame may be turned by pi from it; ``SimPerson.grip(frame_yaw=...)``)."""
         hx = self.side * (0.5 * self.table_length - 0.05)
         hy = 0.5 * self.table_width - 0.15
         return np.array([[hx, hy, self.grip_z], [hx, -hy, self.grip_z]])
@@ -700,7 +702,10 @@ class CoCarrier:
                 np.asarray(rpose, float), self.table_pose(self.table_id))
         if self.now - self._t_state >= self.params["reaction_time"]:
             body = self.world.object_bodies[self.table_id]
-            self.person.grip(body, self.grip_points(), self.params["grip_force"])
+            # The points are in the person's frame of the table: given in the body's frame they
+            # gripped the robot's end whenever the folded yaw put that frame at pi from the body's.
+            self.person.grip(body, self.grip_points(), self.params["grip_force"],
+                             frame_yaw=float(self.table_pose(self.table_id)[2]))
             # Where the body stands relative to the table when the hands close: kept while carrying.
             tpose = self.table_pose(self.table_id)
             me = np.asarray(self.person.pose(), dtype=float)

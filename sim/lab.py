@@ -389,9 +389,10 @@ def _connect_touchscreen(lab: SimLab) -> None:
         standing = intent["state"] == "wait"
         value = model.update(lab.world.time, standing, intent["table"], intent["side"])
         if value is not None and value.get("table") in lab.world.object_bodies:
-            # The person points at the robot's end: "side" is in the table body's frame, which a
-            # perceived table (theta folded to [0, pi)) may have turned half a turn.
-            pose = np.asarray(lab.world.object_pose(value["table"]), dtype=float)
+            # The person points at the robot's end: "side" is in the person's frame of the table
+            # (CoCarrier.table_pose, continuous yaw), which a perceived table (theta folded to
+            # [0, pi)) may have turned half a turn: the end goes out as a point of the map.
+            pose = np.asarray(carrier.table_pose(value["table"]), dtype=float)
             half = 0.5 * carrier.table_length * int(value["side"])
             value["end_xy"] = [float(pose[0] + half * math.cos(pose[2])),
                                float(pose[1] + half * math.sin(pose[2]))]

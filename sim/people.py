@@ -249,18 +249,31 @@ class SimPerson:
         self._vel_cmd = np.array([vx, vy, omega], dtype=float)
         self._arrived = False
 
-    def grip(self, body_id: int, local_points: Sequence[np.ndarray], max_force: float = 150.0) -> None:
+    def grip(self, body_id: int, local_points: Sequence[np.ndarray], max_force: float = 150.0,
+             frame_yaw: float | None = None) -> None:
         """Grips ``body_id`` at up to two points given in the body's base frame.
 
         Each hand is a point-to-point constraint limited to ``max_force`` N, pinned where the
         point is now relative to the person, so gripping causes no jump. Collisions between the
         person and the gripped body are disabled while gripping (the hands hold it clear).
+
+        Args:
+            body_id: The body to grip.
+            local_points: Up to two points relative to the body's origin.
+            max_force: Force limit of each hand, N.
+            frame_yaw: The map yaw of the frame the points are given in (turned about the body's
+                origin, level); None: the body's own frame. A table's ground-truth yaw is folded
+                into [0, pi): its body frame may be turned by pi from the yaw the caller knows.
         """
         self.release()
         pts = [np.asarray(q, dtype=float).reshape(3) for q in local_points][:2]
         if not pts:
             return
         bpos, born = p.getBasePositionAndOrientation(body_id, physicsClientId=self.client)
+        if frame_yaw is not None and math.isfinite(frame_yaw):
+            body_yaw = p.getEulerFromQuaternion(born)[2]
+            c, s = math.cos(frame_yaw - body_yaw), math.sin(frame_yaw - body_yaw)
+            pts = [np.array([c * q[0] - s * q[1], s * q[0] + c * q[1], q[2]]) for q in pts]
         ppos, porn = p.getBasePositionAndOrientation(self.body_id, physicsClientId=self.client)
         inv_pos, inv_orn = p.invertTransform(ppos, porn)
         locals_person = []

@@ -40,6 +40,7 @@ from anticipate.control.kinematics import ArmKinematics, RobotDynamics, grasp_fr
 from anticipate.geometry import se2_compose, se2_inverse, wrap_angle
 from anticipate.robot.interface import CameraIntrinsics, LaserScan, RGBDFrame
 from anticipate.sim.cameras import render_rgbd
+from anticipate.sim.physics_rate import REFERENCE_DT, physics_dt, step_fraction
 
 __all__ = [
     "MODELS_DIR",
@@ -59,6 +60,26 @@ FINGER_CLEARANCE = 0.02
 GRIPPER_STILL_SPEED = 5e-3
 """Fingers slower than this (m/s) count as still: closed on a light chair that the squeeze
 creeps over a low-friction floor, they never get slower than ~2 mm/s."""
+
+GRIPPER_SETTLE_TIME = 12.0 / 240.0
+"""Fingers still (see ``GRIPPER_STILL_SPEED``) this long have settled after a command, s."""
+
+GRASP_STILL_TIME = 6.0 / 240.0
+"""Fingers closed on the same body and still this long hold it (the grasp is attached), s."""
+
+FINGER_POSITION_GAIN = 0.5
+"""POSITION_CONTROL position gain of the finger motors per 1/240 s (converted per step)."""
+
+BASE_HOLD_POSITION_GAIN = 0.1
+"""POSITION_CONTROL position gain of the braked base per 1/240 s (PyBullet's default at 240 Hz)."""
+
+COMPLIANCE_CAP_MIN_STEP = REFERENCE_DT
+"""The compliance's gain caps (``SimRobot._explicit_gain_caps``) are computed for a step of at
+least this, s: the same physical stiffness and damping at 240 and 120 Hz (at 120 Hz they keep
+``d dt / m <= 0.6`` and ``k dt^2 / m <= 0.8`` per joint, inside the explicit limits of 2 and 4;
+the light coupled mode of the shoulder's first and third joints reaches about twice the per-joint
+damping figure, 1.2, which is why the URDF's joint damping must be inside the capped damping, see
+``SimRobot._set_urdf_damping``); a coarser step than 1/120 s scales them down with it."""
 
 GRAVITY_REUSE_TOLERANCE = 0.00025
 """The compliance's gravity torques are reused while no arm, torso or head joint moved more than
@@ -158,13 +179,13 @@ class SimRobot:
         label_fn: ``(body, link) -> (class, object id) | None`` for camera segmentation (the world's
             ``label_link``); None gives an all-zero mask.
         label_id: Stable compact id of a label (the world's ``label_id``).
-        dt: Physics time step, s.
+        dt: Physics time step, s (None: ``1 / config.robot.physics_rate``).
     """
 
     def __init__(self, client: int, model: str = "tiago", start_pose: Sequence[float] = (0.0, 0.0, 0.0),
                  config: Config | None = None, rng: np.random.Generator | None = None,
                  label_fn: Callable[[int, int], tuple[str, str] | None] | None = None,
-                 label_id: Callable[[tuple[str, str]], int] | None = None, dt: float = 1.0 / 240.0):
+                 label_id: Callable[[tuple[str, str]], int] | None = None, dt: float | None = None):
         if model not in ROBOT_SPECS:
             raise ValueError(f"unknown robot model {model!r} (known: {', '.join(ROBOT_SPECS)})")
         self.client = client
@@ -174,8 +195,12 @@ class SimRobot:
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self.label_fn = label_fn
         self.label_id = label_id
-        self.dt = dt
+        self.dt = physics_dt(self.config) if dt is None else float(dt)
         self.time = 0.0
+        # PyBullet's position gains are per step: the configured ones are per 1/240 s.
+        self._arm_gain = step_fraction(self.config.robot.arm_position_gain, self.dt)
+        self._finger_gain = step_fraction(FINGER_POSITION_GAIN, self.dt)
+        self._hold_gain = step_fraction(BASE_HOLD_POSITION_GAIN, self.dt)
         self.state_version = 0
         """Incremented whenever the state changes other than by a time step (a teleport of the
         joints, a localization correction): caches of the robot's state key on it."""
@@ -186,6 +211,8 @@ class SimRobot:
         self.link_index: dict[str, int] = {}
         self.joint_limits: dict[str, tuple[float, float]] = {}
         self.joint_effort: dict[str, float] = {}
+        self.joint_damping: dict[str, float] = {}
+        """The URDF's joint damping, N m s/rad (PyBullet applies it explicitly every step)."""
         for j in range(p.getNumJoints(self.body, **cid)):
             info = p.getJointInfo(self.body, j, **cid)
             name, jtype = info[1].decode(), info[2]
@@ -194,6 +221,7 @@ class SimRobot:
                 self.joint_index[name] = j
                 self.joint_limits[name] = (info[8], info[9])
                 self.joint_effort[name] = info[10]
+                self.joint_damping[name] = info[6]
         self.movable = list(self.joint_index)
         self._movable_idx = [self.joint_index[n] for n in self.movable]
         self.arms = self.spec.arms
@@ -216,7 +244,10 @@ class SimRobot:
             "mov": np.array([self.movable.index(n) for n in comp_names]),
             "effort": np.array([self.joint_effort[n] for n in comp_names]),
             "k": np.where(wrist, lim.compliance_wrist_stiffness, lim.compliance_stiffness),
-            "d": np.where(wrist, lim.compliance_damping / 3.0, lim.compliance_damping),
+            # The URDF's damping of these joints is part of the compliance's while it is on (and
+            # PyBullet's own off): both are explicit torques, so the caps must bound their sum.
+            "d": np.where(wrist, lim.compliance_damping / 3.0, lim.compliance_damping)
+                 + np.array([self.joint_damping[n] for n in comp_names]),
         }
         self._setpoint_array = np.zeros(len(comp_names))
         self._base_idx = [self.joint_index[n] for n in ("base_x_joint", "base_y_joint", "base_yaw_joint")]
@@ -270,7 +301,7 @@ class SimRobot:
         # per arm, while a grasp keeps fingers and object from colliding: (opening, body, pairs)
         self._uncollided: dict[str, tuple[float, int, list[tuple[int, int]]]] = {}
         self._gripper_settled = {a: True for a in self.arms}
-        self._still_steps = {a: 0 for a in self.arms}
+        self._still_time = {a: 0.0 for a in self.arms}  # how long the fingers have been still, s
         for arm in self.arms:
             self._apply_gripper(arm)
         # --- motions
@@ -301,7 +332,7 @@ class SimRobot:
         self._update_motions()
         if self._compliant:
             self._apply_compliance()
-        self._update_grippers()
+        self._update_grippers(dt)
 
     # =========================================================================================
     # base
@@ -366,7 +397,8 @@ class SimRobot:
         self._base_hold = q
         p.setJointMotorControlArray(
             self.body, self._base_idx, p.POSITION_CONTROL, targetPositions=list(q),
-            targetVelocities=[0.0, 0.0, 0.0],
+            targetVelocities=[0.0, 0.0, 0.0], positionGains=[self._hold_gain] * 3,
+            velocityGains=[1.0] * 3,
             forces=[lim.base_max_force, lim.base_max_force, lim.base_max_torque], **self._cid)
 
     def ground_truth_pose(self) -> np.ndarray:
@@ -501,7 +533,7 @@ class SimRobot:
         targets = [self._position_targets.get(n, self._torso_target if n == "torso_lift_joint" else 0.0)
                    for n in names]
         kw = dict(targetPositions=targets, forces=[self.joint_effort[n] for n in names],
-                  positionGains=[lim.arm_position_gain] * len(names),
+                  positionGains=[self._arm_gain] * len(names),
                   velocityGains=[lim.arm_velocity_gain] * len(names))
         if velocities is not None:
             kw["targetVelocities"] = list(velocities)
@@ -568,27 +600,40 @@ class SimRobot:
                 idx = [self.joint_index[n] for n in arm_names]
                 p.setJointMotorControlArray(self.body, idx, p.VELOCITY_CONTROL, forces=[0.0] * len(idx),
                                             **self._cid)
+                self._set_urdf_damping(arm_names, on=False)
                 self._compliant = True
         elif self._compliant:
             self._compliant = False
             self._payload = 0.0
+            self._set_urdf_damping(arm_names, on=True)
             for n in arm_names:
                 self._position_targets[n] = now[n]
             self._apply_position_control(arm_names)
+
+    def _set_urdf_damping(self, names: Sequence[str], on: bool) -> None:
+        """PyBullet's own (explicit) joint damping of ``names``: the URDF's, or off while the
+        compliance applies it within its capped damping. Applied on top of capped compliance
+        damping it made the light coupled mode of the shoulder's first and third joints diverge
+        at 120 Hz (``d dt / m`` past the explicit limit of 2)."""
+        for n in names:
+            p.changeDynamics(self.body, self.joint_index[n],
+                             jointDamping=self.joint_damping[n] if on else 0.0, **self._cid)
 
     def _explicit_gain_caps(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Largest stiffness and damping per joint that explicit torques keep stable at this dt.
 
         The torques are applied explicitly once per step, so a joint of effective inertia m
-        (``1 / (M^-1)_jj``: the other joints free) needs ``d dt / m`` and ``k dt^2 / m`` well below 1;
-        light wrist joints would otherwise oscillate.
+        (``1 / (M^-1)_jj``: the other joints free) needs ``d h / m`` and ``k h^2 / m`` well below 1;
+        light wrist joints would otherwise oscillate. ``h`` is the step but at least
+        ``COMPLIANCE_CAP_MIN_STEP`` (see there): the caps are physical gains, alike at 240 and 120 Hz.
         """
         import pinocchio as pin  # pure dependency of the kinematics module already
 
         m = pin.crba(self.dynamics.model, self.dynamics.data, q)
         m = np.triu(m) + np.triu(m, 1).T
         eff = 1.0 / np.maximum(np.diag(np.linalg.inv(m)), 1e-12)
-        return 0.2 * eff / self.dt ** 2, 0.3 * eff / self.dt
+        h = max(COMPLIANCE_CAP_MIN_STEP, 0.5 * self.dt)
+        return 0.2 * eff / h ** 2, 0.3 * eff / h
 
     def _gravity_torques(self, q: np.ndarray, pos: np.ndarray, holding: list[str]) -> np.ndarray:
         """Gravity (and payload) torques at ``q``, recomputed only when a joint other than the
@@ -616,12 +661,12 @@ class SimRobot:
         q[self._dyn_q_index] = pos
         holding = [a for a in self.arms if a in self._grasp]
         tau_g = self._gravity_torques(q, pos, holding)
+        c = self._comp
         if self._gain_caps is None or self.time - self._gain_caps_time > 0.1:
             k_cap, d_cap = self._explicit_gain_caps(q)
-            c = self._comp
-            self._gain_caps = (np.minimum(c["k"], k_cap[c["dyn"]]), np.minimum(c["d"], d_cap[c["dyn"]]))
+            k, d = np.minimum(c["k"], k_cap[c["dyn"]]), np.minimum(c["d"], d_cap[c["dyn"]])
+            self._gain_caps = (k, d)
             self._gain_caps_time = self.time
-        c = self._comp
         k, d = self._gain_caps
         tau = tau_g[c["dyn"]] + k * (self._setpoint_array - pos[c["mov"]]) - d * vel[c["mov"]]
         tau = np.clip(tau, -c["effort"], c["effort"])
@@ -640,7 +685,7 @@ class SimRobot:
         self._gripper_closed[arm] = bool(closed)
         self._gripper_change_time[arm] = self.time
         self._gripper_settled[arm] = False
-        self._still_steps[arm] = 0
+        self._still_time[arm] = 0.0
         self._apply_gripper(arm)
 
     def _apply_gripper(self, arm: str) -> None:
@@ -650,8 +695,8 @@ class SimRobot:
         target = 0.0 if self._gripper_closed[arm] else 0.045
         for n in self._finger_names[arm]:
             p.setJointMotorControl2(self.body, self.joint_index[n], p.POSITION_CONTROL, targetPosition=target,
-                                    force=lim.gripper_force, maxVelocity=lim.gripper_speed, positionGain=0.5,
-                                    **self._cid)
+                                    force=lim.gripper_force, maxVelocity=lim.gripper_speed,
+                                    positionGain=self._finger_gain, **self._cid)
 
     def gripper_opening(self, arm: str) -> float:
         """Distance between the fingers' inner faces, m."""
@@ -693,20 +738,23 @@ class SimRobot:
         st = p.getLinkState(body, link, computeForwardKinematics=True, **self._cid)
         return st[0], st[1]
 
-    def _update_grippers(self) -> None:
+    def _update_grippers(self, dt: float) -> None:
         lim = self.config.robot
+        # Durations compared with half a step of slack: the sum of n steps is n * dt in floats.
+        slack = 0.5 * dt
         for arm in self.arms:
             if not self._gripper_settled[arm]:
                 idx = [self.joint_index[n] for n in self._finger_names[arm]]
                 vel = max(abs(s[1]) for s in p.getJointStates(self.body, idx, **self._cid))
-                self._still_steps[arm] = self._still_steps[arm] + 1 if vel < GRIPPER_STILL_SPEED else 0
-                if self._still_steps[arm] >= 12 and self.time - self._gripper_change_time[arm] > 0.05:
+                self._still_time[arm] = self._still_time[arm] + dt if vel < GRIPPER_STILL_SPEED else 0.0
+                if (self._still_time[arm] >= GRIPPER_SETTLE_TIME - slack
+                        and self.time - self._gripper_change_time[arm] > 0.05):
                     self._gripper_settled[arm] = True
             if self._gripper_closed[arm] and arm not in self._grasp and not self._slipped[arm]:
                 if self.gripper_opening(arm) > 2 * lim.grasp_min_opening:
                     left, right = self._finger_contact_bodies(arm)
                     common = {b for b, _ in left} & {b for b, _ in right}
-                    if common and self._still_steps[arm] >= 6:
+                    if common and self._still_time[arm] >= GRASP_STILL_TIME - slack:
                         body = min(common)
                         # The link the fingers touch (a chair's backrest is a link of its own).
                         links = sorted(l for b, l in left | right if b == body)
@@ -733,7 +781,7 @@ class SimRobot:
         for j, q in zip(idx, held):
             p.setJointMotorControl2(self.body, j, p.POSITION_CONTROL, targetPosition=q,
                                     force=lim.gripper_force, maxVelocity=lim.gripper_speed,
-                                    positionGain=0.5, **self._cid)
+                                    positionGain=self._finger_gain, **self._cid)
         pairs = [(f, l) for f in sorted(self._finger_links[arm]) for l in sorted(set(touched) | {link})]
         for f, l in pairs:
             p.setCollisionFilterPair(self.body, body, f, l, 0, **self._cid)

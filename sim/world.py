@@ -38,12 +38,28 @@ from anticipate.scene import (
 from anticipate.sim.assets import CHAIR_FRICTION, FURNITURE_FRICTION, furniture_model
 from anticipate.sim.cameras import ExternalCamera, register_labeler
 from anticipate.sim.people import SimPerson
+from anticipate.sim.physics_rate import physics_dt, step_fraction
 
-__all__ = ["SimWorld", "GRAVITY", "SOLVER_ITERATIONS"]
+__all__ = ["SimWorld", "GRAVITY", "SOLVER_ITERATIONS", "CONSTRAINT_ERP", "CONTACT_ERP",
+           "FRICTION_ERP", "SETTLE_TIME"]
 
 GRAVITY = -9.81
 SOLVER_ITERATIONS = 20
-"""Enough for stacked contacts of furniture legs and the grip constraints at 240 Hz."""
+"""Solver iterations per physics step: enough for stacked contacts of furniture legs and the grip
+constraints at 240 and at 120 Hz (the iterations converge each step's impulses; their number
+does not depend on the step)."""
+
+CONSTRAINT_ERP = 0.2
+"""Share of a constraint's position error (grips, grasps, the people's drive, joint limits)
+corrected per 1/240 s (PyBullet's default per step at 240 Hz); converted per step by
+:func:`~anticipate.sim.physics_rate.step_fraction` so the correction per second is the same at
+any physics rate."""
+CONTACT_ERP = 0.08
+"""The same for contact penetration (PyBullet's default at 240 Hz)."""
+FRICTION_ERP = 0.2
+"""The same for friction drift (PyBullet's default at 240 Hz)."""
+SETTLE_TIME = 10.0 / 240.0
+"""Simulated time the furniture settles on the floor before anything runs, s."""
 
 _WALL_RGBA = (0.86, 0.84, 0.80, 1.0)
 _FLOOR_RGBA = (0.55, 0.56, 0.58, 1.0)
@@ -59,13 +75,21 @@ class SimWorld:
         gui: Open PyBullet's GUI instead of DIRECT.
         seed: Seed of :attr:`rng` (defaults to the scenario's seed).
         config: The system config (kept for the parts plugged into the world).
-        dt: Physics time step, s.
+        dt: Physics time step, s; None takes ``1 / config.robot.physics_rate``.
+
+    Raises:
+        ConfigError: ``config.robot.physics_rate`` is not a positive finite rate (``dt`` None).
+        ValueError: An explicit ``dt`` is not positive and finite.
     """
 
     def __init__(self, scenario: Scenario, *, gui: bool = False, seed: int | None = None,
-                 config: Config | None = None, dt: float = 1.0 / 240.0) -> None:
+                 config: Config | None = None, dt: float | None = None) -> None:
         self.scenario = scenario
         self.config = config or Config()
+        if dt is None:
+            dt = physics_dt(self.config)
+        elif not (math.isfinite(float(dt)) and float(dt) > 0.0):
+            raise ValueError(f"physics time step must be positive and finite, got {dt!r}")
         self.dt = float(dt)
         self.time = 0.0
         self.seed = scenario.seed if seed is None else int(seed)
@@ -81,7 +105,11 @@ class SimWorld:
         p.setGravity(0.0, 0.0, GRAVITY, physicsClientId=cid)
         p.setTimeStep(self.dt, physicsClientId=cid)
         p.setPhysicsEngineParameter(numSolverIterations=SOLVER_ITERATIONS,
-                                    deterministicOverlappingPairs=1, physicsClientId=cid)
+                                    deterministicOverlappingPairs=1,
+                                    erp=step_fraction(CONSTRAINT_ERP, self.dt),
+                                    contactERP=step_fraction(CONTACT_ERP, self.dt),
+                                    frictionERP=step_fraction(FRICTION_ERP, self.dt),
+                                    physicsClientId=cid)
         if gui:
             p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=cid)
         self._hooks: list[Callable[[float], None]] = []
@@ -101,7 +129,7 @@ class SimWorld:
             self._make_furniture(spec)
         # Settle the furniture on the floor before anything runs (people are not there yet: their
         # weight support runs in their own update).
-        for _ in range(10):
+        for _ in range(max(1, int(round(SETTLE_TIME / self.dt)))):
             p.stepSimulation(physicsClientId=cid)
         self.people: dict[str, SimPerson] = {}
         for k, spec in enumerate(scenario.people):
@@ -234,7 +262,7 @@ class SimWorld:
             fn: The hook, called with ``dt``: the simulated time since its previous call (one
                 physics step at its first call).
             rate: Calls per simulated second; None (or at least the physics rate) calls it before
-                every physics step. A slower hook (work that needs no 240 Hz: a person's policy)
+                every physics step. A slower hook (work that needs no physics rate: a person's policy)
                 runs before the first step and then before the first step at or after each
                 period; the steps are the same for the same rate and ``dt`` (deterministic).
         """

@@ -41,7 +41,7 @@ class FakePerson:
     def turn_to(self, yaw):
         self.yaw = yaw
 
-    def grip(self, body_id, local_points, max_force):
+    def grip(self, body_id, local_points, max_force, frame_yaw=None):
         self.gripping = body_id
         self.goal = None
 
@@ -282,7 +282,7 @@ def test_sim_waits_for_the_robot_then_lifts_its_end_and_lets_go():
         cc = _sim_cocarrier(scenario, world, {"let_go_at": 12.0, "hesitation_rate": 0.0},
                             lambda tid: holding["v"])
         while world.time < 15.0 and cc.state != "wait":
-            world.step(24)
+            world.run(0.1)
         assert cc.state == "wait"
         assert not world.people["operator"].gripping
         assert abs(world.object_height("table_1")) < 0.005
@@ -292,7 +292,7 @@ def test_sim_waits_for_the_robot_then_lifts_its_end_and_lets_go():
         assert world.object_height("table_1") > 0.01  # its end is up (the centre by about half)
         assert world.time < 12.0
         from anticipate.control.carry import partner_holds_table
-        robot_xy = cc._end_point(world.object_pose("table_1"), -cc.side, 2.0)
+        robot_xy = cc._end_point(cc.table_pose("table_1"), -cc.side, 2.0)
         assert partner_holds_table(world.ground_truth().persons, world.object_pose("table_1"), 1.6,
                                    robot_xy)
         world.run(12.5 - world.time)
@@ -301,7 +301,7 @@ def test_sim_waits_for_the_robot_then_lifts_its_end_and_lets_go():
         assert abs(world.object_height("table_1")) < 0.005  # dropped back on its legs
         # it walked off: the robot's scene model no longer shows a person holding the far end
         persons = world.ground_truth().persons
-        far_from_robot = cc._end_point(world.object_pose("table_1"), -cc.side, 2.0)
+        far_from_robot = cc._end_point(cc.table_pose("table_1"), -cc.side, 2.0)
         assert not partner_holds_table(persons, world.object_pose("table_1"), 1.6, far_from_robot)
     finally:
         world.close()
@@ -315,7 +315,7 @@ def test_sim_baseline_pushes_the_table_to_its_own_target_deterministically():
                                                   "hesitation_rate": 0.0, "repeat": False},
                                 lambda tid: True)
             while world.time < 40.0 and cc.state != "done":
-                world.step(24)
+                world.run(0.1)
             return cc, world.object_pose("table_1")
         finally:
             world.close()
@@ -349,10 +349,12 @@ def _robot_carry(mode: str, seed: int = 0):
                                 robot_ref["r"].grasp_detected(a) for a in robot_ref["r"].arms),
                             seed=seed)
         while world.time < 20.0 and cc.state != "wait":  # it may change its mind on the way
-            world.step(24)
+            world.run(0.1)
         assert cc.state == "wait"
         # The robot arrives at the Alg. 2 goal for the end the person left it.
-        start = pickup_goal_pose(world.object_pose("table_1"), cc.robot_side, cfg.pickup.delta_grasp)
+        # cc.robot_side is in the person's frame of the table (its continuous yaw), not in the
+        # folded yaw of object_pose (which flips by pi when the table settles at a yaw of -1e-7)
+        start = pickup_goal_pose(cc.table_pose("table_1"), cc.robot_side, cfg.pickup.delta_grasp)
         robot = robot_ref["r"] = SimRobot(world.client, "tiago", start_pose=start, config=cfg,
                                           dt=world.dt)
         if not hasattr(robot, "_attach"):
@@ -369,7 +371,7 @@ def _robot_carry(mode: str, seed: int = 0):
         ee = lambda: {a: robot.ee_pose(a)[:3, 3] for a in robot.arms}
         branches, step = set(), None
         while world.time < 90.0:
-            world.step(12)  # 20 Hz
+            world.run(0.05)  # 20 Hz
             if ctl.ee_init is None:
                 if cc.state == "guide":
                     ctl.start(ee(), world.time)

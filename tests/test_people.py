@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-pytest.importorskip("pybullet")
+p = pytest.importorskip("pybullet")
 
 from anticipate.geometry import yaw_error_symmetric  # noqa: E402
 from anticipate.scenario import WaypointSpec, scenario_from_dict  # noqa: E402
@@ -138,6 +138,30 @@ def test_gripping_person_pulls_a_table_and_lifts_its_end():
         _run(w, 1.0)
         assert not b.gripping
         assert abs(w.object_height("t")) < 0.01, "released: back on the floor"
+
+
+def test_grip_points_in_a_frame_turned_from_the_bodys_land_where_meant():
+    """A table settled at a yaw of -1e-7 reads pi - 1e-7 folded: the caller's frame is turned by
+    pi from the body's, and points given in it must still land at the caller's end."""
+    s = _room([{"id": "b", "role": "co-carrier", "start": [4.75, 4.0, 0.0]}],
+              [{"id": "t", "class": "table", "pose": [6.0, 4.0, 0.0]}])
+    with SimWorld(s) as w:
+        b = w.people["b"]
+        body = w.object_bodies["t"]
+        pos, orn = p.getBasePositionAndOrientation(body, physicsClientId=w.client)
+        p.resetBasePositionAndOrientation(body, pos, p.getQuaternionFromEuler([0, 0, -1e-7]),
+                                          physicsClientId=w.client)
+        folded = w.object_pose("t")
+        assert folded[2] == pytest.approx(math.pi, abs=1e-6)
+        # the +x end of a table at yaw pi is the -x end in the map, the person's end
+        edge = [np.array([0.78, 0.3, 0.0]), np.array([0.78, -0.3, 0.0])]
+        b.grip(body, edge, max_force=150.0, frame_yaw=float(folded[2]))
+        hands = b.grip_points_world()
+        assert np.allclose(hands[:, 0], 6.0 - 0.78, atol=1e-3), "at the person's end"
+        assert sorted(np.round(hands[:, 1], 3)) == pytest.approx([3.7, 4.3], abs=1e-3)
+        b.grip(body, edge, max_force=150.0)  # in the body's frame: the other end
+        assert np.allclose(b.grip_points_world()[:, 0], 6.0 + 0.78, atol=1e-3)
+        b.release()
 
 
 def test_a_person_cannot_walk_through_a_wall_or_pull_beyond_its_grip_force():

@@ -8,24 +8,31 @@ import pytest
 
 from anticipate.config import Config, apply_overrides
 from anticipate.control.trajectory import JointTrajectory, MotionLimits
+from anticipate.sim.physics_rate import physics_dt, step_fraction
 from anticipate.sim.robot import ArmMotion, SimRobot
+from anticipate.sim.world import CONSTRAINT_ERP, CONTACT_ERP, FRICTION_ERP, SOLVER_ITERATIONS
 
-DT = 1.0 / 240.0
+DT = physics_dt(Config())
 # Grasp frame: approach (z) along base_link +x, opening (y) vertical, x = y cross z = base +y.
 FORWARD_VERTICAL_OPENING = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 
 
 class Rig:
-    def __init__(self, config=None, start=(0.0, 0.0, 0.0), model="tiago"):
+    def __init__(self, config=None, start=(0.0, 0.0, 0.0), model="tiago", dt=None):
         self.client = p.connect(p.DIRECT)
+        self.dt = DT if dt is None else dt
         cid = {"physicsClientId": self.client}
         p.setGravity(0, 0, -9.81, **cid)
-        p.setTimeStep(DT, **cid)
-        p.setPhysicsEngineParameter(numSolverIterations=20, **cid)
+        p.setTimeStep(self.dt, **cid)
+        # as SimWorld does
+        p.setPhysicsEngineParameter(numSolverIterations=SOLVER_ITERATIONS,
+                                    erp=step_fraction(CONSTRAINT_ERP, self.dt),
+                                    contactERP=step_fraction(CONTACT_ERP, self.dt),
+                                    frictionERP=step_fraction(FRICTION_ERP, self.dt), **cid)
         self.plane = p.createMultiBody(0, p.createCollisionShape(p.GEOM_PLANE, **cid), **cid)
         self.labels = {}
         self.robot = SimRobot(self.client, model, start, config or Config(), rng=np.random.default_rng(0),
-                              label_fn=lambda body, link: self.labels.get(body), dt=DT)
+                              label_fn=lambda body, link: self.labels.get(body), dt=self.dt)
         self.hooks = []
 
     def box(self, half, pos, mass=0.0, label=None):
@@ -38,10 +45,10 @@ class Rig:
         return body
 
     def run(self, seconds):
-        for _ in range(int(round(seconds / DT))):
+        for _ in range(int(round(seconds / self.dt))):
             for h in self.hooks:
                 h()
-            self.robot.step(DT)
+            self.robot.step(self.dt)
             p.stepSimulation(physicsClientId=self.client)
 
     def close(self):
@@ -290,3 +297,66 @@ def test_base_yields_to_a_push_beyond_its_force_limit(rig):
 
     assert pushed(100.0) < 0.01  # below base_max_force: the velocity motors hold
     assert pushed(900.0) > 0.05  # far beyond it: the base gives way
+
+
+def _arm_and_gripper_timeline(dt):
+    """Joint error of a step target after 0.05 / 0.1 / 0.2 s, and when an empty gripper settles."""
+    rig = Rig(dt=dt)
+    try:
+        robot = rig.robot
+        names = robot.arm_joints["left"][:2]
+        start = np.array([robot.joint_positions()[n] for n in names])
+        goal = start + np.array([0.2, -0.2])
+        robot.set_joint_targets(names, goal.tolist())
+        robot.set_gripper("right", True)
+        errors, settled_at = [], None
+        for t_end in (0.05, 0.1, 0.2, 1.0):
+            while robot.time < t_end - 1e-9:
+                rig.run(dt)
+                if settled_at is None and robot.gripper_settled("right"):
+                    settled_at = robot.time
+            now = robot.joint_positions()
+            errors.append(float(np.max(np.abs([now[n] - g for n, g in zip(names, goal)]))))
+        return np.array(errors[:3]), settled_at
+    finally:
+        rig.close()
+
+
+def test_position_gains_and_gripper_settling_are_alike_at_120_and_240_hz():
+    err_240, settled_240 = _arm_and_gripper_timeline(1.0 / 240.0)
+    err_120, settled_120 = _arm_and_gripper_timeline(1.0 / 120.0)
+    assert err_240[-1] < 0.5 * err_240[0]  # the arm converges
+    # the error decays per second, not per step: alike at both rates (it would lag ~2x at 120
+    # Hz with the 240 Hz per-step gain)
+    assert np.allclose(err_120, err_240, rtol=0.25, atol=2e-3)
+    assert settled_240 is not None and settled_120 is not None
+    assert abs(settled_120 - settled_240) < 0.03
+
+
+def test_compliance_takes_over_the_urdf_joint_damping_and_gives_it_back(rig, monkeypatch):
+    """While compliant, PyBullet's own (explicit) joint damping of the arms is off and the
+    compliance's capped damping includes it: on top of the caps it made the shoulder's light
+    coupled mode diverge at 120 Hz."""
+    import anticipate.sim.robot as sim_robot
+
+    robot = rig.robot
+    names = [n for a in robot.arms for n in robot.arm_joints[a]]
+    urdf = {n: robot.joint_damping[n] for n in names}
+    assert max(urdf.values()) > 0.0
+    set_to = {}
+    real = sim_robot.p.changeDynamics
+
+    def spy(body, link, **kw):
+        if body == robot.body and "jointDamping" in kw:
+            set_to[link] = kw["jointDamping"]
+        return real(body, link, **kw)
+
+    monkeypatch.setattr(sim_robot.p, "changeDynamics", spy)
+    robot.set_compliance(True)
+    rig.run(0.2)
+    assert set_to == {robot.joint_index[n]: 0.0 for n in names}
+    shoulder = robot._comp["names"].index(robot.arm_joints["left"][1])  # its cap does not bind
+    assert robot._gain_caps[1][shoulder] == pytest.approx(
+        Config().robot.compliance_damping + urdf[robot.arm_joints["left"][1]])
+    robot.set_compliance(False)
+    assert set_to == {robot.joint_index[n]: urdf[n] for n in names}

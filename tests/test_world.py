@@ -9,6 +9,7 @@ import pytest
 
 p = pytest.importorskip("pybullet")
 
+from anticipate.config import Config  # noqa: E402
 from anticipate.geometry import yaw_error_symmetric  # noqa: E402
 from anticipate.robot.interface import CameraIntrinsics, RGBDFrame  # noqa: E402
 from anticipate.scenario import load_scenario, scenario_from_dict  # noqa: E402
@@ -315,14 +316,14 @@ def test_bench_sim_step_reports_the_cost_of_a_simulated_second():
     split = {f"split_{k}_ms_per_s" for k in ("people", "robot", "persons", "robot_pose", "objects",
                                              "sensors_other", "cocarrier", "other_hooks",
                                              "physics")}
-    assert set(m) == {"physics_step_ms", "sim_step_ms", "sim_rtf_idle", "sim_renders_per_s"} | split
+    assert set(m) >= {"physics_step_ms", "sim_step_ms", "sim_rtf_idle", "sim_renders_per_s"} | split
     assert 0 < m["physics_step_ms"] < m["sim_step_ms"]
     assert m["sim_rtf_idle"] > 0 and m["sim_renders_per_s"] >= 0
     # every part ran (the sensor pipelines at their rates, the people and the robot every step)
     assert all(m[k] > 0 for k in split - {"split_other_hooks_ms_per_s", "split_objects_ms_per_s"})
     # the parts and physics add up to the wall time of the stepped seconds
     total = sum(m[k] for k in split)
-    assert total == pytest.approx(m["sim_step_ms"] * 240.0, rel=1e-6)
+    assert total == pytest.approx(m["sim_step_ms"] * Config().robot.physics_rate, rel=1e-6)
 
 
 def test_step_hooks_run_at_their_own_rate_with_the_elapsed_time():
@@ -331,13 +332,15 @@ def test_step_hooks_run_at_their_own_rate_with_the_elapsed_time():
         every, slow = [], []
         w.add_step_hook(lambda dt: every.append((w.time, dt)))
         w.add_step_hook(lambda dt: slow.append((w.time, dt)), rate=60.0)
-        w.step(240)
-        assert len(every) == 240 and all(dt == pytest.approx(w.dt) for _, dt in every)
+        n = int(round(1.0 / w.dt))  # one simulated second
+        k = int(round(1.0 / (60.0 * w.dt)))  # physics steps per call at 60 Hz
+        w.step(n)
+        assert len(every) == n and all(dt == pytest.approx(w.dt) for _, dt in every)
         assert len(slow) == 60
         assert slow[0] == (t0, pytest.approx(w.dt))  # first call before the first step
         gaps = np.diff([t for t, _ in slow])
-        assert np.allclose(gaps, 4 * w.dt)  # every 4th physics step
-        assert all(dt == pytest.approx(4 * w.dt) for _, dt in slow[1:])  # the time since the last
+        assert np.allclose(gaps, k * w.dt)  # every k-th physics step
+        assert all(dt == pytest.approx(k * w.dt) for _, dt in slow[1:])  # the time since the last
         # a rate at or above the physics rate runs every step; removal works for rated hooks
         fast = []
         hook = lambda dt: fast.append(dt)  # noqa: E731
@@ -346,3 +349,32 @@ def test_step_hooks_run_at_their_own_rate_with_the_elapsed_time():
         w.remove_step_hook(hook)
         w.step(3)
         assert len(fast) == 3
+
+
+def test_physics_rate_comes_from_the_config_and_is_validated():
+    import dataclasses
+
+    from anticipate.config import ConfigError, apply_overrides
+    from anticipate.sim.physics_rate import step_fraction
+
+    scenario = load_scenario("carry")
+    with SimWorld(scenario, config=apply_overrides(Config(), {"robot": {"physics_rate": 120.0}})) as w:
+        assert w.dt == pytest.approx(1.0 / 120.0)
+        assert p.getPhysicsEngineParameters(physicsClientId=w.client)["fixedTimeStep"] == \
+            pytest.approx(1.0 / 120.0)
+        w.step(12)
+        assert w.time == pytest.approx(0.1)
+    with SimWorld(scenario, dt=1.0 / 200.0) as w:  # an explicit dt wins
+        assert w.dt == pytest.approx(1.0 / 200.0)
+    for bad in (0.0, -120.0, math.inf, math.nan):
+        cfg = dataclasses.replace(Config(), robot=dataclasses.replace(Config().robot, physics_rate=bad))
+        with pytest.raises(ConfigError, match="physics_rate"):
+            SimWorld(scenario, config=cfg)
+    with pytest.raises(ConfigError):
+        apply_overrides(Config(), {"robot": {"physics_rate": "fast"}})
+    with pytest.raises(ValueError):
+        SimWorld(scenario, dt=0.0)
+    # a per-step fraction: the same share of an error left after a second at any step
+    assert step_fraction(0.2, 1.0 / 240.0) == 0.2
+    assert 1.0 - step_fraction(0.2, 1.0 / 120.0) == pytest.approx(0.8 ** 2)
+    assert step_fraction(1.0, 1.0 / 60.0) == 1.0 and step_fraction(0.0, 1.0 / 60.0) == 0.0

@@ -75,8 +75,8 @@ them close to its occluded side)."""
 END_X_JITTER = (-0.55, 0.55)
 """Shift of the end of the walk across the far passage from the scenario's: sets the crossing
 angle, m."""
-SAMPLE_EVERY = 2
-"""Metrics are sampled every this many physics steps (240 Hz / 2 = 120 Hz)."""
+SAMPLE_RATE = 120.0
+"""Metrics are sampled at this rate (every physics step at 120 Hz physics), Hz."""
 
 
 @dataclass(frozen=True)
@@ -315,19 +315,15 @@ def run_corner(scenario: Scenario, config: Config, *, anticipation: bool, seed: 
         path = PathMonitor()
         timeline: list[tuple[float, float, float]] = []
         people = list(lab.world.people.values())
-        counter = {"n": 0}
 
         def sample(dt: float) -> None:
-            counter["n"] += 1
-            if counter["n"] % SAMPLE_EVERY:
-                return
             pose = lab.robot.ground_truth_pose()
             path.update(pose)
             timeline.append((lab.world.time, float(pose[0]), float(pose[1])))
             if people:
                 clearance.update(pose[:2], [p.keypoints() for p in people])
 
-        lab.world.add_step_hook(sample)
+        lab.world.add_step_hook(sample, rate=SAMPLE_RATE)
         tree = create_nav_experiment(config, anticipation=anticipation, goal_key=Keys.NAV_GOAL)
         runner = MissionRunner(tree, lab.robot, config, {Keys.NAV_GOAL: goal.copy()})
         t0 = lab.robot.now()
