@@ -56,8 +56,8 @@ renders only the window of its image in which those objects can be - their track
 cost that falls with the window's pixels (a table 8 m away: ~5 % of them). A motion view whose
 window has no more pixels than the whole image at the motion scale renders at full resolution
 (as cheap, and sharper). A detection that reaches a window edge inside the image is dropped (its
-object goes on beyond the window); a settle view's retries, start-up and search views render the
-whole image. Only the movers in contact with a window's objects count their motion from a window
+object goes on beyond the window); a settle view after one that missed its object, start-up and
+search views render the whole image. Only the movers in contact with a window's objects count their motion from a window
 render.
 
 An object moved out of its track's association gate between two sightings (a fast push, a carry
@@ -693,11 +693,12 @@ class SensorNetwork:
                 tries = self._settle_tries.get(tid, 0)
                 self._settle_tries[tid] = tries + 1
                 self._next_settle[tid] = now + cfg.render_settle_period * 2 ** min(tries, 3)
+                missed = tid in self._settling  # (a settle view that saw it cleared this)
                 self._settling[tid] = best[1]
                 if best[1] not in full:
                     full.append(best[1])
-                if tries == 0:  # first the window around the track, then the whole image (the
-                    # object may have gone beyond the window while nobody saw it)
+                if not missed:  # the window around the track; after a settle view that missed
+                    # it, the whole image (it may have gone beyond the window while unseen)
                     regions.setdefault(best[1], []).append(t)
                     keys_of.setdefault(best[1], set()).update(keys)
                 else:
