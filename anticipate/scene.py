@@ -205,7 +205,12 @@ class Area:
 
     @property
     def centre(self) -> np.ndarray:
-        return polygon_centroid(self.vertices)
+        """Area centroid of the polygon (computed once: the area is immutable; a copy)."""
+        cached = self.__dict__.get("_centre")
+        if cached is None:
+            cached = polygon_centroid(self.vertices)
+            object.__setattr__(self, "_centre", cached)
+        return cached.copy()
 
     def contains(self, point: Sequence[float]) -> bool:
         return point_in_polygon(point, self.vertices)

@@ -14,9 +14,10 @@ from anticipate.behaviors.common import Keys, RobotBehaviour
 __all__ = ["CarryCompliant", "ReportCarryFailure", "ee_positions"]
 
 
-def ee_positions(robot) -> dict[str, np.ndarray]:
-    """End-effector positions ``(3,)`` in ``base_link`` by arm."""
-    state = robot.state()
+def ee_positions(robot, state=None) -> dict[str, np.ndarray]:
+    """End-effector positions ``(3,)`` in ``base_link`` by arm (from ``state``, a
+    :class:`~anticipate.robot.interface.RobotState` of this instant, when given: saves a copy)."""
+    state = robot.state() if state is None else state
     return {arm: state.ee_position(arm) for arm in robot.arms}
 
 
@@ -156,7 +157,7 @@ class CarryCompliant(RobotBehaviour):
             return self.fail("object_unknown", "no perception of the carried object")
         layout = self.get(self._bb, Keys.LAYOUT)
         state = self.robot.state()
-        hands = ee_positions(self.robot)
+        hands = ee_positions(self.robot, state)
         # Where the compliant hands hold the object now (it moves with them in the grippers).
         offset = held_object_offset(self._offset, self.controller.ee_init, hands)
         if offset is None:

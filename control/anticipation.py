@@ -47,16 +47,41 @@ def inflation_ring(cfg: Alg1Config) -> np.ndarray:
     return np.vstack([np.zeros((1, 2)), ring])
 
 
-class _Tracks:
-    """The persons' data stacked into arrays once (the vectorised path works on these)."""
+_CONSTANTS: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
 
-    __slots__ = ("keypoints", "velocity", "stamp", "pos_var", "vel_var")
+
+def _constant_arrays(cfg: Alg1Config) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`prediction_steps` and :func:`inflation_ring` of ``cfg``, built once per value of
+    the fields they depend on (the cache key: ``t_step``, ``t_pred``, ``inflation_samples``;
+    a config edited in place gets fresh arrays). Read-only: callers must not modify them."""
+    key = (cfg.t_step, cfg.t_pred, cfg.inflation_samples)
+    found = _CONSTANTS.get(key)
+    if found is None:
+        steps, ring = prediction_steps(cfg), inflation_ring(cfg)
+        steps.flags.writeable = False
+        ring.flags.writeable = False
+        if len(_CONSTANTS) > 64:  # configs swept in a test or a benchmark: stay small
+            _CONSTANTS.clear()
+        found = _CONSTANTS[key] = (steps, ring)
+    return found
+
+
+class _Tracks:
+    """The persons' data stacked into arrays once (the vectorised path works on these).
+
+    The covariance traces (``pos_var``, ``vel_var``) are only needed with
+    ``alg1.covariance_inflation``; they are computed on first access.
+    """
+
+    __slots__ = ("persons", "keypoints", "velocity", "stamp", "_pos_var", "_vel_var")
 
     def __init__(self, persons: Sequence[Person]) -> None:
         n = len(persons)
+        self.persons = list(persons)
         arrays = [np.asarray(p.keypoints, dtype=float) for p in persons]
-        shapes = {a.shape for a in arrays}
-        if len(shapes) == 1 and arrays and arrays[0].ndim == 2 and arrays[0].shape[1] == 3:
+        first = arrays[0].shape if arrays else None
+        if (first is not None and len(first) == 2 and first[1] == 3
+                and all(a.shape == first for a in arrays)):
             kp = np.stack(arrays)
         else:  # mixed keypoint counts or malformed rows: NaN-pad to a common K
             k_max = max((len(a) for a in arrays if a.ndim == 2 and a.shape[-1] == 3), default=0)
@@ -65,20 +90,41 @@ class _Tracks:
                 if a.ndim == 2 and a.shape[1] == 3:
                     kp[i, :len(a)] = a
         self.keypoints = kp
-        vel = np.full((n, 2), np.nan)
-        for i, p in enumerate(persons):
-            v = np.asarray(p.velocity, dtype=float).reshape(-1)
-            if v.shape[0] >= 2:
-                vel[i] = v[:2]
+        vels = [np.asarray(p.velocity, dtype=float).reshape(-1) for p in persons]
+        if vels and vels[0].shape[0] >= 2 and all(v.shape == vels[0].shape for v in vels):
+            vel = np.stack(vels)[:, :2].copy()
+        else:
+            vel = np.full((n, 2), np.nan)
+            for i, v in enumerate(vels):
+                if v.shape[0] >= 2:
+                    vel[i] = v[:2]
         self.velocity = vel
         self.stamp = np.array([float(p.stamp) for p in persons], dtype=float)
-        self.pos_var = np.array([_xy_variance(p.position_cov) for p in persons])
-        self.vel_var = np.array([_xy_variance(p.velocity_cov) for p in persons])
+        self._pos_var: np.ndarray | None = None
+        self._vel_var: np.ndarray | None = None
+
+    @property
+    def pos_var(self) -> np.ndarray:
+        """``(P,)`` xy trace of each track's position covariance (0 when unknown)."""
+        if self._pos_var is None:
+            self._pos_var = np.array([_xy_variance(p.position_cov) for p in self.persons])
+        return self._pos_var
+
+    @property
+    def vel_var(self) -> np.ndarray:
+        """``(P,)`` xy trace of each track's velocity covariance (0 when unknown)."""
+        if self._vel_var is None:
+            self._vel_var = np.array([_xy_variance(p.velocity_cov) for p in self.persons])
+        return self._vel_var
 
     def subset(self, keep: np.ndarray) -> "_Tracks":
         out = object.__new__(_Tracks)
-        for name in self.__slots__:
-            setattr(out, name, getattr(self, name)[keep])
+        out.persons = [p for p, k in zip(self.persons, keep) if k]
+        out.keypoints = self.keypoints[keep]
+        out.velocity = self.velocity[keep]
+        out.stamp = self.stamp[keep]
+        out._pos_var = None if self._pos_var is None else self._pos_var[keep]
+        out._vel_var = None if self._vel_var is None else self._vel_var[keep]
         return out
 
 
@@ -225,15 +271,18 @@ def anticipatory_cost_points(persons: Sequence[Person], robot_pose, cfg: Alg1Con
     vel = np.where(has_vel[:, None], tracks.velocity, 0.0)
     vx, vy = c * vel[:, 0] + s * vel[:, 1], -s * vel[:, 0] + c * vel[:, 1]   # (P,)
 
-    steps = prediction_steps(cfg)                                    # (S,)
-    ring = inflation_ring(cfg)                                       # (R, 2)
-    radii = _radii(tracks.pos_var, tracks.vel_var, steps, cfg)       # (P, S)
+    steps, ring = _constant_arrays(cfg)                              # (S,), (R, 2)
+    if cfg.covariance_inflation:
+        radii = _radii(tracks.pos_var, tracks.vel_var, steps, cfg)   # (P, S)
+    else:
+        radii = np.full((len(kx), len(steps)), float(cfg.safety_margin))
     n_p, n_k = kx.shape
     out = np.empty((n_p, n_k, len(steps), len(ring), 3))
     # lines 5-8: kp_local + dt * v_local; line 10: + r(dt) * ring offset, z = ground
-    out[..., 0] = (kx[:, :, None, None] + (steps[None, :] * vx[:, None])[:, None, :, None]
+    # (the same additions in the same order as term by term: bit-identical to the loops)
+    out[..., 0] = ((kx[:, :, None] + (steps[None, :] * vx[:, None])[:, None, :])[..., None]
                    + (radii[:, :, None] * ring[None, None, :, 0])[:, None, :, :])
-    out[..., 1] = (ky[:, :, None, None] + (steps[None, :] * vy[:, None])[:, None, :, None]
+    out[..., 1] = ((ky[:, :, None] + (steps[None, :] * vy[:, None])[:, None, :])[..., None]
                    + (radii[:, :, None] * ring[None, None, :, 1])[:, None, :, :])
     out[..., 2] = cfg.ground_z
 

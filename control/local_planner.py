@@ -60,7 +60,9 @@ class VelocitySmoother:
         inp.max_acceleration = [amax] * dofs
         inp.max_jerk = [jmax] * dofs
         inp.target_acceleration = [0.0] * dofs
-        return otg, inp, ruckig.Trajectory(dofs)
+        # The acceleration limit as an array, for clipping the state every step (ruckig hands
+        # its list out as a new Python list on every read).
+        return otg, inp, ruckig.Trajectory(dofs), np.asarray(inp.max_acceleration, dtype=float)
 
     def reset(self, velocity=None) -> None:
         """Sets the filter state (default: at rest)."""
@@ -70,7 +72,9 @@ class VelocitySmoother:
     def clip_target(self, target) -> np.ndarray:
         """The target within the limits, with room for the overshoot a running acceleration
         cannot avoid (a^2 / 2j), so the smoothed velocity never exceeds the limits."""
-        t = np.nan_to_num(np.asarray(target, dtype=float), nan=0.0, posinf=0.0, neginf=0.0)
+        t = np.array(target, dtype=float)
+        if not (math.isfinite(t[0]) and math.isfinite(t[1]) and math.isfinite(t[2])):
+            t = np.nan_to_num(t, nan=0.0, posinf=0.0, neginf=0.0)
         lim = self.limits
         a_lin = float(np.hypot(*self.acceleration[:2]))
         vcap = max(lim.max_lin - a_lin ** 2 / (2.0 * lim.max_lin_jerk), 0.0)
@@ -82,8 +86,7 @@ class VelocitySmoother:
         return t
 
     def _advance(self, block: tuple, sl: slice, target: np.ndarray, dt: float) -> None:
-        otg, inp, traj = block
-        amax = np.asarray(inp.max_acceleration)
+        otg, inp, traj, amax = block
         inp.current_velocity = self.velocity[sl].tolist()
         inp.current_acceleration = np.clip(self.acceleration[sl], -amax, amax).tolist()
         inp.target_velocity = target[sl].tolist()
@@ -328,9 +331,13 @@ class LocalPlanner:
             if lo > hi:  # outside the cap (e.g. slowing for the goal): reach back toward it
                 lo = hi = float(np.clip(v0[i], -vmax, vmax))
             axes.append(np.linspace(lo, hi, n))
-        gx, gy, gw = np.meshgrid(*axes, indexing="ij")
-        twists = np.stack([gx.ravel(), gy.ravel(), gw.ravel()], axis=1)
-        twists = np.vstack([twists, np.zeros((1, 3))])  # standing still is always a candidate
+        # The grid of the three axes (meshgrid "ij" order), then standing still, which is always
+        # a candidate (the last row stays zero).
+        twists = np.zeros((n_lin * n_lin * n_rot + 1, 3))
+        grid = twists[:-1].reshape(n_lin, n_lin, n_rot, 3)
+        grid[..., 0] = axes[0][:, None, None]
+        grid[..., 1] = axes[1][None, :, None]
+        grid[..., 2] = axes[2][None, None, :]
         speed = np.hypot(twists[:, 0], twists[:, 1])
         too_fast = speed > vcap + 1e-9
         twists[too_fast, :2] *= (vcap / speed[too_fast])[:, None]

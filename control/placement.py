@@ -50,12 +50,22 @@ def robot_goal_for_slot(slot: Slot, robot_offset, robot_pose=None) -> np.ndarray
             Without it, ``slot.theta`` is used as given.
     """
     offset = np.asarray(robot_offset, dtype=float)
-    carried_yaw = None
-    if robot_pose is not None:
-        carried_yaw = float(wrap_angle(float(robot_pose[2]) + offset[2]))
+    return _goal_for_slot(slot, se2_inverse(offset), _carried_yaw(offset, robot_pose))
+
+
+def _carried_yaw(offset: np.ndarray, robot_pose) -> float | None:
+    """The carried object's yaw in ``map`` (None without a robot pose)."""
+    if robot_pose is None:
+        return None
+    return float(wrap_angle(float(robot_pose[2]) + offset[2]))
+
+
+def _goal_for_slot(slot: Slot, inverse_offset: np.ndarray, carried_yaw: float | None) -> np.ndarray:
+    """:func:`robot_goal_for_slot` with the offset's inverse and the carried yaw computed by the
+    caller (once for all the slots :func:`update_goal` compares)."""
     theta = slot_orientation_for_carry(slot, carried_yaw)
     target = np.array([slot.x, slot.y, theta], dtype=float)
-    return se2_compose(target, se2_inverse(offset))
+    return se2_compose(target, inverse_offset)
 
 
 def fillable_slots(slots: Sequence[Slot], origin, half_width: float) -> list[Slot]:
@@ -80,16 +90,15 @@ def fillable_slots(slots: Sequence[Slot], origin, half_width: float) -> list[Slo
     if o.shape != (2,) or not np.all(np.isfinite(o)):
         return slots
     blocked = set()
-    for target in slots:
-        d = np.array([target.x, target.y]) - o
+    rel = [np.array([slot.x, slot.y]) - o for slot in slots]  # each slot seen from the origin
+    for target, d in zip(slots, rel):
         length = float(np.hypot(*d))
         if length < 1e-9:
             continue
         u = d / length
-        for other in slots:
+        for other, r in zip(slots, rel):
             if other is target:
                 continue
-            r = np.array([other.x, other.y]) - o
             along = float(r @ u)
             if 0.0 < along < length and abs(float(r[0] * u[1] - r[1] * u[0])) < half_width:
                 blocked.add(other.slot_id)
@@ -127,8 +136,9 @@ def update_goal(layout: Layout | Sequence[Slot], robot_pose, object_in_base_pose
     if origin is not None:
         slots = fillable_slots(slots, origin, half_width)
     best, best_goal, best_d = None, None, float("inf")
+    inverse_offset, carried_yaw = se2_inverse(offset), _carried_yaw(offset, pose)
     for slot in slots:
-        goal = robot_goal_for_slot(slot, offset, pose)
+        goal = _goal_for_slot(slot, inverse_offset, carried_yaw)
         d = float(np.hypot(*(goal[:2] - pose[:2])))
         if d < best_d:
             best, best_goal, best_d = slot, goal, d

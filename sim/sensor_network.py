@@ -104,7 +104,7 @@ from anticipate.perception.pointcloud import project_points
 from anticipate.perception.robot_pose import RobotPoseTracker, robot_pose_from_views
 from anticipate.perception.tables import detect_tables
 from anticipate.robot.interface import CameraIntrinsics
-from anticipate.scene import SceneModel
+from anticipate.scene import SceneModel, SceneObject
 from anticipate.sim.cameras import crop_intrinsics, render_rgbd
 
 __all__ = ["SensorNetwork", "SensorNetworkStats", "ROBOT_BASE_KEYPOINTS", "ROBOT_LINK_KEYPOINTS"]
@@ -246,6 +246,7 @@ class SensorNetwork:
         self._table_motion_render: dict[int, float] = {}
         self._view_windows: dict[str, tuple[int, int, int, int] | None] = {}
         self._view_keys: dict[str, set[str]] = {}
+        self._scene_objects_cache: tuple[tuple, list[SceneObject]] | None = None
         self._stamp = float(world.time)
         self._object_stamp = -math.inf
         self._rig: dict | None = None
@@ -941,4 +942,23 @@ class SensorNetwork:
         now = float(self._stamp if now is None else now)
         return SceneModel(stamp=now, persons=self.person_tracker.persons(now),
                           robot=self.robot_tracker.state(now),
-                          objects=self.object_tracker.objects())
+                          objects=self._scene_objects())
+
+    def _scene_objects(self) -> list[SceneObject]:
+        """``object_tracker.objects()``, rebuilt only when a confirmed track changed.
+
+        Object tracks change at object updates (a few Hz) while the scene model is asked for at
+        the tree's rate. The cache is invalidated by any change of what a
+        :class:`~anticipate.scene.SceneObject` is made of: the set and order of confirmed tracks,
+        their id, class, size, filter state (``kf.x``, ``kf.P``), last update and confidence.
+        The objects are shared between scene models of that state (read-only by contract); the
+        list is new each time.
+        """
+        tracks = [t for t in self.object_tracker.tracks if t.confirmed]
+        key = tuple((id(t), t.object_id, t.cls, tuple(t.size), t.last_update, t.confidence,
+                     t.kf.x.tobytes(), t.kf.P.tobytes()) for t in tracks)
+        cached = self._scene_objects_cache
+        if cached is None or cached[0] != key:
+            cached = (key, [t.to_scene_object() for t in tracks])
+            self._scene_objects_cache = cached
+        return list(cached[1])

@@ -9,10 +9,12 @@ import pytest
 
 from anticipate.config import Alg1Config
 from anticipate.control.anticipation import (
+    _constant_arrays,
     anticipatory_cost_points,
     filter_outlier,
     inflation_radii,
     naive_anticipatory_cost_points,
+    inflation_ring,
     prediction_steps,
 )
 from anticipate.scene import NUM_KEYPOINTS, Person
@@ -125,3 +127,14 @@ def test_vectorised_equals_naive(cov):
     slow = naive_anticipatory_cost_points(persons, pose, cfg, now=10.0)
     assert len(fast) > 0
     np.testing.assert_allclose(fast, slow, atol=1e-12)
+
+
+def test_constant_arrays_are_built_once_per_value():
+    cfg = Alg1Config()
+    steps, ring = _constant_arrays(cfg)
+    assert np.array_equal(steps, prediction_steps(cfg)) and np.array_equal(ring, inflation_ring(cfg))
+    assert _constant_arrays(Alg1Config())[0] is steps          # same values: the same arrays
+    assert not steps.flags.writeable and not ring.flags.writeable
+    cfg.t_pred, cfg.inflation_samples = 1.0, 4                 # an edited config: fresh arrays
+    steps2, ring2 = _constant_arrays(cfg)
+    assert np.array_equal(steps2, prediction_steps(cfg)) and len(ring2) == 5

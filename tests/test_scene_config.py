@@ -112,3 +112,12 @@ def test_config_missing_file(tmp_path):
 def test_apply_overrides_rejects_unknown():
     with pytest.raises(ConfigError, match="overrides: pickup.delta: unknown key"):
         apply_overrides(Config(), {"pickup": {"delta": 1}})
+
+
+def test_area_centre_is_cached_and_a_copy():
+    a = Area("x", ((0, 0), (2, 0), (2, 1), (0, 1)))
+    c = a.centre
+    c[:] = 99.0                                   # the caller's copy: the area is unchanged
+    assert np.allclose(a.centre, [1.0, 0.5])
+    assert a == Area("x", ((0, 0), (2, 0), (2, 1), (0, 1)))   # equality and hash: fields only
+    assert hash(a) == hash(Area("x", ((0, 0), (2, 0), (2, 1), (0, 1))))
