@@ -232,10 +232,12 @@ class MissionRunner:
             self.on_event(line)
 
     def _write_tick(self) -> None:
-        nodes = []
-        for node in self.root.iterate():
-            if node.id in self.snapshot.visited:
-                nodes.append([node.name, node.status.value, node.feedback_message])
+        visited = self.snapshot.visited
+        if any(node_id not in self._nodes for node_id in visited):  # the tree was changed
+            self._nodes = {node.id: node for node in self.root.iterate()}
+        # in the tree's order (a flat walk: py_trees' nested iterate() costs ~4 % of a mission)
+        nodes = [[node.name, node.status.value, node.feedback_message]
+                 for node_id, node in self._nodes.items() if node_id in visited]
         changed = {}
         stream = py_trees.blackboard.Blackboard.activity_stream
         if stream is not None:
