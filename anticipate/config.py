@@ -492,6 +492,10 @@ class PerceptionConfig:
     render_contact_distance: float = 0.8
     """A person or the robot whose centre is this close to a tracked object's footprint is in
     contact with it and may carry or push it: its views are re-rendered while it moves, m."""
+    render_contact_hold: float = 2.0
+    """A mover in contact with an object stays in contact out to this many times
+    ``render_contact_distance`` (hysteresis: the object's track may lag behind it, e.g. the robot
+    pulling a chair backwards)."""
     render_moved_distance: float = 0.1
     """A person or the robot in contact with an object has moved when it travelled this far
     (plus 0.5 m per radian of the robot's turn) since a view's last render, m."""
@@ -499,6 +503,9 @@ class PerceptionConfig:
     """An object that moved is re-rendered at full resolution once the movers in contact with it
     stand still, and retried after this long (then 2, 4 and 8 times as long) until it is seen
     there or its track is dropped, s."""
+    render_settle_checks: int = 2
+    """Settle views of a moved object while a mover is still in contact with it (one standing at
+    a set-down table may still nudge it: lowering, letting go)."""
     object_motion_render_scale: float = 0.5
     """Resolution scale of the views re-rendered while furniture moves (start-up views, views of
     unconfirmed tracks and the settle views of moved objects render at full resolution); 0.5

@@ -148,12 +148,6 @@ that should see it finds nothing (they hide it), m."""
 _TURN_LEVER = 0.5
 _SEARCH_TIME = 10.0
 """How long the views around the movers of a lost moved object are searched, s."""
-_CONTACT_HOLD = 2.0
-"""A mover in contact with an object stays in contact out to this many times
-``render_contact_distance`` (hysteresis: the object's track may lag behind it)."""
-_SETTLE_CHECKS = 2
-"""Settle views of a moved object while a mover is still in contact with it (one standing at a
-set-down table may still nudge it: lowering, letting go)."""
 _GHOST_AGE = 1.0
 """A track not seen for this long while another track is seen now with its identity is a ghost
 left behind by its object, s."""
@@ -559,17 +553,18 @@ class SensorNetwork:
     def contacts(self, now: float) -> dict[int, list[str]]:
         """Movers in contact with each tracked object: ``{track_id: [mover key...]}`` for the
         tracks that have any (centre within ``render_contact_distance`` of the footprint, or
-        within ``_CONTACT_HOLD`` times that for a mover in contact at the previous object update:
+        within ``render_contact_hold`` times that for a mover in contact at the previous object update:
         the robot pulling a chair backwards gets farther from the chair's track while that lags
         behind the chair, and must stay its mover until a render catches up)."""
         reach = self.cfg.render_contact_distance
+        hold = reach * self.cfg.render_contact_hold
         movers = self._keyed_movers(now)
         before = self._contacts_at_update
         out: dict[int, list[str]] = {}
         for t in self.object_tracker.tracks:
             held = before.get(t.track_id, ())
             keys = [k for k, m in movers.items()
-                    if self._footprint_distance(t, m) < (reach * _CONTACT_HOLD if k in held else reach)]
+                    if self._footprint_distance(t, m) < (hold if k in held else reach)]
             if keys:
                 out[t.track_id] = keys
         return out
@@ -860,7 +855,8 @@ class SensorNetwork:
                 self._settle_tries.pop(tid, None)
             elif self._settling.get(tid) in full_views and t.last_update == now:
                 self._settling.pop(tid, None)
-                if tid in self._contacts_at_update and self._settle_tries.get(tid, 0) < _SETTLE_CHECKS:
+                if (tid in self._contacts_at_update
+                        and self._settle_tries.get(tid, 0) < self.cfg.render_settle_checks):
                     continue  # a mover still at it may still nudge it (lowering, letting go):
                     # verified once more after the backed-off settle period
                 self._moved_tracks.discard(tid)
