@@ -57,8 +57,8 @@ cost that falls with the window's pixels (a table 8 m away: ~5 % of them). A mot
 window has no more pixels than the whole image at the motion scale renders at full resolution
 (as cheap, and sharper). A detection that reaches a window edge inside the image is dropped (its
 object goes on beyond the window); a settle view after one that missed its object, start-up and
-search views render the whole image. Only the movers in contact with a window's objects count their motion from a window
-render.
+search views render the whole image. Only the movers in contact with a window's objects count
+their motion from a window render.
 
 An object moved out of its track's association gate between two sightings (a fast push, a carry
 whose views were blocked) keeps its track: an observation naming the object (the detector's
@@ -95,7 +95,7 @@ import numpy as np
 import pybullet as p
 
 from anticipate.config import Config
-from anticipate.geometry import polygon_area, rectangle_corners
+from anticipate.geometry import rectangle_corners
 from anticipate.perception.chairs import detect_chairs
 from anticipate.perception.detector import Detector, SegmentationDetector
 from anticipate.perception.fusion import ObjectTrack, ObjectTracker, fuse_object_observations
@@ -725,18 +725,19 @@ class SensorNetwork:
         v1 = min(i.height, int(math.ceil(window[3] * sy)))
         return i, (u0, v0, u1, v1)
 
-    def _render(self, name: str, scale: float, window: tuple[int, int, int, int] | None = None,
-                movers: set[str] | None = None):
-        """Renders view ``name`` at ``scale``, the whole image or ``window`` of it; the motion
-        of ``movers`` (default: all) counts from now for that view."""
+    def _render(self, name: str, image: CameraIntrinsics,
+                window: tuple[int, int, int, int] | None = None, movers: set[str] | None = None):
+        """Renders view ``name`` as an image of intrinsics ``image`` (see :meth:`_image_window`),
+        the whole of it or its pixel ``window``; the motion of ``movers`` (default: all) counts
+        from now for that view."""
         cam = self.world.cameras[name]
         t0 = time.perf_counter()
-        if scale >= 0.999 and window is None:
+        if image is cam.intrinsics and window is None:
             frame = self.world.render_camera(name)
         else:
-            intr, win = self._image_window(name, scale, window)
-            if win is not None:
-                intr = crop_intrinsics(intr, win)
+            intr = image
+            if window is not None:
+                intr = crop_intrinsics(image, window)
                 self.stats.window_renders += 1
             frame = render_rgbd(self.world.client, cam.pose, intr, cam.near, cam.far,
                                 self.world.label_link, label_id=self.world.label_id,
@@ -798,12 +799,12 @@ class SensorNetwork:
         rendered = []
         for name, scale in jobs:
             window = windows.get(name)
-            frame = self._render(name, scale, window,
-                                 None if window is None else self._view_keys.get(name, set()))
+            image, win = self._image_window(name, scale, window)
+            frame = self._render(name, image, win,
+                                 None if win is None else self._view_keys.get(name, set()))
             rendered.append((self.world.cameras[name], scale, window))
             dets = self.detector.detect(frame)
-            if window is not None:
-                image, win = self._image_window(name, scale, window)
+            if win is not None:
                 dets = [d for d in dets if not self._cut_by_window(d, image, win)]
             table_dets = [d for d in dets if d.cls == "table"]
             t0 = time.perf_counter()
