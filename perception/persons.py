@@ -441,26 +441,6 @@ class TriangulatedPerson:
         return bool(np.all(nv >= 2))
 
 
-def _numpy_sum(values: list[float]) -> float:
-    """``float(np.sum(values))`` of fewer than 16 values in plain Python, summed in numpy's order
-    (sequential below 8 values, else eight partial sums added pairwise)."""
-    n = len(values)
-    if n < 8:
-        total = 0.0 if not n else values[0]
-        for v in values[1:]:
-            total += v
-        return total
-    r = values[:8]
-    i = 8
-    while i < n - n % 8:
-        r = [a + b for a, b in zip(r, values[i:i + 8])]
-        i += 8
-    total = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
-    for v in values[i:]:
-        total += v
-    return total
-
-
 @dataclass
 class PersonTrack:
     """A tracked person: the latest keypoints and a CV Kalman filter on the root."""
@@ -546,25 +526,21 @@ class PersonTracker:
         """Std of a triangulated torso point: per view ``noise_px * distance / f``, combined over
         the views (the depth direction is worse conditioned than the lateral ones; averaging the
         four torso keypoints does not make up for it, so no further reduction)."""
-        if not views:
-            return float("nan")
-        centres = np.array([np.asarray(v.camera_pose, float)[:3, 3] for v in views])
-        focal = np.array([max(1e-6, 0.5 * (v.intrinsics.fx + v.intrinsics.fy)) for v in views])
-        s = self.pixel_noise * np.linalg.norm(centres - point, axis=1) / focal
-        inv = float(np.sum(1.0 / np.maximum(s, 1e-4) ** 2))
-        return 1.0 / math.sqrt(inv) if inv > 0 else float("nan")
+        centres = np.array([np.asarray(v.camera_pose, float)[:3, 3] for v in views]).reshape(-1, 3)
+        focal = np.array([0.5 * (v.intrinsics.fx + v.intrinsics.fy) for v in views], dtype=float)
+        return self._combined_sigma(centres, focal, point)
 
     def _batch_sigma(self, batch: _ViewBatch, views: np.ndarray, point: np.ndarray) -> float:
         """:meth:`_multiview_sigma` of the views ``views`` (indices) of ``batch``."""
-        if not 0 < len(views) < 16:
-            return self._multiview_sigma([batch.views[i] for i in views], point)
-        px, py, pz = point.tolist()
-        terms = []
-        for (tx, ty, tz), (fx, fy) in zip(batch.t[views].tolist(), batch.intr[views, :2].tolist()):
-            dx, dy, dz = tx - px, ty - py, tz - pz
-            s = self.pixel_noise * math.sqrt(dx * dx + dy * dy + dz * dz) / max(1e-6, 0.5 * (fx + fy))
-            terms.append(1.0 / max(s, 1e-4) ** 2)
-        inv = _numpy_sum(terms)
+        return self._combined_sigma(batch.t[views], 0.5 * (batch.intr[views, 0] + batch.intr[views, 1]),
+                                    point)
+
+    def _combined_sigma(self, centres: np.ndarray, focal: np.ndarray, point: np.ndarray) -> float:
+        """The torso point's std from the views' optical centres ``(V, 3)`` and focal lengths."""
+        if len(centres) == 0:
+            return float("nan")
+        s = self.pixel_noise * np.linalg.norm(centres - point, axis=1) / np.maximum(focal, 1e-6)
+        inv = float(np.sum(1.0 / np.maximum(s, 1e-4) ** 2))
         return 1.0 / math.sqrt(inv) if inv > 0 else float("nan")
 
     def update(self, views: list[KeypointView], now: float) -> list[TriangulatedPerson]:

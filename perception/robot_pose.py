@@ -20,6 +20,7 @@ it drives the bounded localization correction of :class:`anticipate.sim.lab.Loca
 from __future__ import annotations
 
 import math
+import statistics
 from dataclasses import dataclass
 
 import numpy as np
@@ -303,15 +304,6 @@ def _refine_stacked(pose: np.ndarray, stacked: dict, iterations: int = 8,
     return x, cov, rms, n_obs, r
 
 
-def _median(values: list[float]) -> float:
-    """``np.median`` of a few floats (infinite when empty)."""
-    if not values:
-        return math.inf
-    v = sorted(values)
-    n = len(v)
-    return v[n // 2] if n % 2 else (v[n // 2 - 1] + v[n // 2]) / 2.0
-
-
 def _batch_observations(batch: _ViewBatch, ref: np.ndarray) -> tuple[np.ndarray, dict]:
     """:func:`_stack_observations` of :func:`_view_observations` of a batch of views: the view
     index of each row and the stacked rows (view by view, keypoints in order)."""
@@ -371,7 +363,8 @@ def robot_pose_from_views(views: list[KeypointView], reference: np.ndarray,
         res = np.full(len(views), np.nan)
         has = counts > 0
         res[has] = np.sqrt(np.add.reduceat(sq, (np.cumsum(counts) - counts)[has]) / counts[has])
-        med = _median([r for r in res.tolist() if math.isfinite(r)])
+        finite = [r for r in res.tolist() if math.isfinite(r)]
+        med = statistics.median(finite) if finite else math.inf
         bad = np.isfinite(res) & (res > outlier_px) & (res > 3.0 * med)
         if bad.any() and (~bad).sum() >= 2:
             kept = [v for v, b in zip(views, bad) if not b]

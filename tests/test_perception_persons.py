@@ -277,15 +277,6 @@ def test_kalman_steps_match_filterpy():
             assert np.array_equal(a.x, b.x) and np.array_equal(a.P, b.P)
 
 
-def test_numpy_order_sum_and_view_sigma():
-    from anticipate.perception.persons import _numpy_sum
-
-    rng = np.random.default_rng(14)
-    for n in range(16):
-        v = (rng.uniform(0, 1, n) * 10.0 ** rng.uniform(-3, 6, n)).tolist()
-        assert _numpy_sum(v) == (float(np.sum(np.array(v))) if n else 0.0)
-
-
 def test_stacked_kalman_updates_match_filterpy():
     from filterpy.kalman import KalmanFilter
 

@@ -387,13 +387,3 @@ def test_fit_with_a_wrong_view_matches_the_per_view_reference():
         assert np.abs(fit.pose - want_pose).max() < 1e-12
         assert np.abs(fit.covariance - want_cov).max() < 1e-12 * np.abs(want_cov).max()
         assert fit.n_views == 4 - len(want_rejected)
-
-
-def test_small_median_is_numpys():
-    from anticipate.perception.robot_pose import _median
-
-    rng = np.random.default_rng(22)
-    for n in range(1, 10):
-        v = rng.normal(size=n).tolist()
-        assert _median(v) == float(np.median(v))
-    assert _median([]) == math.inf
