@@ -289,7 +289,7 @@ class RobotLimits:
     """Simulated physics rate of the PyBullet backend, Hz (positive and finite). The simulator's
     per-step gains, ERPs and settle counts are expressed per second, so 120 and 240 behave alike;
     at 120 a simulated second costs ~14 % less CPU than at 240 in the demo (physics ~30 % less,
-    the per-step controllers half); 240 remains a valid choice."""
+    the per-step controllers called half as often); 240 remains a valid choice."""
     torso_height: float = 0.0
     """Torso lift held by default, m (0: shoulders at 0.85 m, head camera at 1.31 m)."""
     arm_position_gain: float = 0.3
