@@ -1,4 +1,4 @@
-"""Maps the top-level folders of SPEC section 2 onto the ``anticipate`` namespace.
+"""Maps the top-level folders of the repository onto the ``anticipate`` namespace.
 
 ``behaviors/`` installs as ``anticipate.behaviors``, ``perception/`` as ``anticipate.perception``
 and so on, so the repository keeps the layout the specification asks for while the installed
@@ -10,7 +10,7 @@ from pathlib import Path
 from setuptools import find_packages, setup
 
 ROOT = Path(__file__).parent
-TOP_LEVEL = ["behaviors", "trees", "perception", "control", "sim", "robot"]
+TOP_LEVEL = ["robot", "perception", "control", "behaviors", "trees", "sim", "app", "experiments", "testing"]
 
 package_dir = {"anticipate": "anticipate"}
 packages = ["anticipate"] + [f"anticipate.{p}" for p in find_packages(where="anticipate")]

@@ -13,6 +13,8 @@ import sys
 import time
 from pathlib import Path
 
+from anticipate.app.provenance import provenance, stamp_picture
+
 __all__ = ["add_parser", "run", "depth_to_color", "segmentation_to_color"]
 
 
@@ -69,7 +71,7 @@ def _try_add_robot(world):
     """The simulated robot (stepped by the world), or None with a warning when the robot module
     is not available or cannot build the scenario's robot."""
     try:
-        from anticipate.sim.robot import SimRobot  # noqa: PLC0415 - optional, heavy
+        from anticipate.sim.robot import SimRobot  # heavy (pybullet): imported when a robot is wanted
     except ImportError as exc:
         print(f"warning: no simulated robot ({exc}); running the world without a robot",
               file=sys.stderr)
@@ -112,37 +114,33 @@ def _point_head_at_nearest_object(world, robot) -> None:
         robot.look_at_base(local)
 
 
-def _write_frame(out: Path, name: str, frame, cost: float) -> None:
+def _write_frame(out: Path, name: str, frame, cost: float, record: dict) -> None:
     """Writes ``<name>_rgb.png``, ``_depth.png`` and ``_seg.png`` of one RGB-D frame."""
     import cv2
 
-    cv2.imwrite(str(out / f"{name}_rgb.png"), cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))
-    cv2.imwrite(str(out / f"{name}_depth.png"),
-                cv2.cvtColor(depth_to_color(frame.depth), cv2.COLOR_RGB2BGR))
+    images = {"rgb": frame.rgb, "depth": depth_to_color(frame.depth)}
     if frame.segmentation is not None:
-        cv2.imwrite(str(out / f"{name}_seg.png"),
-                    cv2.cvtColor(segmentation_to_color(frame.segmentation), cv2.COLOR_RGB2BGR))
+        images["seg"] = segmentation_to_color(frame.segmentation)
+    for kind, image in images.items():
+        path = out / f"{name}_{kind}.png"
+        cv2.imwrite(str(path), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+        stamp_picture(path, record)
     seen = sorted({f"{c}:{o}" for c, o in frame.instance_labels.values() if c != "wall"})
     print(f"wrote {name}_rgb/_depth/_seg.png ({frame.intrinsics.width}x"
           f"{frame.intrinsics.height}, {cost * 1000:.0f} ms): {', '.join(seen) or 'nothing'}")
 
 
 def run(args) -> int:
-    import cv2
     import numpy as np
-    from anticipate.errors import UserError
-    from anticipate.scenario import load_scenario
-    from anticipate.sim.topdown import save_topdown
-    from anticipate.sim.world import SimWorld
 
-    if not np.isfinite(args.seconds) or args.seconds < 0:
-        raise UserError(f"--seconds: must be a finite number >= 0, got {args.seconds}")
+    from anticipate.errors import UserError
+    from anticipate.scenario import MAX_SEED, TIME_LIMIT_RANGE, load_scenario
+    from anticipate.validation import check_number
+
+    check_number(args.seconds, 0.0, TIME_LIMIT_RANGE[1], where="--seconds", unit="s")
+    if args.seed is not None:
+        check_number(args.seed, 0, MAX_SEED, where="--seed")
     scenario = load_scenario(args.scenario)
-    out = Path(args.out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UserError(f"--out: cannot create {out}: {exc.strerror}") from None
     if args.cameras:
         names = [c.strip() for c in args.cameras.split(",") if c.strip()]
         known = [c.name for c in scenario.cameras]
@@ -151,8 +149,19 @@ def run(args) -> int:
                 raise UserError(f"--cameras: no camera {n!r} in {scenario.name} (known: {', '.join(known)})")
     else:
         names = [c.name for c in scenario.cameras]
+    # the simulator only once the inputs are valid (importing pybullet prints a line)
+    from anticipate.sim.topdown import save_topdown
+    from anticipate.sim.world import SimWorld
+
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"--out: cannot create {out}: {exc.strerror}") from None
 
     world = SimWorld(scenario, gui=args.gui, seed=args.seed)
+    record = provenance("anticipate.picture", scenario=scenario, scenario_name=scenario.name,
+                        seed=world.seed, extra={"seconds": args.seconds})
     try:
         robot = _try_add_robot(world)
         has_robot = robot is not None
@@ -170,8 +179,9 @@ def run(args) -> int:
             if k % record_every == 0:
                 for pid, person in world.people.items():
                     paths[pid].append(person.pose()[:2])
-                if has_robot:
-                    robot_path.append(world.robot_pose()[:2])
+                pose_now = world.robot_pose() if has_robot else None
+                if pose_now is not None:
+                    robot_path.append(pose_now[:2])
             world.step(1)
             if (k + 1) % progress_every == 0 or k + 1 == total:
                 wall = time.perf_counter() - t0
@@ -189,15 +199,16 @@ def run(args) -> int:
                      robot_path=np.asarray(robot_path) if robot_path else None,
                      title=f"{scenario.name} at t = {world.time:.1f} s"
                            + ("" if has_robot else " (no robot)"))
+        stamp_picture(out / "topdown.png", record)
         print(f"wrote {out / 'topdown.png'}")
         for name in names:
             t = time.perf_counter()
             frame = world.render_camera(name)
-            _write_frame(out, name, frame, time.perf_counter() - t)
+            _write_frame(out, name, frame, time.perf_counter() - t, record)
         if has_robot and hasattr(robot, "render_head_camera"):
             t = time.perf_counter()
             frame = robot.render_head_camera(stamp=world.time)
-            _write_frame(out, "head", frame, time.perf_counter() - t)
+            _write_frame(out, "head", frame, time.perf_counter() - t, record)
     finally:
         world.close()
     return 0

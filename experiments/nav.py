@@ -3,7 +3,7 @@
 For each robot model (``tiago``, ``hsr``) and seed, three runs of the ``corner`` scenario:
 
 1. without a person (the reference time to goal, and the robot's nominal timeline);
-2. with the person and anticipation (:func:`anticipate.trees.nav_experiment.create_nav_experiment`
+2. with the person and anticipation (:func:`anticipate.experiments.nav_experiment.create_nav_experiment`
    with Algorithm 1's virtual cloud of predicted persons in the local cost map);
 3. with the person, without anticipation (the same navigator; the cost map holds only the
    robot's own laser).
@@ -13,7 +13,7 @@ The seed varies the person (:func:`crossing_plan`): walking speed (0.8-1.6 m/s),
 robot, on its nominal timeline, is ``lead`` (1-2 m) before the point where the walk crosses the
 robot's path. Everything else is equal between the two arms of a seed.
 
-Metrics (SPEC section 9) come from GROUND TRUTH only (the robot's true pose, the person's
+Metrics come from GROUND TRUTH only (the robot's true pose, the person's
 simulated keypoints): clearance = min over the run of the distance from the robot's centre to the
 nearest ground-projected keypoint, minus the robot radius; a collision is clearance <= 0; time to
 goal; path length.
@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import multiprocessing
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -31,11 +32,16 @@ from typing import Any
 
 import numpy as np
 
-from anticipate.bench.common import format_table, progress, write_bench_json
+from anticipate.app.metrics import ClearanceMonitor, PathMonitor
+from anticipate.app.runner import MissionRunner
+from anticipate.behaviors.common import Keys
 from anticipate.config import Config, apply_overrides, load_config
 from anticipate.errors import UserError
-from anticipate.metrics import ClearanceMonitor, PathMonitor
-from anticipate.scenario import PersonSpec, Scenario, WaypointSpec, load_scenario
+from anticipate.experiments.common import format_table, progress, write_bench_json
+from anticipate.experiments.nav_experiment import create_nav_experiment
+from anticipate.scenario import load_scenario
+from anticipate.scenario_specs import PERSON_SPEED_RANGE, PersonSpec, Scenario, WaypointSpec
+from anticipate.sim.lab import build_lab
 
 __all__ = [
     "ROBOTS",
@@ -64,8 +70,8 @@ NAV_BENCH_OVERRIDES: dict[str, Any] = {"alg1": {"safety_margin": 0.8}}
 0.8 m of clearance with anticipation: Algorithm 1's safety margin is that distance (the paper's
 0.3 m default kept the paper's TIAGo at 0.50 m worst case); the baseline never uses it."""
 
-SPEED_RANGE = (0.8, 1.6)
-"""Walking speed of the person, m/s (SPEC section 7)."""
+SPEED_RANGE = PERSON_SPEED_RANGE
+"""Walking speed of the person, m/s: any speed a scenario's walker may have."""
 LEAD_RANGE = (1.0, 2.0)
 """Distance of the robot (on its nominal timeline) before the crossing point when the person
 steps out from behind the occluder, m."""
@@ -299,10 +305,6 @@ def run_corner(scenario: Scenario, config: Config, *, anticipation: bool, seed: 
         arm: Label of the record (default from ``anticipation`` and whether people exist).
         max_time: Simulated time limit, s (default: the scenario's).
     """
-    from anticipate.behaviors.common import Keys
-    from anticipate.runner import MissionRunner
-    from anticipate.sim.lab import build_lab
-    from anticipate.trees.nav_experiment import create_nav_experiment
 
     if arm is None:
         arm = "no_person" if not scenario.people else ("anticipation" if anticipation else "baseline")
@@ -343,12 +345,12 @@ def run_corner(scenario: Scenario, config: Config, *, anticipation: bool, seed: 
 # ---- the experiment ------------------------------------------------------------------------
 def bench_config(path: str | None) -> Config:
     """Defaults, then :data:`NAV_BENCH_OVERRIDES`, then the ``--config`` file."""
-    base = apply_overrides(Config(), NAV_BENCH_OVERRIDES, "anticipate.bench.nav")
+    base = apply_overrides(Config(), NAV_BENCH_OVERRIDES, "anticipate.experiments.nav")
     return load_config(path, base=base) if path else base
 
 
 def summarise_runs(records: list[RunRecord]) -> dict[str, float]:
-    """The flat ``metrics`` of SPEC section 10 (and a few more) from the person runs."""
+    """The flat ``metrics`` (and a few more) from the person runs."""
     metrics: dict[str, float] = {}
     for robot in ROBOTS:
         for arm in ARMS:
@@ -384,7 +386,7 @@ def _table(metrics: dict[str, float]) -> str:
     cols = [(robot, arm) for robot in ROBOTS for arm in ARMS]
     header = ["", *[f"{robot} {'antic.' if arm == 'anticipation' else 'baseline'}"
                     for robot, arm in cols]]
-    rows = [
+    rows: list[list[object]] = [
         ["clearance avg. [m]", *[metrics[f"{r}_{a}_clearance_mean_m"] for r, a in cols]],
         ["clearance worst [m]", *[metrics[f"{r}_{a}_clearance_worst_m"] for r, a in cols]],
         ["collisions", *[int(metrics[f"{r}_{a}_collisions"]) for r, a in cols]],
@@ -457,7 +459,7 @@ def run(args) -> dict:
     scenario = load_scenario(scenario_ref)     # bad input fails here, before any worker starts
     _crosser(scenario)
     _path_line(scenario)
-    bench_config(config_path)
+    config = bench_config(config_path)
     jobs = [(robot, seed) for robot in ROBOTS for seed in range(first_seed, first_seed + runs)]
     workers = min(bench_jobs(), len(jobs))
     progress(f"bench nav: {len(jobs)} robot x seed cases, 3 runs each, {workers} worker(s)")
@@ -473,7 +475,6 @@ def run(args) -> dict:
         for n, (robot, seed) in enumerate(jobs, 1):
             report((robot, seed), run_seed(scenario_ref, config_path, robot, seed), n)
     else:
-        import multiprocessing
 
         ctx = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
@@ -488,7 +489,8 @@ def run(args) -> dict:
           "keypoint - robot radius)")
     print(_table(metrics))
     doc = write_bench_json(getattr(args, "out", None), "nav", metrics,
-                           scenario=scenario.name, runs_per_condition=runs, first_seed=first_seed,
+                           scenario=scenario.name, config=config, seed=first_seed, scenario_data=scenario,
+                           runs_per_condition=runs, first_seed=first_seed,
                            wall_time_s=round(time.perf_counter() - w0, 1),
                            config_overrides=NAV_BENCH_OVERRIDES,
                            runs=[r.as_dict() for r in records], references=references)

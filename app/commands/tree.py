@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from anticipate.app.provenance import provenance, stamp_picture
 from anticipate.errors import UserError
 
 __all__ = ["add_parser", "run"]
@@ -53,5 +54,7 @@ def run(args) -> int:
             sys.stdout.write(tree_text(root, "ascii") + "\n")
         return 0
     how = write_tree(root, args.out, fmt)
+    stamp_picture(args.out, provenance("anticipate.picture", config=config,
+                                       extra={"tree": args.name, "baseline": args.baseline}))
     print(f"wrote {args.out}" + (f" (drawn with {how})" if how != "text" else ""))
     return 0

@@ -1,4 +1,4 @@
-"""Metrics of SPEC section 9, computed from simulator ground truth (never fed back to the robot).
+"""The experiments' metrics, computed from simulator ground truth (never fed back to the robot).
 
 - Clearance: minimum over a run of (distance from the robot's centre to the nearest
   ground-projected keypoint of any person) - robot radius; a collision is clearance <= 0.

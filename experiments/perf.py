@@ -1,4 +1,4 @@
-"""Performance figures of `anticipate bench perf` (SPEC section 11 budgets).
+"""Performance figures of `anticipate bench perf` (and their budgets).
 
 Each ``bench_*`` function returns a flat ``{name: number}`` dict for the ``metrics`` object.
 """
@@ -8,13 +8,26 @@ from __future__ import annotations
 import time
 
 import numpy as np
+import pybullet as p
+
+from anticipate.config import Alg1Config, Config
+from anticipate.control.anticipation import (
+    anticipatory_cost_points,
+    naive_anticipatory_cost_points,
+)
+from anticipate.experiments.common import format_table, progress, write_bench_json
+from anticipate.experiments.profiling import bench_tick
+from anticipate.perception.detector import SegmentationDetector
+from anticipate.perception.tables import detect_tables
+from anticipate.scenario import load_scenario
+from anticipate.scene import NUM_KEYPOINTS, Person
+from anticipate.sim.lab import build_lab
+from anticipate.sim.world import SimWorld
 
 __all__ = ["bench_alg1", "bench_table_view", "bench_sim_step", "StepSplit", "run"]
 
 
 def _alg1_scene(num_persons: int, seed: int = 0):
-    from anticipate.scene import NUM_KEYPOINTS, Person
-
     rng = np.random.default_rng(seed)
     persons = []
     for i in range(num_persons):
@@ -27,18 +40,13 @@ def _alg1_scene(num_persons: int, seed: int = 0):
 
 
 def bench_alg1(repeats: int = 200) -> dict:
-    """Algorithm 1 for 10 persons x 17 keypoints x 9 steps (the SPEC budget case).
+    """Algorithm 1 for 10 persons x 17 keypoints x 9 steps (the budget case).
 
     Returns:
         ``alg1_median_ms``: median wall time of the vectorised function, ms;
         ``alg1_naive_ratio``: median time of the per-point loop over the vectorised one, measured
         in the same run; ``alg1_points``: size of the point cloud.
     """
-    from anticipate.config import Alg1Config
-    from anticipate.control.anticipation import (
-        anticipatory_cost_points,
-        naive_anticipatory_cost_points,
-    )
 
     cfg = Alg1Config()
     persons = _alg1_scene(10)
@@ -64,7 +72,7 @@ def bench_alg1(repeats: int = 200) -> dict:
 
 
 def bench_table_view(scenario: str = "lab", repeats: int = 5, seed: int = 0) -> dict:
-    """Edge-sensor table pose per table per 640x480 view, rendering excluded (SPEC section 11).
+    """Edge-sensor table pose per table per 640x480 view, rendering excluded.
 
     Renders every external camera of ``scenario`` once, then times the table pipeline
     (:func:`anticipate.perception.tables.detect_tables`, ICP included) on each view ``repeats``
@@ -74,15 +82,10 @@ def bench_table_view(scenario: str = "lab", repeats: int = 5, seed: int = 0) -> 
         ``table_ms_per_view`` (median over views and repeats, ms per table) and
         ``table_views`` (views that saw at least one table).
     """
-    from anticipate.config import Config
-    from anticipate.perception.detector import SegmentationDetector
-    from anticipate.perception.tables import detect_tables
-    from anticipate.scenario import load_scenario
-    from anticipate.sim.world import SimWorld
 
     config = Config()
     scen = load_scenario(scenario)
-    sizes = {f.object_id: tuple(f.size) for f in scen.furniture}
+    sizes = {f.object_id: f.size for f in scen.furniture}
     detector = SegmentationDetector(classes=("table",))
     per_table: list[float] = []
     views = 0
@@ -182,9 +185,6 @@ def bench_sim_step(scenario: str = "lab", seconds: float = 10.0, seed: int = 0) 
         ``.ci/install-pybullet``) and the per-step cost split of those ``seconds`` (:class:`StepSplit`:
         ``split_<part>_ms_per_s``, wall ms per simulated second).
     """
-    import pybullet as p
-
-    from anticipate.sim.lab import build_lab
 
     with build_lab(scenario, seed=seed) as lab:
         world = lab.world
@@ -221,8 +221,6 @@ def bench_sim_step(scenario: str = "lab", seconds: float = 10.0, seed: int = 0) 
 def run(args) -> dict:
     """``anticipate bench perf``: Alg. 1, the mission-tree tick, the table pipeline and the
     simulated lab's cost per simulated second."""
-    from anticipate.bench.common import format_table, progress, write_bench_json
-    from anticipate.trees.profiling import bench_tick
 
     progress("perf: Algorithm 1 (10 persons x 17 keypoints x 9 steps)")
     metrics = dict(bench_alg1(repeats=200 if args.runs is None else max(args.runs, 10)))
@@ -242,7 +240,7 @@ def run(args) -> dict:
         verdict = "" if budget is None else ("ok" if metrics[name] <= budget else "OVER")
         rows.append([name, metrics[name], "" if budget is None else f"<= {budget}", verdict])
     print(format_table(["figure", "value", "budget", ""], rows))
-    return write_bench_json(args.out, "perf", metrics)
+    return write_bench_json(args.out, "perf", metrics, scenario=args.scenario or "lab", seed=args.seed)
 
 
 if __name__ == "__main__":  # pragma: no cover - manual run

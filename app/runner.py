@@ -22,9 +22,10 @@ import json
 import logging
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import py_trees
@@ -36,10 +37,10 @@ from anticipate.errors import UserError
 from anticipate.robot.interface import RobotInterface
 from anticipate.scene import Layout, Slot
 
-__all__ = ["RunResult", "MissionRunner", "read_recording", "to_jsonable"]
+__all__ = ["RunResult", "MissionRunner", "read_recording", "read_recording_header", "to_jsonable"]
 
 _OWNED_PREFIXES = ("/mission/", "/task/")
-_log = logging.getLogger("anticipate.runner")
+_log = logging.getLogger("anticipate.app.runner")
 
 
 @dataclass
@@ -95,7 +96,19 @@ def to_jsonable(value: Any, depth: int = 0) -> Any:
 def read_recording(path: str | Path) -> list[dict]:
     """The ticks of a recording, one dict per tick: ``tick``, ``time``, ``status``, ``nodes``
     (``[name, status, feedback]`` of every node that ran, in tree order) and ``blackboard``
-    (``{key: value}`` of the keys that changed during the tick)."""
+    (``{key: value}`` of the keys that changed during the tick). The header line
+    (:func:`read_recording_header`) is not among them."""
+    return [line for line in _recording_lines(path) if "provenance" not in line]
+
+
+def read_recording_header(path: str | Path) -> dict | None:
+    """The provenance record of a recording's first line (:mod:`anticipate.app.provenance`);
+    ``None`` for a recording written without one."""
+    lines = _recording_lines(path)
+    return lines[0]["provenance"] if lines and "provenance" in lines[0] else None
+
+
+def _recording_lines(path: str | Path) -> list[dict]:
     path = Path(path)
     try:
         lines = path.read_text().splitlines()
@@ -114,8 +127,8 @@ def read_recording(path: str | Path) -> list[dict]:
 
 class _Tree(py_trees.trees.BehaviourTree):
     """py_trees' tree without its walk over every node after each tick for ``full`` visitors
-    when it has none (the runner's snapshot visitor sees only the nodes ticked): that walk,
-    through the mission's ~160 nodes and their nesting, cost ~10 ms per simulated second."""
+    when it has none: the runner's snapshot visitor sees only the nodes ticked, and the walk
+    through every node of the mission would be paid on every tick."""
 
     def tick(self, pre_tick_handler=None, post_tick_handler=None) -> None:
         if any(visitor.full for visitor in self.visitors):
@@ -151,13 +164,16 @@ class MissionRunner:
             (:func:`anticipate.trees.mission_blackboard`). Earlier ``/mission/`` and ``/task/``
             values are cleared first.
         record_path: Write a JSON-lines recording of every tick here.
+        record_header: The provenance record (:func:`anticipate.app.provenance.provenance`) the
+            recording's first line holds as ``{"provenance": ...}``.
         on_event: Called with each progress line (``placed table_2 in slot T1 ...``).
     """
 
     def __init__(self, tree_root: py_trees.behaviour.Behaviour, robot: RobotInterface,
                  config: Config | None = None, blackboard_init: dict | None = None,
                  record_path: str | Path | None = None,
-                 on_event: Callable[[str], None] | None = None):
+                 on_event: Callable[[str], None] | None = None,
+                 record_header: dict | None = None):
         self.config = config or Config()
         self.robot = robot
         self.root = tree_root
@@ -170,7 +186,7 @@ class MissionRunner:
         for key in list(py_trees.blackboard.Blackboard.storage):
             if key.startswith(_OWNED_PREFIXES):
                 py_trees.blackboard.Blackboard.unset(key)
-        init = {Keys.FAILURE: None, Keys.FAILURE_MESSAGE: None, Keys.EVENTS: [], Keys.PLACEMENTS: []}
+        init: dict[str, Any] = {Keys.FAILURE: None, Keys.FAILURE_MESSAGE: None, Keys.EVENTS: [], Keys.PLACEMENTS: []}
         init.update(blackboard_init or {})
         for key, value in init.items():
             self._bb.register_key(key, access=py_trees.common.Access.WRITE)
@@ -190,6 +206,8 @@ class MissionRunner:
             path = Path(record_path)
             path.parent.mkdir(parents=True, exist_ok=True)
             self._record = path.open("w")
+            if record_header is not None:
+                self._record.write(json.dumps({"provenance": record_header}) + "\n")
             py_trees.blackboard.Blackboard.enable_activity_stream(maximum_size=100000)
 
     # ---- tick handlers ------------------------------------------------------------------
@@ -235,7 +253,7 @@ class MissionRunner:
         visited = self.snapshot.visited
         if any(node_id not in self._nodes for node_id in visited):  # the tree was changed
             self._nodes = {node.id: node for node in self.root.iterate()}
-        # in the tree's order (a flat walk: py_trees' nested iterate() costs ~4 % of a mission)
+        # in the tree's order, by a flat walk (py_trees' nested iterate() per tick is dearer)
         nodes = [[node.name, node.status.value, node.feedback_message]
                  for node_id, node in self._nodes.items() if node_id in visited]
         changed = {}
@@ -256,6 +274,7 @@ class MissionRunner:
                 diff[key] = js
         line = {"tick": self.ticks, "time": round(self.robot.now(), 4),
                 "status": self.root.status.value, "nodes": nodes, "blackboard": diff}
+        assert self._record is not None
         self._record.write(json.dumps(line) + "\n")
 
     # ---- running ------------------------------------------------------------------------
@@ -327,7 +346,7 @@ class MissionRunner:
             self._record = None
             py_trees.blackboard.Blackboard.disable_activity_stream()
 
-    def __enter__(self) -> "MissionRunner":
+    def __enter__(self) -> MissionRunner:
         return self
 
     def __exit__(self, *exc) -> None:

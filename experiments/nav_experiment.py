@@ -3,12 +3,10 @@
 from __future__ import annotations
 
 import py_trees
-from py_trees.common import ParallelPolicy
-from py_trees.composites import Parallel
 
-from anticipate.behaviors.anticipation import ProjectPredictedPersons
 from anticipate.behaviors.common import Keys
 from anticipate.config import Config
+from anticipate.trees.mission import beside_person_prediction
 from anticipate.trees.navigation import create_navigation_subtree
 
 __all__ = ["create_nav_experiment"]
@@ -34,10 +32,5 @@ def create_nav_experiment(config: Config | None = None, anticipation: bool = Tru
     """
     cfg = config or Config()
     navigate = create_navigation_subtree("Navigate to goal", goal_key, cfg)
-    children: list[py_trees.behaviour.Behaviour] = []
-    if anticipation:
-        children.append(ProjectPredictedPersons("Project predicted persons", cfg))
-    children.append(navigate)
-    return Parallel("Corner run" if anticipation else "Corner run (baseline)",
-                    policy=ParallelPolicy.SuccessOnSelected([navigate], synchronise=False),
-                    children=children)
+    return beside_person_prediction("Corner run" if anticipation else "Corner run (baseline)", navigate,
+                                    cfg, anticipation)

@@ -1,9 +1,12 @@
-"""The ``anticipate`` console script (SPEC section 10).
+"""The ``anticipate`` console script.
 
-Each subcommand lives in :mod:`anticipate.commands` as a module with ``add_parser(subparsers)``
+Each subcommand lives in :mod:`anticipate.app.commands` as a module with ``add_parser(subparsers)``
 and ``run(args) -> int``; they are imported only when used so that ``anticipate tree show`` does
-not pay for PyBullet or rclpy. Errors the user can fix (:class:`anticipate.errors.UserError`) print
-one line and exit with status 2, without a traceback.
+not pay for PyBullet or rclpy. Every command reads and validates all its input files (config,
+scenario, layout, ROS 2 config) and options before anything runs. Errors the user can fix
+(:class:`anticipate.errors.UserError`, among them every
+:class:`~anticipate.errors.ValidationError`) print one line and exit with status 2, without a
+traceback.
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ from anticipate.errors import UserError
 
 __all__ = ["main", "COMMANDS"]
 
-#: Subcommand name -> module under ``anticipate.commands``.
+#: Subcommand name -> module under ``anticipate.app.commands``.
 COMMANDS: dict[str, str] = {
     "demo": "demo",
     "bench": "bench",
@@ -36,9 +39,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
     for name, module in COMMANDS.items():
         try:
-            mod = importlib.import_module(f"anticipate.commands.{module}")
+            mod = importlib.import_module(f"anticipate.app.commands.{module}")
         except ModuleNotFoundError as exc:
-            if exc.name == f"anticipate.commands.{module}":
+            if exc.name == f"anticipate.app.commands.{module}":
                 continue
             raise
         mod.add_parser(sub, name)
@@ -51,7 +54,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except UserError as err:
-        print(f"anticipate {args.command}: error: {err}", file=sys.stderr)
+        message = " ".join(str(err).split())  # one line, whatever the message holds
+        print(f"anticipate {args.command}: error: {message}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)

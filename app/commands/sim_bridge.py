@@ -92,7 +92,7 @@ def prepare_ros2(domain_arg: int | None) -> int:
     """
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     domain = domain_from_args(domain_arg)
-    from anticipate.robot.ros2 import check_rclpy
+    from anticipate.robot.ros2.environment import check_rclpy
 
     reason = check_rclpy()
     if reason:
@@ -101,19 +101,27 @@ def prepare_ros2(domain_arg: int | None) -> int:
 
 
 def run(args) -> int:
-    domain = prepare_ros2(args.domain_id)
     from anticipate.config import load_config
-    from anticipate.robot.ros2.bridge import SimBridge
     from anticipate.robot.ros2.config import load_ros2_config
-    from anticipate.sim.lab import build_lab
+    from anticipate.scenario import MAX_SEED, TIME_LIMIT_RANGE, load_scenario
+    from anticipate.validation import check_number
 
+    # every input is read and validated before DDS or the lab start
     config = load_config(args.config)
     ros = load_ros2_config(args.ros_config)
-    lab = build_lab(args.scenario, config, seed=args.seed, gui=args.gui,
-                    cocarrier=not args.no_cocarrier)
+    scenario = load_scenario(args.scenario)
+    if args.seed is not None:
+        check_number(args.seed, 0, MAX_SEED, where="--seed")
+    if args.duration is not None:
+        check_number(args.duration, 0.0, TIME_LIMIT_RANGE[1], where="--duration", unit="s")
+    domain = prepare_ros2(args.domain_id)
+    from anticipate.sim.lab import build_lab
+    from anticipate.sim.ros2.bridge import SimBridge
+
+    lab = build_lab(scenario, config, seed=args.seed, gui=args.gui, cocarrier=not args.no_cocarrier)
     stop = {"now": False}
 
-    def on_signal(signum, frame) -> None:  # noqa: ARG001
+    def on_signal(signum, frame) -> None:
         stop["now"] = True
 
     signal.signal(signal.SIGTERM, on_signal)

@@ -1,4 +1,4 @@
-"""``report.json`` of ``anticipate demo`` and ``anticipate run`` (SPEC section 10), one builder
+"""``report.json`` of ``anticipate demo`` and ``anticipate run`` (its keys in ``docs/architecture.md``), one builder
 for both so the two reports always have the same keys.
 
 In process (``demo``)::
@@ -28,21 +28,23 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
+from anticipate.app.metrics import ClearanceMonitor
 from anticipate.errors import UserError
 from anticipate.geometry import yaw_error_symmetric
-from anticipate.metrics import ClearanceMonitor
+from anticipate.robot.model import TIAGO
 from anticipate.scene import Layout, ObjectClass, Slot
 
 __all__ = ["build_report", "write_report", "GroundTruthRecorder", "REPORT_KEYS"]
 
 REPORT_KEYS = ("status", "tables_placed", "chairs_placed", "placements", "min_clearance_m",
                "collisions", "sim_time_s", "wall_time_s", "rtf")
-"""The keys SPEC section 10 requires (every report has more)."""
+"""The keys every report has (most have more)."""
 
 
 def _number(value: Any, digits: int = 4) -> float | None:
@@ -80,7 +82,7 @@ def build_report(result, lab=None, *, slots: Layout | Sequence[Slot] | None = No
     """The report of one run, JSON-ready (NaN and inf become null).
 
     Args:
-        result: The :class:`~anticipate.runner.RunResult` (status, failure, placements, times).
+        result: The :class:`~anticipate.app.runner.RunResult` (status, failure, placements, times).
         lab: The :class:`~anticipate.sim.lab.SimLab` of an in-process run: its scenario's layout
             gives the slots and ``lab.world.object_pose`` the true object poses. None over ROS.
         slots: The layout the mission started from (default: the lab scenario's).
@@ -129,8 +131,8 @@ def build_report(result, lab=None, *, slots: Layout | Sequence[Slot] | None = No
         "tables_placed": counts.get("table", 0),
         "chairs_placed": counts.get("chair", 0),
         "placements": placements,
-        "min_clearance_m": _number(clearance.min_clearance) if has_clearance else None,
-        "collisions": int(clearance.collisions) if has_clearance else None,
+        "min_clearance_m": _number(clearance.min_clearance) if clearance is not None and has_clearance else None,
+        "collisions": int(clearance.collisions) if clearance is not None and has_clearance else None,
         "sim_time_s": _number(sim, 3),
         "wall_time_s": _number(wall, 3),
         "rtf": _number(sim / wall, 3) if wall > 0 else None,
@@ -173,7 +175,7 @@ def write_report(path: str | Path, report: Mapping[str, Any]) -> Path:
 class GroundTruthRecorder:
     """Collects the bridge's ``/sim/ground_truth`` messages for the report (never for control).
 
-    Feed it the decoded messages (:func:`anticipate.robot.ros2.bridge.parse_ground_truth`) with
+    Feed it the decoded messages (:func:`anticipate.sim.ros2.ground_truth.parse_ground_truth`) with
     :meth:`update`; it keeps the newest object poses, the first and last simulated stamps and a
     :class:`ClearanceMonitor` over all of them.
 
@@ -194,7 +196,9 @@ class GroundTruthRecorder:
         stamp = float(data["stamp"])
         robot = data["robot"]
         if self.clearance is None:
-            radius = self.robot_radius if self.robot_radius is not None else float(robot.get("radius", 0.27))
+            radius = self.robot_radius
+            if radius is None:
+                radius = float(robot.get("radius", TIAGO.footprint_radius))
             self.clearance = ClearanceMonitor(radius)
         keypoints = [np.asarray(p["keypoints"], dtype=float).reshape(-1, 3) for p in data["persons"]]
         self.clearance.update(np.asarray(robot["pose"], dtype=float)[:2], [k for k in keypoints if k.size])

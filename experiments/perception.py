@@ -11,7 +11,7 @@ Per run (one seed): the ``lab`` scenario with every piece of furniture jittered 
   scripted walkers (each track matched to the nearest true person);
 * the robot, short: driven on an arc for 6 s; the odometry error, the sensor network's external
   pose error and the error of the localization corrected by
-  :class:`anticipate.sim.lab.LocalizationCorrector` (``robot_odom_median_m``,
+  :class:`anticipate.perception.localization_corrector.LocalizationCorrector` (``robot_odom_median_m``,
   ``robot_external_median_m``, ``robot_corrected_median_m``);
 * the robot, long (``long_drive_s``, 80 s by default): a loop through the empty layout area
   (rounded rectangle x 8-14.5 m, y 2-7.5 m, ~24 m a lap, 0.45 m/s), driven by a pure-pursuit
@@ -33,13 +33,19 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
-from anticipate.bench.common import format_table, progress, write_bench_json
 from anticipate.config import Config, load_config
+from anticipate.experiments.common import format_table, progress, write_bench_json
 from anticipate.geometry import inverse_transform_points, yaw_error_symmetric
+from anticipate.perception.grasp import perceive_grasp
+from anticipate.perception.localization_corrector import LocalizationCorrector
+from anticipate.scenario import load_scenario
+from anticipate.sim.robot import SimRobot
+from anticipate.sim.sensor_network import SensorNetwork
+from anticipate.sim.world import SimWorld
 
 __all__ = ["run_perception_bench", "run", "LONG_DRIVE_DRIFT", "LONG_DRIVE_LOOP", "long_drive"]
 
@@ -69,9 +75,6 @@ def _jittered(scenario, seed: int):
 
 
 def _make_world(scenario, config, seed):
-    from anticipate.sim.robot import SimRobot
-    from anticipate.sim.world import SimWorld
-
     world = SimWorld(scenario, seed=seed, config=config)
     robot = SimRobot(world.client, scenario.robot.model, start_pose=scenario.robot.start,
                      config=config, rng=np.random.default_rng(seed), label_fn=world.label_link,
@@ -83,7 +86,6 @@ def _make_world(scenario, config, seed):
 
 def _grasp_errors(scenario, config, seed) -> list[float]:
     """Head-camera grasp perception in front of table_4 and behind chair_1 (see module doc)."""
-    from anticipate.perception.grasp import perceive_grasp
 
     errors = []
     cfg = config.perception
@@ -166,6 +168,12 @@ def _pure_pursuit(belief, path, index: int, speed: float, lookahead: float = 0.6
     return vx, omega, index
 
 
+def _pose_error(pose: np.ndarray, truth: np.ndarray) -> list[float]:
+    """``[translation error (m), absolute yaw error (rad)]`` of ``pose`` against ``truth``."""
+    return [float(np.hypot(*(pose[:2] - truth[:2]))),
+            abs(float(math.remainder(pose[2] - truth[2], 2 * math.pi)))]
+
+
 def long_drive(scenario, config: Config, seed: int, duration: float = 80.0, speed: float = 0.45,
                drift=LONG_DRIVE_DRIFT, correction: bool = True) -> dict:
     """The long drifting drive of the module docstring for one seed.
@@ -176,8 +184,6 @@ def long_drive(scenario, config: Config, seed: int, duration: float = 80.0, spee
         ``"t"``, ``"drift"`` (the odometry errors used), ``"max_step"`` ``(m, rad)``,
         ``"rejected"`` and ``"corrections"``.
     """
-    from anticipate.sim.lab import LocalizationCorrector
-    from anticipate.sim.sensor_network import SensorNetwork
 
     cfg = dataclasses.replace(config, perception=dataclasses.replace(
         config.perception, person_rate=0.0, object_rate=0.0))
@@ -192,7 +198,7 @@ def long_drive(scenario, config: Config, seed: int, duration: float = 80.0, spee
         index = 0
         t_, odo, cor, ext = [], [], [], []
         steps = max(1, int(round(0.2 / world.dt)))
-        for k in range(int(round(duration / 0.2))):
+        for _ in range(int(round(duration / 0.2))):
             vx, omega, index = _pure_pursuit(robot.estimated_pose(), path, index, speed)
             robot.set_base_velocity(vx, 0.0, omega)
             for _ in range(steps // 8):
@@ -203,15 +209,11 @@ def long_drive(scenario, config: Config, seed: int, duration: float = 80.0, spee
             world.step(steps % 8)
             truth = robot.ground_truth_pose()
 
-            def err(pose):
-                return [float(np.hypot(*(pose[:2] - truth[:2]))),
-                        abs(float(math.remainder(pose[2] - truth[2], 2 * math.pi)))]
-
             t_.append(world.time)
-            odo.append(err(robot.odometry_pose()))
-            cor.append(err(robot.estimated_pose()))
+            odo.append(_pose_error(robot.odometry_pose(), truth))
+            cor.append(_pose_error(robot.estimated_pose(), truth))
             st = sn.robot_tracker.state(world.time)
-            ext.append(err(st.pose) if st is not None else [math.nan, math.nan])
+            ext.append(_pose_error(st.pose, truth) if st is not None else [math.nan, math.nan])
         return {"t": np.array(t_), "odom": np.array(odo), "corrected": np.array(cor),
                 "external": np.array(ext), "drift": (lin, rot, yaw_per_m),
                 "max_step": tuple(corrector.max_step) if corrector is not None else (0.0, 0.0),
@@ -224,7 +226,7 @@ def long_drive(scenario, config: Config, seed: int, duration: float = 80.0, spee
 def run_perception_bench(runs: int = 3, seeds: Sequence[int] | None = None, out: str | None = None,
                          config: Config | None = None, scenario: str = "lab",
                          long_drive_s: float = 80.0) -> dict:
-    """Runs the perception benchmark (module docstring) and writes the JSON of SPEC section 10.
+    """Runs the perception benchmark (module docstring) and writes the bench JSON.
 
     Args:
         runs: Number of runs (seeds ``0..runs-1`` unless ``seeds`` is given).
@@ -238,14 +240,15 @@ def run_perception_bench(runs: int = 3, seeds: Sequence[int] | None = None, out:
     Returns:
         The JSON document (``metrics`` holds the flat numbers).
     """
-    from anticipate.scenario import load_scenario
-    from anticipate.sim.lab import LocalizationCorrector
-    from anticipate.sim.sensor_network import SensorNetwork
 
     config = config or Config()
     seeds = list(seeds) if seeds is not None else list(range(runs))
     base = load_scenario(scenario)
-    t_tr, t_yaw, c_tr, c_yaw, p_root, p_vel, odo, ext, corr, grasp, table_ms = ([] for _ in range(11))
+    t_tr: list[float] = []
+    t_yaw: list[float] = []
+    c_tr: list[float] = []
+    c_yaw: list[float] = []
+    p_root, p_vel, odo, ext, corr, grasp, table_ms = ([] for _ in range(7))
     long_runs: list[dict] = []
     wall0 = time.time()
     for seed in seeds:
@@ -326,7 +329,7 @@ def run_perception_bench(runs: int = 3, seeds: Sequence[int] | None = None, out:
         metrics["robot_long_max_step_deg"] = math.degrees(max(r["max_step"][1] for r in long_runs))
         metrics["robot_long_rejected_fixes"] = float(sum(r["rejected"] for r in long_runs))
         metrics["robot_long_duration_s"] = float(long_drive_s)
-        for seed, r in zip(seeds, long_runs):
+        for seed, r in zip(seeds, long_runs, strict=False):
             every = max(1, int(round(1.0 / 0.2)))
             series.append({
                 "seed": seed, "drift": {"lin_scale": r["drift"][0], "rot_scale": r["drift"][1],
@@ -339,12 +342,13 @@ def run_perception_bench(runs: int = 3, seeds: Sequence[int] | None = None, out:
             })
     rows = [(k, v) for k, v in metrics.items()]
     print(format_table(["metric", "value"], rows))
-    return write_bench_json(out, "perception", metrics, seeds=seeds, scenario=scenario,
+    return write_bench_json(out, "perception", metrics, seeds=seeds, scenario=scenario, config=config,
+                            seed=seeds[0] if seeds else None,
                             wall_time_s=time.time() - wall0, long_drive=series)
 
 
 def run(args) -> dict:
-    """Entry point of ``anticipate bench perception`` (see :mod:`anticipate.commands.bench`)."""
+    """Entry point of ``anticipate bench perception`` (see :mod:`anticipate.app.commands.bench`)."""
     config = load_config(getattr(args, "config", None))
     runs = args.runs or 3
     first = getattr(args, "seed", 0) or 0

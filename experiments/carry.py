@@ -1,6 +1,6 @@
 """``anticipate bench carry``: collaborative carrying of a table (paper Sec. IV-B, Table II).
 
-For each co-carrier subject (:data:`anticipate.sim.cocarrier.SUBJECTS`: ``subject_1``,
+For each co-carrier subject (:data:`anticipate.cocarrier_params.SUBJECTS`: ``subject_1``,
 ``subject_2``) and each seed, the ``carry`` scenario is run twice on the PyBullet backend of
 :func:`anticipate.sim.lab.build_lab`, with the table task of the mission
 (:func:`anticipate.trees.table_task.create_table_task`, see :func:`create_carry_experiment`):
@@ -28,17 +28,31 @@ Means are over the placed runs; ``ARM_placed_fraction`` counts every run.
 from __future__ import annotations
 
 import math
+import multiprocessing
+import os
 import time
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
+import py_trees
 
-from anticipate.bench.common import format_table, progress, write_bench_json
+from anticipate.app.metrics import placement_error, summarise
+from anticipate.app.runner import MissionRunner
+from anticipate.behaviors.common import Keys
+from anticipate.behaviors.safety import SafetyGuard
+from anticipate.cocarrier_params import cocarrier_params
 from anticipate.config import Config, apply_overrides, load_config
 from anticipate.errors import UserError
-from anticipate.metrics import placement_error, summarise
-from anticipate.scenario import Scenario, load_scenario
+from anticipate.experiments.common import format_table, progress, write_bench_json
+from anticipate.scenario import load_scenario
+from anticipate.scenario_specs import Scenario
+from anticipate.scene import ObjectClass
+from anticipate.sim.lab import build_lab
+from anticipate.trees.mission import beside_person_prediction, mission_blackboard
+from anticipate.trees.table_task import create_table_task
 
 __all__ = [
     "ARMS",
@@ -105,7 +119,7 @@ class CarryRecord:
 
 def bench_config(path: str | None) -> Config:
     """Defaults, then :data:`CARRY_BENCH_OVERRIDES`, then the ``--config`` file."""
-    base = apply_overrides(Config(), CARRY_BENCH_OVERRIDES, "anticipate.bench.carry")
+    base = apply_overrides(Config(), CARRY_BENCH_OVERRIDES, "anticipate.experiments.carry")
     return load_config(path, base=base) if path else base
 
 
@@ -131,10 +145,6 @@ class _CarryWatch:
         lab.world.add_step_hook(self.step)
 
     def step(self, dt: float) -> None:
-        import py_trees
-
-        from anticipate.behaviors.common import Keys
-
         compliant = bool(self.lab.robot.compliance_enabled())
         if self.was_compliant and not compliant:
             self.end_time = float(self.lab.world.time)
@@ -152,19 +162,11 @@ def create_carry_experiment(config: Config | None = None, anticipation: bool = T
     mission's search for another object. With anticipation Alg. 1 runs beside it (as in the
     mission).
     """
-    from py_trees.common import ParallelPolicy
-    from py_trees.composites import Parallel
-
-    from anticipate.behaviors.anticipation import ProjectPredictedPersons
-    from anticipate.behaviors.safety import SafetyGuard
-    from anticipate.trees.table_task import create_table_task
-
     cfg = config or Config()
     guarded = SafetyGuard("Safety guard", create_table_task(cfg, anticipation), cfg)
     if not anticipation:
         return guarded
-    return Parallel("Carry experiment", policy=ParallelPolicy.SuccessOnSelected([guarded], synchronise=False),
-                    children=[ProjectPredictedPersons("Project predicted persons", cfg), guarded])
+    return beside_person_prediction("Carry experiment", guarded, cfg)
 
 
 def run_carry_trial(scenario: Scenario | str, config: Config | None = None, *, arm: str = "anticipation",
@@ -185,11 +187,6 @@ def run_carry_trial(scenario: Scenario | str, config: Config | None = None, *, a
         on_event: Called with each progress line of the runner.
         record_path: Write the runner's tick recording (JSON lines) here.
     """
-    from anticipate.runner import MissionRunner
-    from anticipate.scene import ObjectClass
-    from anticipate.sim.cocarrier import cocarrier_params
-    from anticipate.sim.lab import build_lab
-    from anticipate.trees.mission import mission_blackboard
 
     if arm not in ARMS:
         raise ValueError(f"arm must be one of {ARMS}, got {arm!r}")
@@ -198,7 +195,7 @@ def run_carry_trial(scenario: Scenario | str, config: Config | None = None, *, a
     config = config or bench_config(None)
     limit = float(max_time) if max_time is not None else float(scenario.time_s)
     params = cocarrier_params(subject, where="bench carry", mode=arm, **(cocarrier_overrides or {}))
-    label = subject if isinstance(subject, str) else str(params.get("subject") or "custom")
+    label = subject if isinstance(subject, str) else str(params.subject or "custom")
     anticipation = arm == "anticipation"
     w0 = time.perf_counter()
     lab = build_lab(scenario, config, seed=seed, cocarrier_mode=arm, cocarrier_params=params)
@@ -228,7 +225,7 @@ def run_carry_trial(scenario: Scenario | str, config: Config | None = None, *, a
         table_ids = [f.object_id for f in scenario.furniture if f.cls == "table"]
         placement = table_records[0] if table_records else None
         rec.table = placement.get("object") if placement else (table_ids[0] if table_ids else None)
-        slot = slots.get(placement.get("id")) if placement else None
+        slot = slots.get(str(placement.get("id"))) if placement else None
         if slot is None and slots and rec.table in lab.world.object_bodies:
             pose = lab.world.object_pose(rec.table)
             slot = min(slots.values(), key=lambda s: math.hypot(s.x - pose[0], s.y - pose[1]))
@@ -299,8 +296,8 @@ def format_carry_table(records: list[CarryRecord]) -> str:
     return format_table(header, rows)
 
 
-def _subject_metrics(records: list[CarryRecord]) -> dict[str, dict[str, float]]:
-    out: dict[str, dict[str, float]] = {}
+def _subject_metrics(records: list[CarryRecord]) -> dict[str, dict[str, Any]]:
+    out: dict[str, dict[str, Any]] = {}
     for arm in ARMS:
         for subject in dict.fromkeys(r.subject for r in records):
             rs = [r for r in records if r.arm == arm and r.subject == subject]
@@ -314,7 +311,6 @@ def _subject_metrics(records: list[CarryRecord]) -> dict[str, dict[str, float]]:
 
 def bench_jobs() -> int:
     """Worker processes of the bench: ``ANTICIPATE_BENCH_JOBS`` (default: up to 2 cores)."""
-    import os
 
     text = os.environ.get("ANTICIPATE_BENCH_JOBS")
     if text:
@@ -358,8 +354,6 @@ def run(args) -> dict:
         for job in jobs:
             report(_trial_job(job))
     else:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor, as_completed
 
         with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
             futures = [pool.submit(_trial_job, job) for job in jobs]
@@ -372,8 +366,8 @@ def run(args) -> dict:
     print(f"duration ratio (anticipation / baseline): {_num(metrics['duration_ratio'], 3)}; "
           f"wall {time.perf_counter() - w0:.0f} s")
     return write_bench_json(
-        args.out, "carry", metrics, scenario=scenario.name, runs_per_condition=runs,
-        first_seed=first_seed, subjects=list(SUBJECT_NAMES),
+        args.out, "carry", metrics, scenario=scenario.name, config=config, seed=first_seed,
+        scenario_data=scenario, runs_per_condition=runs, first_seed=first_seed, subjects=list(SUBJECT_NAMES),
         per_subject=_subject_metrics(records),
         targets={"anticipation_table_trans_mean_m": 0.03, "anticipation_table_yaw_mean_deg": 0.5,
                  "duration_ratio": 0.8, "anticipation_placed_fraction": 1.0},

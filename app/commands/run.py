@@ -7,8 +7,9 @@ joint states, map pose) must arrive within ``--state-timeout`` s: otherwise one 
 missing topics, the base is never commanded and the exit status is 2. Every tick is published as
 JSON (``std_msgs/String``) on ``~/tree_snapshot`` (``/anticipate_robot/tree_snapshot``):
 ``{"tick", "time", "status", "tip", "nodes": [[name, status, feedback], ...]}`` of the nodes
-that ran (``status`` ``WAITING`` and tick 0 while it waits for the robot before the first tick and after the last). ``report.json`` has the same keys as ``anticipate demo``'s; the metrics that need ground
-truth (true placement errors, clearance to people) are filled only when a simulator publishes
+that ran (``status`` ``WAITING`` and tick 0 while it waits for the robot before the first tick
+and after the last). ``report.json`` has the same keys as ``anticipate demo``'s; the metrics that
+need ground truth (true placement errors, clearance to people) are filled only when a simulator publishes
 ``/sim/ground_truth`` (``anticipate sim-bridge`` does), else they are null. Exit status: 0 when
 the mission succeeded, 1 when it failed or timed out, 2 on bad input or missing state.
 """
@@ -22,21 +23,23 @@ import sys
 import time
 from pathlib import Path
 
+from anticipate.app.provenance import provenance
 from anticipate.errors import UserError
+from anticipate.robot.model import TIAGO
 
-__all__ = ["add_parser", "run", "load_layout_file", "layout_and_areas", "LatencyProbe",
+__all__ = ["add_parser", "run", "layout_and_areas", "LatencyProbe",
            "resolve_ros_config", "sim_time_spin", "wait_for_fresh_state"]
 
 
 def resolve_ros_config(value: str | None):
-    """The :class:`Ros2Config` of ``--ros-config`` (``sim``: ``robot/ros2/sim_robot.yaml``, the
+    """The :class:`Ros2Config` of ``--ros-config`` (``sim``: ``sim/ros2/sim_robot.yaml``, the
     simulated robot of ``anticipate sim-bridge``; None: the TIAGo++ defaults)."""
     from anticipate.robot.ros2.config import load_ros2_config
 
     if value == "sim":
-        import anticipate.robot.ros2 as ros2_pkg
+        import anticipate.sim.ros2 as sim_ros2
 
-        return load_ros2_config(Path(ros2_pkg.__file__).parent / "sim_robot.yaml")
+        return load_ros2_config(Path(sim_ros2.__file__).parent / "sim_robot.yaml")
     return load_ros2_config(value)
 
 
@@ -75,34 +78,13 @@ def add_parser(subparsers, name: str = "run") -> argparse.ArgumentParser:
     return p
 
 
-def load_layout_file(path: str | Path):
-    """``(Layout, {area name: Area})`` from a YAML file with ``slots`` and ``areas`` (the same
-    syntax as a scenario's); a clear one-line error naming the file and key when malformed."""
-    import yaml
-
-    from anticipate.scenario import ScenarioError, _Parser
-    from anticipate.scene import Area, Layout
-
-    path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read: {exc.strerror}") from None
-    except yaml.YAMLError as exc:
-        raise ScenarioError(f"{path}: not valid YAML: {getattr(exc, 'problem', None) or exc}") from None
-    parser = _Parser(str(path))
-    parser.mapping(data, "", {"slots": True, "areas": False})
-    slots = parser.slots(data["slots"])
-    areas = parser.areas(data.get("areas"))
-    return Layout([s.to_slot() for s in slots]), {n: Area(n, poly) for n, poly in areas.items()}
-
-
 def layout_and_areas(scenario: str | None, layout_file: str | None):
     """``(Layout, areas, scenario or None)`` from the layout file, else the scenario (default lab)."""
+    from anticipate.scenario import load_layout_file, load_scenario
+
     if layout_file is not None:
         layout, areas = load_layout_file(layout_file)
         return layout, areas, None
-    from anticipate.scenario import load_scenario
 
     sc = load_scenario(scenario or "lab")
     return sc.layout(), sc.areas(), sc
@@ -113,7 +95,7 @@ class LatencyProbe:
     the backend publishes during that tick (base twist, Nav2 goal, joint trajectory).
 
     It wraps the backend's publishing methods (``_publish_cmd``, ``_publish_goal``,
-    ``_send_trajectory``) of one :class:`~anticipate.robot.ros2.Ros2Robot` instance; commands
+    ``_send_trajectory``) of one :class:`~anticipate.robot.ros2.backend.Ros2Robot` instance; commands
     re-published by the backend's own timers between ticks are not counted.
     """
 
@@ -135,10 +117,10 @@ class LatencyProbe:
             return out
         return timed
 
-    def pre_tick(self, tree) -> None:  # noqa: ARG002
+    def pre_tick(self, tree) -> None:
         self._tick_start = time.perf_counter()
 
-    def post_tick(self, tree) -> None:  # noqa: ARG002
+    def post_tick(self, tree) -> None:
         if self._tick_start is not None:
             self.tick_ms.append(1e3 * (time.perf_counter() - self._tick_start))
         self._tick_start = None
@@ -166,27 +148,30 @@ def _snapshot(runner, tick: int) -> str:
 
 
 def run(args) -> int:
-    from anticipate.commands.sim_bridge import prepare_ros2
-
-    domain = prepare_ros2(args.domain_id)
+    from anticipate.app.commands.sim_bridge import prepare_ros2
     from anticipate.config import load_config
+    from anticipate.scenario import TIME_LIMIT_RANGE
+    from anticipate.validation import check_number
+
+    # every input is read and validated before DDS starts
     config = load_config(args.config)
     ros = resolve_ros_config(args.ros_config)
     layout, areas, scenario = layout_and_areas(args.scenario, args.layout)
     max_time = args.max_time if args.max_time is not None else (
         scenario.time_s if scenario is not None else 900.0)
-    if not (max_time > 0 and math.isfinite(max_time)):
-        raise UserError(f"--max-time must be a positive number of seconds, got {max_time}")
+    check_number(max_time, *TIME_LIMIT_RANGE, where="--max-time", unit="s")
+    domain = prepare_ros2(args.domain_id)
     out = Path(args.out)
 
-    from anticipate.report import GroundTruthRecorder, build_report, write_report
-    from anticipate.robot.ros2.backend import Ros2Robot, Ros2TimeoutError
-    from anticipate.robot.ros2.bridge import (GROUND_TRUTH_TOPIC, SEGMENTATION_TOPIC, SimCameraFeed,
-                                           parse_ground_truth)
-    from anticipate.runner import MissionRunner
-    from anticipate.trees.mission import create_mission, mission_blackboard
     from rclpy.parameter import Parameter
     from std_msgs.msg import String
+
+    from anticipate.app.report import GroundTruthRecorder, build_report, write_report
+    from anticipate.app.runner import MissionRunner
+    from anticipate.robot.ros2.backend import Ros2Robot, Ros2TimeoutError
+    from anticipate.sim.ros2.camera_feed import SEGMENTATION_TOPIC, SimCameraFeed
+    from anticipate.sim.ros2.ground_truth import GROUND_TRUTH_TOPIC, parse_ground_truth
+    from anticipate.trees.mission import create_mission, mission_blackboard
 
     kinematics = _kinematics(args.urdf, ros, config)
     robot = Ros2Robot(config, ros, kinematics=kinematics, domain_id=domain)
@@ -219,7 +204,7 @@ def run(args) -> int:
                          "nodes": []})))
                 sim_spin(duration)
 
-            robot.spin = spin
+            robot.spin = spin  # type: ignore[method-assign]  # spins on the simulated clock
             if not wait_for_fresh_state(robot, args.state_timeout or robot.ros.behaviour.state_timeout):
                 raise Ros2TimeoutError(f"the robot's state on {ros.topics.odom} is not fresh on the "
                                        "simulated clock (/clock): is the simulator paused? "
@@ -232,10 +217,18 @@ def run(args) -> int:
                   f"within {args.scene_timeout:.0f} s", file=sys.stderr, flush=True)
 
         root = create_mission(config, anticipation=not args.baseline)
+
+        def stamp(artifact: str) -> dict:
+            return provenance(artifact, scenario=scenario, config=config,
+                              scenario_name=None if scenario is None else scenario.name,
+                              extra={"backend": "ros2", "layout": args.layout,
+                                     "mode": "baseline" if args.baseline else "anticipation"})
+
         runner = MissionRunner(root, robot, config,
                                mission_blackboard(layout, areas.get("table_pickup"),
                                                   areas.get("chair_pickup")),
-                               record_path=args.record, on_event=lambda line: print(line, flush=True))
+                               record_path=args.record, on_event=lambda line: print(line, flush=True),
+                               record_header=stamp("anticipate.ticks"))
         probe = LatencyProbe(robot)
         runner.tree.add_pre_tick_handler(probe.pre_tick)
         runner.tree.add_post_tick_handler(probe.post_tick)
@@ -250,7 +243,7 @@ def run(args) -> int:
             result = runner.run(max_time)
         except Ros2TimeoutError as exc:
             robot.stop_base()
-            from anticipate.runner import RunResult
+            from anticipate.app.runner import RunResult
 
             result = RunResult("stale_state", str(exc), runner.ticks, 0.0, 0.0,
                                list(runner.result().placements), runner.stalls)
@@ -266,6 +259,7 @@ def run(args) -> int:
                                      "ground_truth_robot": gt.robot_pose(),
                                      "latency": probe.summary(),
                                      "dropped_messages": dict(robot.dropped)})
+        report["provenance"] = stamp("anticipate.report")
         path = write_report(out / "report.json", report)
         print(f"run: {result.status}; report in {path}", flush=True)
         return 0 if result.status == "success" else 1
@@ -330,7 +324,7 @@ def sim_time_spin(robot, wall_factor: float = 20.0, poll: float = 0.005, clock_t
 
 def _kinematics(urdf: str | None, ros, config):
     """Pinocchio arm kinematics per arm (None with a warning when the URDF does not fit)."""
-    from anticipate.robot.ros2.backend import PerArmKinematics
+    from anticipate.robot.ros2.arm_kinematics import PerArmKinematics
 
     try:
         from anticipate.control.kinematics import ArmKinematics
@@ -338,21 +332,18 @@ def _kinematics(urdf: str | None, ros, config):
         print(f"run: warning: no arm kinematics ({exc}): Cartesian motions will fail",
               file=sys.stderr)
         return None
-    if urdf is None:
-        import anticipate.sim.models as models
-
-        urdf = Path(models.__file__).parent / "tiago.urdf"
-    if not Path(urdf).is_file():
-        raise UserError(f"--urdf {urdf}: no such file")
+    path = TIAGO.urdf if urdf is None else Path(urdf)
+    if not path.is_file():
+        raise UserError(f"--urdf {path}: no such file")
     g = config.grasp
     solvers = {}
     for arm in ros.joints.arms:
         try:
-            solvers[arm] = ArmKinematics(urdf, arm, torso=config.robot.torso_height,
+            solvers[arm] = ArmKinematics(path, arm, torso=config.robot.torso_height,
                                          ik_tolerance=g.ik_tolerance, ik_max_iters=g.ik_max_iters,
                                          ik_damping=g.ik_damping, seed=7)
         except ValueError as exc:
-            raise UserError(f"--urdf {urdf}: {exc}") from None
+            raise UserError(f"--urdf {path}: {exc}") from None
     return PerArmKinematics(solvers)
 
 

@@ -27,149 +27,39 @@ Typical use::
 from __future__ import annotations
 
 import collections
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Callable, Mapping, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from anticipate.behaviors.common import Keys
 from anticipate.config import Config
+from anticipate.furniture import CHAIR_SIZE, TABLE_SIZE
 from anticipate.geometry import se2_compose, se2_inverse, wrap_angle
 from anticipate.robot.interface import (
-    ActionHandle, ActionState, ActionStatus, LaserScan, RGBDFrame, RobotInterface, RobotState)
-from anticipate.scene import NUM_KEYPOINTS, Person, RobotModelState, SceneModel, SceneObject, StaticMap
+    ActionState,
+    LaserScan,
+    RGBDFrame,
+    RobotInterface,
+    RobotState,
+)
+from anticipate.robot.model import HOME_JOINTS, arm_targets
+from anticipate.scene import (
+    Area,
+    Layout,
+    ObjectClass,
+    Person,
+    RobotModelState,
+    SceneModel,
+    SceneObject,
+    Slot,
+    StaticMap,
+)
+from anticipate.testing.people import standing_person
+from anticipate.testing.scripted_actions import ScriptedAction, ScriptedNavigation
 
-__all__ = ["ScriptedAction", "ScriptedNavigation", "ScriptedRobot", "lab_world", "standing_person"]
-
-#: Heights (m) of the 17 COCO keypoints of a standing person, and their lateral offsets (m).
-_KEYPOINT_HEIGHTS = np.array([1.65, 1.68, 1.68, 1.66, 1.66, 1.45, 1.45, 1.15, 1.15, 0.9, 0.9,
-                              0.95, 0.95, 0.5, 0.5, 0.08, 0.08])
-_KEYPOINT_LATERAL = np.array([0.0, 0.03, -0.03, 0.07, -0.07, 0.2, -0.2, 0.25, -0.25, 0.27, -0.27,
-                              0.12, -0.12, 0.12, -0.12, 0.12, -0.12])
-
-
-def standing_person(track_id: int, xy: Sequence[float], velocity: Sequence[float] = (0.0, 0.0),
-                    stamp: float = 0.0, heading: float = 0.0) -> Person:
-    """A person standing (or walking with ``velocity``) at ``xy`` with 17 plausible keypoints."""
-    c, s = np.cos(heading + np.pi / 2), np.sin(heading + np.pi / 2)
-    kp = np.zeros((NUM_KEYPOINTS, 3))
-    kp[:, 0] = xy[0] + _KEYPOINT_LATERAL * c
-    kp[:, 1] = xy[1] + _KEYPOINT_LATERAL * s
-    kp[:, 2] = _KEYPOINT_HEIGHTS
-    v = np.array([velocity[0], velocity[1], 0.0])
-    return Person(track_id=track_id, keypoints=kp, velocity=v, stamp=stamp)
-
-
-class ScriptedAction(ActionHandle):
-    """An action that finishes ``duration`` seconds after it starts (robot clock).
-
-    Args:
-        robot: The world whose clock counts.
-        duration: Seconds until done.
-        failure: When set, the action FAILS with this name at the end instead of succeeding.
-        on_success: Applied once when the action succeeds (e.g. the grippers close).
-        kind: What it is (``arm``, ``cartesian``, ``gripper``, ``head``), for tests.
-    """
-
-    def __init__(self, robot: "ScriptedRobot", duration: float, failure: str | None = None,
-                 on_success: Callable[[], None] | None = None, kind: str = ""):
-        self.robot = robot
-        self.kind = kind
-        self.start = robot.now()
-        self.duration = max(0.0, float(duration))
-        self.failure = failure
-        self.on_success = on_success
-        self.cancelled = False
-        self._finished: ActionState | None = None
-
-    def _advance(self) -> None:
-        if self._finished is not None or self.cancelled:
-            return
-        if self.robot.now() - self.start + 1e-9 >= self.duration:
-            if self.failure:
-                self._finished = ActionState.FAILED
-            else:
-                self._finished = ActionState.SUCCEEDED
-                if self.on_success is not None:
-                    self.on_success()
-
-    def status(self) -> ActionStatus:
-        self._advance()
-        if self.cancelled:
-            return ActionStatus(ActionState.CANCELLED, message="cancelled")
-        if self._finished is ActionState.FAILED:
-            return ActionStatus(ActionState.FAILED, 1.0, f"{self.kind} failed: {self.failure}",
-                                self.failure)
-        if self._finished is ActionState.SUCCEEDED:
-            return ActionStatus(ActionState.SUCCEEDED, 1.0, f"{self.kind} done")
-        progress = (self.robot.now() - self.start) / self.duration if self.duration else 1.0
-        return ActionStatus(ActionState.RUNNING, float(progress), f"{self.kind} running")
-
-    def cancel(self) -> None:
-        self._advance()
-        if self._finished is None:
-            self.cancelled = True
-
-
-class ScriptedNavigation(ActionHandle):
-    """Straight-line navigation of the scripted base (see :class:`ScriptedRobot`)."""
-
-    def __init__(self, robot: "ScriptedRobot", goal: Sequence[float], tolerance: float,
-                 yaw_tolerance: float, failure: str | None, fail_after: float):
-        self.robot = robot
-        self.goal = np.asarray(goal, dtype=float).copy()
-        self.tolerance = tolerance
-        self.yaw_tolerance = yaw_tolerance
-        self.failure = failure
-        self.fail_at = robot.now() + fail_after
-        self.state = ActionState.RUNNING
-        self.goal_updates = 0
-
-    def update_goal(self, goal: Sequence[float]) -> None:
-        """Moves the goal of the running navigation."""
-        self.goal = np.asarray(goal, dtype=float).copy()
-        self.goal_updates += 1
-
-    def distance(self) -> float:
-        return float(np.hypot(*(self.goal[:2] - self.robot.pose[:2])))
-
-    def step(self, dt: float) -> None:
-        if self.state is not ActionState.RUNNING:
-            return
-        if self.failure and self.robot.now() >= self.fail_at:
-            self.state = ActionState.FAILED
-            return
-        r = self.robot
-        delta = self.goal[:2] - r.pose[:2]
-        dist = float(np.hypot(*delta))
-        dyaw = wrap_angle(self.goal[2] - r.pose[2])
-        if dist <= self.tolerance and abs(dyaw) <= self.yaw_tolerance:
-            self.state = ActionState.SUCCEEDED
-            r.measured_velocity = np.zeros(3)
-            return
-        if self.failure:  # a blocked path: the base does not get anywhere
-            return
-        move = min(dist, r.nav_speed * dt)
-        turn = float(np.clip(dyaw, -r.nav_turn_rate * dt, r.nav_turn_rate * dt))
-        old = r.pose.copy()
-        if dist > 1e-9:
-            r.pose[:2] += delta / dist * move
-        r.pose[2] = wrap_angle(r.pose[2] + turn)
-        c, s = np.cos(old[2]), np.sin(old[2])
-        vw = (r.pose[:2] - old[:2]) / dt
-        r.measured_velocity = np.array([c * vw[0] + s * vw[1], -s * vw[0] + c * vw[1], turn / dt])
-
-    def status(self) -> ActionStatus:
-        if self.state is ActionState.FAILED:
-            return ActionStatus(self.state, 0.0, f"navigation failed: {self.failure}", self.failure)
-        if self.state is ActionState.RUNNING:
-            return ActionStatus(self.state, 0.0, f"{self.distance():.2f} m to go")
-        return ActionStatus(self.state, 1.0, "")
-
-    def cancel(self) -> None:
-        if self.state is ActionState.RUNNING:
-            self.state = ActionState.CANCELLED
-            self.robot.measured_velocity = np.zeros(3)
-
+__all__ = ["ScriptedRobot", "lab_world"]
 
 @dataclass
 class _Scripted:
@@ -216,14 +106,12 @@ class ScriptedRobot(RobotInterface):
         self._ee_base_store = {arm: T[:2, 3].copy() for arm, T in self.ee_poses.items()}
         self.hand_offset = np.zeros(2)
         # The arms start stowed, as a robot starts a mission.
-        from anticipate.behaviors.manipulation import HOME_JOINTS, arm_targets
-
         home = arm_targets(self.arms, HOME_JOINTS)
         self.joint_positions: dict[str, float] = {}
         for arm in self.arms:
             names = self.arm_joint_names(arm)
             values = home[arm] if len(names) == len(HOME_JOINTS) else [0.0] * len(names)
-            self.joint_positions.update(zip(names, (float(v) for v in values)))
+            self.joint_positions.update(zip(names, (float(v) for v in values), strict=False))
         self.held: tuple[str, np.ndarray] | None = None
         self.frozen_state = False
         self._pose_stamp = 0.0
@@ -427,7 +315,7 @@ class ScriptedRobot(RobotInterface):
         self.velocity_commands.append(v.copy())
         return v.copy()
 
-    def navigate_to(self, goal: Sequence[float], *, tolerance: float | None = None,
+    def navigate_to(self, goal: ArrayLike, *, tolerance: float | None = None,
                     yaw_tolerance: float | None = None) -> ScriptedNavigation:
         for nav in self.navigations:
             nav.cancel()
@@ -459,7 +347,7 @@ class ScriptedRobot(RobotInterface):
                         duration: float | None = None) -> ScriptedAction:
         def apply() -> None:
             for arm, q in targets.items():
-                for name, value in zip(self.arm_joint_names(arm), q):
+                for name, value in zip(self.arm_joint_names(arm), q, strict=False):
                     self.joint_positions[name] = float(value)
         return self._action("arm", apply, duration)
 
@@ -514,7 +402,7 @@ class ScriptedRobot(RobotInterface):
         return self.compliant
 
     # ---- head and sensors --------------------------------------------------------------
-    def look_at(self, point: Sequence[float], frame: str = "map") -> ScriptedAction:
+    def look_at(self, point: ArrayLike, frame: str = "map") -> ScriptedAction:
         self.looked_at.append(np.asarray(point, dtype=float).copy())
         return self._action("head", None, 0.1)
 
@@ -544,14 +432,11 @@ def lab_world(config: Config | None = None, with_chair: bool = True, person: boo
         ``(robot, blackboard)``: the :class:`ScriptedRobot` and the mission's initial blackboard
         (as :func:`anticipate.trees.mission.mission_blackboard` builds it).
     """
-    from anticipate.behaviors.common import Keys
-    from anticipate.scene import Area, Layout, ObjectClass, Slot
-
     robot = ScriptedRobot(config, pose=(0.0, 0.0, 0.0))
-    robot.add_object(SceneObject("table_1", "table", (4.0, 0.0, 0.0), (1.6, 0.8, 0.75)))
+    robot.add_object(SceneObject("table_1", ObjectClass.TABLE, np.array([4.0, 0.0, 0.0]), TABLE_SIZE))
     slots = [Slot("T1", ObjectClass.TABLE, 4.0, 4.0, np.pi / 2)]
     if with_chair:
-        robot.add_object(SceneObject("chair_1", "chair", (0.0, -4.0, 0.0), (0.45, 0.45, 0.9)))
+        robot.add_object(SceneObject("chair_1", ObjectClass.CHAIR, np.array([0.0, -4.0, 0.0]), CHAIR_SIZE))
         slots.append(Slot("C1", ObjectClass.CHAIR, 2.0, 4.5, 0.0))
     if person:
         robot.add_person(standing_person(1, (5.3, 0.0), stamp=0.0))

@@ -1,4 +1,4 @@
-"""Tick cost of the mission tree itself (SPEC section 11: <= 0.5 ms median without leaf work)."""
+"""Tick cost of the mission tree itself, without leaf work (budget: 0.5 ms median)."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import py_trees
 from py_trees.common import Status
 
 from anticipate.config import Config
+from anticipate.trees.mission import create_mission
 
 __all__ = ["bench_tick"]
 
@@ -29,9 +30,10 @@ def _hollow_leaves(root: py_trees.behaviour.Behaviour, running: tuple[str, ...])
             status = Status.FAILURE
         else:
             status = Status.SUCCESS
-        node.initialise = lambda: None
-        node.update = lambda status=status: status
-        node.terminate = lambda new_status: None
+        # hollowed in place (instance attributes shadow the methods): the node stays where the
+        # tree holds it, its work replaced
+        vars(node).update(initialise=lambda: None, update=lambda status=status: status,
+                          terminate=lambda new_status: None)
         count += 1
     return count
 
@@ -50,12 +52,11 @@ def bench_tick(ticks: int = 2000, config: Config | None = None, anticipation: bo
         config: Config for the builders.
         anticipation: Which mission variant.
     """
-    from anticipate.trees.mission import create_mission
-
     root = create_mission(config or Config(), anticipation=anticipation)
     _hollow_leaves(root, ("Project predicted persons", "Carry compliantly"))
     guard = next(n for n in root.iterate() if n.name == "Safety guard")
-    guard._stale_for = lambda: 0.0  # the guard's own check reads the robot: not leaf work, but no robot here
+    # the guard's own check reads the robot: not leaf work, and there is no robot here
+    vars(guard)["_stale_for"] = lambda: 0.0
     tree = py_trees.trees.BehaviourTree(root)
     for _ in range(20):
         tree.tick()

@@ -6,7 +6,7 @@ moved alone, people walking about. One progress line per mission step; in ``--ou
 
 - ``report.json``: status, tables/chairs placed, per-slot placement errors of the object from
   ground truth, minimum clearance to people while navigating autonomously, collisions, simulated
-  and wall time, real-time factor (SPEC section 10);
+  and wall time, real-time factor;
 - ``topdown.png``: paths of robot, people and furniture, slots, each placement's error;
 - ``tree.svg``: the mission tree; ``ticks.jsonl``: the tick recording.
 """
@@ -14,15 +14,15 @@ moved alone, people walking about. One progress line per mission step; in ``--ou
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from anticipate.app.provenance import provenance, stamp_picture
 
 __all__ = ["add_parser", "run", "run_demo", "DemoMonitor", "DemoResult", "ground_truth_placements"]
 
@@ -51,7 +51,7 @@ def add_parser(subparsers, name: str = "demo") -> argparse.ArgumentParser:
 class DemoMonitor:
     """Ground-truth metrics and paths of a run, sampled by a world step hook.
 
-    Clearance (SPEC section 9) is counted while the robot navigates autonomously: a navigation
+    Clearance is counted while the robot navigates autonomously: a navigation
     action runs and neither compliance nor a grasp is on (carrying is guided by the person).
 
     Args:
@@ -71,7 +71,7 @@ class DemoMonitor:
     _in_contact: bool = False
 
     def __post_init__(self) -> None:
-        from anticipate.metrics import ClearanceMonitor
+        from anticipate.app.metrics import ClearanceMonitor
 
         self.clearance = ClearanceMonitor(self.lab.robot.footprint_radius)
         self.clearance_all = ClearanceMonitor(self.lab.robot.footprint_radius)
@@ -177,7 +177,7 @@ def _finite(v):
 
 @dataclass
 class DemoResult:
-    """What :func:`run_demo` returns: the report (SPEC section 10) and the monitor."""
+    """What :func:`run_demo` returns: the report and the monitor."""
 
     report: dict
     monitor: DemoMonitor
@@ -200,9 +200,10 @@ def run_demo(scenario, *, config=None, seed: int | None = None, gui: bool = Fals
         on_event: Called with each progress line.
         write_files: Write ``topdown.png`` and ``tree.svg`` besides the report.
     """
+    from anticipate.app.runner import MissionRunner
     from anticipate.config import Config
-    from anticipate.runner import MissionRunner
-    from anticipate.scenario import Scenario, load_scenario
+    from anticipate.scenario import load_scenario
+    from anticipate.scenario_specs import Scenario
     from anticipate.sim.lab import build_lab
     from anticipate.trees.mission import create_mission, mission_blackboard
 
@@ -217,33 +218,42 @@ def run_demo(scenario, *, config=None, seed: int | None = None, gui: bool = Fals
     with build_lab(scenario, config, seed=seed, gui=gui,
                    cocarrier_mode="baseline" if baseline else "anticipation") as lab:
         _wait_for_perception(lab, scenario)
+        seed_used = lab.world.seed if seed is None else seed
+
+        def stamp(artifact: str) -> dict:
+            return provenance(artifact, scenario=scenario, scenario_name=scenario.name, config=config,
+                              seed=seed_used, extra={"mode": "baseline" if baseline else "anticipation"})
+
         monitor = DemoMonitor(lab)
         areas = scenario.areas()
         root = create_mission(config, anticipation=not baseline)
         if out_dir is not None and write_files:
-            _write_tree(root, out_dir / "tree.svg", on_event)
+            _write_tree(root, out_dir / "tree.svg", on_event, stamp("anticipate.picture"))
         bb = mission_blackboard(scenario.layout(), areas.get("table_pickup"), areas.get("chair_pickup"))
         record = out_dir / "ticks.jsonl" if out_dir is not None else None
-        with MissionRunner(root, lab.robot, config, bb, record_path=record, on_event=on_event) as runner:
+        with MissionRunner(root, lab.robot, config, bb, record_path=record, on_event=on_event,
+                           record_header=stamp("anticipate.ticks")) as runner:
             result = runner.run(limit)
         wall = time.perf_counter() - wall0
         placements = ground_truth_placements(lab, result.placements)
         report = _report(lab, scenario, result, placements, monitor, wall, baseline, seed)
+        report["provenance"] = stamp("anticipate.report")
         if out_dir is not None:
-            from anticipate.report import write_report
+            from anticipate.app.report import write_report
 
             write_report(out_dir / "report.json", report)
             if write_files:
                 _write_topdown(out_dir / "topdown.png", lab, scenario, monitor, placements, report)
+                stamp_picture(out_dir / "topdown.png", stamp("anticipate.picture"))
         return DemoResult(report, monitor, list(runner.events))
 
 
 def _report(lab, scenario, result, placements, monitor: DemoMonitor, wall: float, baseline: bool,
             seed) -> dict:
-    """SPEC section 10's report (:func:`anticipate.report.build_report`, shared with ``run``) plus
+    """The run's report (:func:`anticipate.app.report.build_report`, shared with ``run``) plus
     the demo's extras. ``collisions`` counts clearance <= 0 while navigating autonomously and any
     physical contact of the robot with a person's body in every phase."""
-    from anticipate.report import build_report
+    from anticipate.app.report import build_report
 
     n_slots = len(scenario.layout().slots)
     clear_all = monitor.clearance_all.min_clearance
@@ -277,11 +287,12 @@ def _sensor_stats(stats) -> dict | None:
             "table_ms_median": round(float(np.median(table_ms)), 3) if table_ms else None}
 
 
-def _write_tree(root, path: Path, on_event) -> None:
+def _write_tree(root, path: Path, on_event, record: dict) -> None:
     try:
         from anticipate.trees.render import write_tree
 
         write_tree(root, path)
+        stamp_picture(path, record)
     except Exception as exc:  # a figure must not end the run
         on_event(f"tree figure not written: {exc}")
 
@@ -329,9 +340,17 @@ def _write_topdown(path: Path, lab, scenario, monitor: DemoMonitor, placements, 
 
 def run(args) -> int:
     from anticipate.config import load_config
+    from anticipate.scenario import MAX_SEED, TIME_LIMIT_RANGE, load_scenario
+    from anticipate.validation import check_number
 
+    # every input is read and validated before the lab is built
     config = load_config(args.config) if args.config else None
-    result = run_demo(args.scenario, config=config, seed=args.seed, gui=args.gui, out=args.out,
+    scenario = load_scenario(args.scenario)
+    if args.max_time is not None:
+        check_number(args.max_time, *TIME_LIMIT_RANGE, where="--max-time", unit="s")
+    if args.seed is not None:
+        check_number(args.seed, 0, MAX_SEED, where="--seed")
+    result = run_demo(scenario, config=config, seed=args.seed, gui=args.gui, out=args.out,
                       baseline=args.baseline, max_time=args.max_time,
                       on_event=lambda line: print(line, flush=True))
     r = result.report

@@ -1,9 +1,12 @@
-"""``anticipate bench nav|carry|perception|perf [--runs N] [--out F.json]``: the experiments of SPEC
-section 9 and the performance figures; each prints a table and writes JSON with a flat ``metrics``
-object (SPEC section 10).
+"""``anticipate bench nav|carry|perception|perf [--runs N] [--out F.json]``: the experiments
+(navigation past a person, carrying with a co-carrier, perception) and the performance figures;
+each prints a table and writes JSON with a flat ``metrics`` object.
 
-Each experiment is a module ``anticipate.bench.<name>`` with ``run(args) -> dict`` returning the
-document that :func:`anticipate.bench.common.write_bench_json` wrote.
+The ``--config`` and ``--scenario`` files and the options are validated before any experiment
+starts (an experiment reads them again with its own defaults).
+
+Each experiment is a module ``anticipate.experiments.<name>`` with ``run(args) -> dict`` returning the
+document that :func:`anticipate.experiments.common.write_bench_json` wrote.
 """
 
 from __future__ import annotations
@@ -12,6 +15,8 @@ import argparse
 import importlib
 
 from anticipate.errors import UserError
+
+__all__ = ["KINDS", "MAX_RUNS", "add_parser", "run"]
 
 KINDS = ("nav", "carry", "perception", "perf")
 
@@ -28,15 +33,27 @@ def add_parser(sub, name: str) -> None:
     p.set_defaults(func=run)
 
 
+MAX_RUNS = 1000
+"""Most runs per condition of one bench."""
+
+
 def run(args) -> int:
-    if args.runs is not None and args.runs < 1:
-        raise UserError(f"--runs: must be at least 1, got {args.runs}")
+    from anticipate.config import load_config
+    from anticipate.scenario import MAX_SEED, load_scenario
+    from anticipate.validation import check_number
+
+    if args.runs is not None:
+        check_number(args.runs, 1, MAX_RUNS, where="--runs")
+    check_number(args.seed, 0, MAX_SEED, where="--seed")
+    load_config(args.config)
+    if args.scenario is not None:
+        load_scenario(args.scenario)
     if args.out is None:
         args.out = f"bench_{args.kind}.json"
     try:
-        module = importlib.import_module(f"anticipate.bench.{args.kind}")
+        module = importlib.import_module(f"anticipate.experiments.{args.kind}")
     except ModuleNotFoundError as exc:
-        if exc.name == f"anticipate.bench.{args.kind}":
+        if exc.name == f"anticipate.experiments.{args.kind}":
             raise UserError(f"bench {args.kind}: not available in this build") from None
         raise
     module.run(args)

@@ -1,1 +1,0 @@
-"""Benchmarks behind `anticipate bench`: one module per experiment (nav, carry, perception, perf)."""
