@@ -14,56 +14,50 @@ ground truth (the simulated person *is* the world: it may know where the tables 
     done --repeat and tables left in the pickup area--> approach (the next table); a retreat that
          a wall stops (no 5 cm of progress for STALL_TIME) ends where the person stands
 
-Walks (to its end of a table, stepping back) go round the furniture (:func:`plan_walk`): people
-here do not push tables or chairs out of their way.
+Walks (to its end of a table, stepping back) go round the furniture
+(:func:`anticipate.sim.walk_planning.plan_walk`): people here do not push tables or chairs out of
+their way.
 
 The person's choices are seeded (``rng``): which table and which end in the pickup area, whether
 and where it changes its mind on the way (probability ``p_switch``: the other end or another
 table), which free slot it intends (``slot_choice``), the imprecision of its target (``sigma_pos``,
-``sigma_yaw``, drawn once per carry), and hesitation pauses while carrying. Every parameter is
-fixed up front in :data:`SUBJECTS` (documented in :data:`PARAM_SCHEMA`) and validated by
-:func:`validate_cocarrier_params`; none is tuned to make a method win.
+``sigma_yaw``, drawn once per carry), and hesitation pauses while carrying. Its parameters are
+:class:`anticipate.cocarrier_params.CoCarrierParams` (the presets S1 and S2 in
+:data:`~anticipate.cocarrier_params.SUBJECTS`), validated where a scenario or a bench names them.
 
 Conventions: the person's ``side`` ``p`` is the end of the table it holds (+1: the table's +x end,
 -1: its -x end); the robot takes the other end, ``s = -p`` of Algorithm 2. By default
 (``side_choice: lead``) it takes the end toward the slot it intends, so it walks ahead and the
 robot follows forward as in the paper's Fig. 4; when the robot has to lead backwards (the person
 pushes), the turn rule of Algorithm 3 (lines 13-15) aligns the robot with the table like a
-reversing trailer, which drifts without the goal term (observed: the baseline may then give up).
+reversing trailer, which drifts without the goal term: the baseline may then give up.
 
 While handing over (anticipation) the person follows the robot's ground-truth base motion and
 brings its end back to where the robot held the table at the grasp, so the robot's compliant
 hands return to rest (the paper's operator "moves the end-effectors back", Alg. 3 line 20).
+
+The module is one state machine and stays whole: its decisions and state handlers share the
+person's state (its table, end, target and clocks). Its parameters live in
+:mod:`anticipate.cocarrier_params`, its walks in :mod:`anticipate.sim.walk_planning`.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
-from anticipate.errors import UserError
-from anticipate.geometry import (angle_diff, fold_pi, point_in_polygon, rectangle_corners,
-                                 se2_between, se2_compose, transform_points, wrap_angle)
+from anticipate.cocarrier_params import CoCarrierParams
+from anticipate.control.placement import fillable_slots
+from anticipate.furniture import TABLE_SIZE
+from anticipate.geometry import angle_diff, fold_pi, se2_between, se2_compose, transform_points, wrap_angle
 from anticipate.scene import Area, ObjectClass, Slot
+from anticipate.sim.walk_planning import plan_walk
 
-__all__ = [
-    "PARAM_SCHEMA",
-    "POLICY_RATE",
-    "SUBJECTS",
-    "MODES",
-    "CoCarrierEvent",
-    "CoCarrier",
-    "validate_cocarrier_params",
-    "cocarrier_params",
-    "plan_walk",
-]
-
-BODY_CLEARANCE = 0.4
-"""A walking person keeps its root this far from the furniture it walks round (body radius
-0.25 m and a margin), m: people here do not push furniture out of their way."""
+__all__ = ["POLICY_RATE", "CoCarrierEvent", "CoCarrier"]
 
 POLICY_RATE = 60.0
 """Ticks per simulated second of the person's policy while no table is in its hands (walking,
@@ -76,248 +70,6 @@ _CARRYING = ("lift", "guide", "handover", "settle", "lower")
 STALL_TIME = 2.0
 """A walk that made no 5 cm of progress for this long is over (a wall or furniture stopped the
 person where it stands), s."""
-
-
-def _segment_hits_polygon(a: np.ndarray, b: np.ndarray, poly: np.ndarray) -> bool:
-    """Whether the segment ``a-b`` touches the convex polygon ``poly`` ``(n, 2)``."""
-    if point_in_polygon(a, poly) or point_in_polygon(b, poly):
-        return True
-    d = b - a
-    for i in range(len(poly)):
-        p, q = poly[i], poly[(i + 1) % len(poly)]
-        e = q - p
-        den = d[0] * e[1] - d[1] * e[0]
-        if abs(den) < 1e-12:
-            continue
-        w = p - a
-        t = (w[0] * e[1] - w[1] * e[0]) / den
-        u = (w[0] * d[1] - w[1] * d[0]) / den
-        if 0.0 <= t <= 1.0 and 0.0 <= u <= 1.0:
-            return True
-    return False
-
-
-def plan_walk(start, goal, footprints: Sequence[np.ndarray],
-              clearance: float = BODY_CLEARANCE) -> list[np.ndarray]:
-    """A short walk from ``start`` to ``goal`` round rectangular furniture (visibility graph).
-
-    Args:
-        start: ``(x, y)``.
-        goal: ``(x, y)``.
-        footprints: Each piece of furniture as ``(pose (3,), length, width)`` packed in an array
-            ``[x, y, theta, length, width]``.
-        clearance: Distance kept from every footprint, m. A footprint that already contains the
-            start or the goal (the person stands right at it) is only kept out of by a tenth of
-            that, so it can walk away from or up to it.
-
-    Returns:
-        The waypoints after ``start``, ending with ``goal`` (just ``[goal]`` when the straight
-        line is clear or no way round is found).
-    """
-    a = np.asarray(start, dtype=float)[:2]
-    g = np.asarray(goal, dtype=float)[:2]
-    blocks: list[np.ndarray] = []
-    nodes: list[np.ndarray] = [a, g]
-    for f in footprints:
-        f = np.asarray(f, dtype=float)
-        pose, length, width = f[:3], float(f[3]), float(f[4])
-        poly = rectangle_corners(pose, length + 2 * clearance, width + 2 * clearance)
-        if point_in_polygon(a, poly) or point_in_polygon(g, poly):
-            small = 0.1 * clearance
-            blocks.append(rectangle_corners(pose, length + 2 * small, width + 2 * small))
-            continue
-        blocks.append(poly)
-        # corner nodes a little outside the kept-out rectangle, so legs between them are clear
-        nodes.extend(rectangle_corners(pose, length + 2 * clearance + 0.1, width + 2 * clearance + 0.1))
-
-    def clear(p: np.ndarray, q: np.ndarray) -> bool:
-        return not any(_segment_hits_polygon(p, q, poly) for poly in blocks)
-
-    if clear(a, g):
-        return [g]
-    usable = [0, 1] + [i for i in range(2, len(nodes))
-                       if not any(point_in_polygon(nodes[i], poly) for poly in blocks)]
-    dist = {i: math.inf for i in usable}
-    prev: dict[int, int] = {}
-    dist[0] = 0.0
-    todo = set(usable)
-    while todo:
-        i = min(todo, key=lambda k: dist[k])
-        if dist[i] == math.inf or i == 1:
-            break
-        todo.discard(i)
-        for j in todo:
-            step = float(np.hypot(*(nodes[j] - nodes[i])))
-            if dist[i] + step < dist[j] and clear(nodes[i], nodes[j]):
-                dist[j] = dist[i] + step
-                prev[j] = i
-    if dist[1] == math.inf:
-        return [g]
-    path, k = [], 1
-    while k != 0:
-        path.append(nodes[k].copy())
-        k = prev[k]
-    return path[::-1]
-
-MODES = ("anticipation", "baseline")
-"""``anticipation``: the person hands the final approach over to the robot; ``baseline``: the person
-judges the table's arrival and sets it down where it believes the slot is."""
-
-# key -> (kind, low, high, default, doc). kind: "float" | "choice:a|b" | "float?" (None allowed).
-PARAM_SCHEMA: dict[str, tuple[str, float | None, float | None, Any, str]] = {
-    "mode": ("choice:anticipation|baseline", None, None, "anticipation",
-             "Final behaviour: hand over to the robot (anticipation) or set down itself (baseline)."),
-    "walk_speed": ("float", 0.8, 1.6, 1.2, "Walking speed to the pickup area, m/s (SPEC: 0.8-1.6)."),
-    "carry_speed": ("float", 0.05, 1.0, 0.4, "Speed of its table end while carrying, m/s."),
-    "min_speed_fraction": ("float", 0.05, 1.0, 0.2,
-                           "Slowest carry speed near the target, as a fraction of carry_speed."),
-    "slow_distance": ("float", 0.05, 10.0, 1.2, "It slows down linearly within this distance, m."),
-    "k_yaw": ("float", 0.0, 10.0, 0.8, "Table yaw rate it asks for per radian of yaw error, 1/s."),
-    "max_yaw_rate": ("float", 0.0, 2.0, 0.3, "Largest table yaw rate it asks for, rad/s."),
-    "k_body": ("float", 0.1, 20.0, 3.0, "Gain keeping its body at its end of the table, 1/s."),
-    "stand_off": ("float", 0.1, 1.0, 0.35, "Table edge to the person's root while holding, m."),
-    "table_choice": ("choice:nearest|random", None, None, "nearest",
-                     "Which table in the pickup area it goes for first."),
-    "side_choice": ("choice:lead|near|random", None, None, "lead",
-                    "Which end of the table it takes: 'lead' the end toward its intended slot (it "
-                    "walks ahead, the robot follows forward, as in the paper's Fig. 4), 'near' the "
-                    "end nearer to it, or a random one."),
-    "slot_choice": ("choice:nearest|random|fill_order", None, None, "nearest",
-                    "Which free table slot it intends: the nearest, a random one, or the nearest "
-                    "of those that stand in no other free slot's way from the pickup area (a "
-                    "person who fills a room from its far end, so no table is carried past one "
-                    "already placed: control.placement.fillable_slots)."),
-    "approach_half_width": ("float", 0.0, 5.0, 1.6,
-                            "fill_order: half-width of the band a carried table sweeps on its "
-                            "way to a slot, m (as the robot's carry.approach_half_width)."),
-    "p_switch": ("float", 0.0, 1.0, 0.0, "Probability it changes its mind on the way."),
-    "switch_min_dist": ("float", 0.0, 20.0, 1.5, "It changes its mind between these distances ..."),
-    "switch_max_dist": ("float", 0.0, 20.0, 3.0, "... from its first target, m."),
-    "p_switch_table": ("float", 0.0, 1.0, 0.5,
-                       "When it changes its mind: probability of another table (else the other end)."),
-    "reaction_time": ("float", 0.0, 10.0, 1.0, "From the robot holding the far end to lifting, s."),
-    "lift_time": ("float", 0.0, 10.0, 0.8, "Lifting (and, at the end, lowering) its end, s."),
-    "lift_height": ("float", 0.0, 0.3, 0.05,
-                    "How high it lifts its end, m (as the robot: GraspConfig.lift_height)."),
-    "grip_force": ("float", 1.0, 2000.0, 150.0, "Force limit of its hands, N."),
-    "sigma_pos": ("float", 0.0, 1.0, 0.1, "Std of its target position error per axis, m."),
-    "sigma_yaw": ("float", 0.0, 1.0, math.radians(6.0), "Std of its target yaw error, rad."),
-    "arrive_tol": ("float", 0.005, 1.0, 0.04, "Baseline: its table is 'there' within this, m."),
-    "arrive_yaw_tol": ("float", 0.001, 1.0, math.radians(3.0), "... and within this yaw, rad."),
-    "arrive_patience": ("float", 0.0, 60.0, 4.0,
-                        "Baseline: within arrive_tol this long, it accepts the yaw as it is, s."),
-    "stall_time": ("float", 1.0, 600.0, 10.0,
-                   "No 5 cm of progress toward its target for this long: it gives up and sets the "
-                   "table down where it is, s."),
-    "settle_time": ("float", 0.0, 10.0, 1.0, "Baseline: standing still before setting down, s."),
-    "handover_distance": ("float", 0.0, 5.0, 1.0,
-                          "Anticipation: within this of its target it lets the robot finish, m."),
-    "k_rest": ("float", 0.0, 10.0, 1.0,
-               "Handover: gain bringing the robot's hands back to where they held the table at "
-               "the grasp (the paper's operator 'moves the end-effectors back'), 1/s."),
-    "handover_patience": ("float", 0.1, 60.0, 2.5,
-                          "Anticipation: table still this long after handover: it sets down, s."),
-    "hesitation_rate": ("float", 0.0, 5.0, 0.05, "Pauses per second of carrying, 1/s."),
-    "hesitation_duration": ("float", 0.0, 20.0, 1.0, "Mean pause length (uniform 0.5x-1.5x), s."),
-    "retreat_distance": ("float", 0.0, 5.0, 1.0,
-                         "After setting down it steps back this far (less where a wall stops it), m."),
-    "repeat": ("bool", None, None, True, "After one table, go for the next one in the pickup area."),
-    "rest_time": ("float", 0.0, 60.0, 2.0, "Pause between two tables, s."),
-    "let_go_at": ("float?", 0.0, None, None,
-                  "Bad input test: world time at which it lets go mid-carry (None: never), s."),
-}
-"""Every co-carrier parameter: ``(kind, low, high, default, doc)``."""
-
-SUBJECTS: dict[str, dict[str, Any]] = {
-    "subject_1": {
-        "walk_speed": 1.3, "carry_speed": 0.45, "reaction_time": 0.8,
-        "sigma_pos": 0.10, "sigma_yaw": math.radians(6.0),
-        "hesitation_rate": 0.04, "hesitation_duration": 1.0,
-        "p_switch": 0.2, "side_choice": "lead", "table_choice": "nearest", "slot_choice": "nearest",
-    },
-    "subject_2": {
-        "walk_speed": 1.0, "carry_speed": 0.35, "reaction_time": 1.3,
-        "sigma_pos": 0.25, "sigma_yaw": math.radians(14.0),
-        "hesitation_rate": 0.10, "hesitation_duration": 1.6,
-        "p_switch": 0.3, "side_choice": "lead", "table_choice": "nearest", "slot_choice": "nearest",
-    },
-}
-"""Two people mirroring the paper's subjects S1 and S2 (Table II). S1 is quicker and more precise,
-S2 slower, more hesitant and less precise. The target imprecision is set from the paper's errors of
-the carry *without* anticipation (S1 0.13 m / 6.4 deg, S2 0.29 m / 14.5 deg), the only measurement
-of how precisely each subject placed a table on their own; it is fixed here, before any run."""
-
-
-def validate_cocarrier_params(params: Mapping[str, Any] | None, where: str = "co-carrier") -> dict:
-    """Validates co-carrier parameters and fills in the defaults.
-
-    ``params`` may name a preset with ``subject: subject_1`` and override any key beside it.
-
-    Args:
-        params: The parameters (e.g. a scenario person's ``params``).
-        where: Prefix of error messages (file and key path).
-
-    Returns:
-        A complete parameter dict (every key of :data:`PARAM_SCHEMA`, plus ``subject``).
-
-    Raises:
-        UserError: ``"<where>: <key>: <what is wrong>"``.
-    """
-    if params is None:
-        params = {}
-    if not isinstance(params, Mapping):
-        raise UserError(f"{where}: expected a mapping of parameters, got {type(params).__name__}")
-    out = {k: spec[3] for k, spec in PARAM_SCHEMA.items()}
-    subject = params.get("subject")
-    if subject is not None:
-        if subject not in SUBJECTS:
-            raise UserError(f"{where}: subject: unknown subject {subject!r} "
-                            f"(known: {', '.join(SUBJECTS)})")
-        out.update(SUBJECTS[subject])
-    out["subject"] = subject
-    for key, value in params.items():
-        if key == "subject":
-            continue
-        if key not in PARAM_SCHEMA:
-            raise UserError(f"{where}: {key}: unknown key (known: subject, "
-                            f"{', '.join(sorted(PARAM_SCHEMA))})")
-        kind, low, high, _, _ = PARAM_SCHEMA[key]
-        if kind.startswith("choice:"):
-            options = kind.split(":", 1)[1].split("|")
-            if value not in options:
-                raise UserError(f"{where}: {key}: expected one of {', '.join(options)}, got {value!r}")
-        elif kind == "bool":
-            if not isinstance(value, bool):
-                raise UserError(f"{where}: {key}: expected true or false, got {value!r}")
-        else:
-            if value is None and kind == "float?":
-                out[key] = None
-                continue
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise UserError(f"{where}: {key}: expected a number, got {value!r}")
-            value = float(value)
-            if not math.isfinite(value):
-                raise UserError(f"{where}: {key}: must be finite, got {value!r}")
-            if low is not None and value < low:
-                raise UserError(f"{where}: {key}: must be >= {low}, got {value}")
-            if high is not None and value > high:
-                raise UserError(f"{where}: {key}: must be <= {high}, got {value}")
-        out[key] = value
-    if out["switch_min_dist"] > out["switch_max_dist"]:
-        raise UserError(f"{where}: switch_min_dist: must be <= switch_max_dist "
-                        f"({out['switch_min_dist']} > {out['switch_max_dist']})")
-    return out
-
-
-def cocarrier_params(name_or_params: str | Mapping[str, Any] | None, where: str = "co-carrier",
-                     **overrides: Any) -> dict:
-    """Parameters of a preset by name (``"subject_1"``) or of a mapping, with keyword overrides."""
-    if isinstance(name_or_params, str):
-        base: dict[str, Any] = {"subject": name_or_params}
-    else:
-        base = dict(name_or_params or {})
-    base.update(overrides)
-    return validate_cocarrier_params(base, where)
 
 
 @dataclass(frozen=True)
@@ -337,7 +89,7 @@ class CoCarrier:
             ``set_velocity_command``, ``pose``, ``root``, ``arrived``, ``gripping``).
         world: The simulated world (``time``, ``object_pose(id)``, ``object_bodies``,
             ``add_step_hook``).
-        params: Parameters (validated with :func:`validate_cocarrier_params`).
+        params: Parameters (None: the defaults).
         rng: Seeded generator: all the person's choices come from it.
         tables: Ids of the tables it may carry.
         pickup_area: The table pickup area.
@@ -351,14 +103,14 @@ class CoCarrier:
             :data:`POLICY_RATE`).
     """
 
-    def __init__(self, person: Any, world: Any, params: Mapping[str, Any] | None,
+    def __init__(self, person: Any, world: Any, params: CoCarrierParams | None,
                  rng: np.random.Generator, *, tables: Sequence[str], pickup_area: Area,
                  slots: Sequence[Slot], robot_holding: Callable[[str], bool],
-                 table_length: float = 1.6, table_width: float = 0.8, grip_z: float = 0.0,
+                 table_length: float = TABLE_SIZE[0], table_width: float = TABLE_SIZE[1], grip_z: float = 0.0,
                  attach: bool = True, rate: float | None = POLICY_RATE) -> None:
         self.person = person
         self.world = world
-        self.params = validate_cocarrier_params(params)
+        self.params = params if params is not None else CoCarrierParams()
         self.rng = rng
         self.tables = list(tables)
         self.pickup_area = pickup_area
@@ -408,7 +160,28 @@ class CoCarrier:
 
     @property
     def mode(self) -> str:
-        return self.params["mode"]
+        return self.params.mode
+
+    @property
+    def _table(self) -> str:
+        """The table it goes for or holds (set from the approach on)."""
+        if self.table_id is None:
+            raise RuntimeError("the co-carrier has no table")
+        return self.table_id
+
+    @property
+    def _side(self) -> int:
+        """The end of :attr:`_table` it holds (set with the table)."""
+        if self.side is None:
+            raise RuntimeError("the co-carrier has no end of a table")
+        return self.side
+
+    @property
+    def _target(self) -> np.ndarray:
+        """Its noisy target pose of the table (set when it lifts at the latest)."""
+        if self.target is None:
+            raise RuntimeError("the co-carrier has no target")
+        return self.target
 
     @property
     def robot_side(self) -> int | None:
@@ -477,7 +250,7 @@ class CoCarrier:
         """The two hand points ``(2, 3)`` on its ``side`` end edge, relative to the table's origin
         in the frame of the table as the person sees it (:meth:`table_pose`, continuous yaw: the
         body's own frame may be turned by pi from it; ``SimPerson.grip(frame_yaw=...)``)."""
-        hx = self.side * (0.5 * self.table_length - 0.05)
+        hx = self._side * (0.5 * self.table_length - 0.05)
         hy = 0.5 * self.table_width - 0.15
         return np.array([[hx, hy, self.grip_z], [hx, -hy, self.grip_z]])
 
@@ -486,17 +259,17 @@ class CoCarrier:
         options = [t for t in self.tables_in_area() if t != exclude]
         if not options:
             return None
-        if self.params["table_choice"] == "random":
+        if self.params.table_choice == "random":
             return options[int(self.rng.integers(len(options)))]
         me = self._my_xy()
         d = [float(np.hypot(*(self.table_pose(t)[:2] - me))) for t in options]
         return options[int(np.argmin(d))]
 
     def _choose_side(self, table_id: str) -> int:
-        if self.params["side_choice"] == "random":
+        if self.params.side_choice == "random":
             return 1 if self.rng.random() < 0.5 else -1
         pose = self.table_pose(table_id)
-        if self.params["side_choice"] == "lead" and self.target is not None:
+        if self.params.side_choice == "lead" and self.target is not None:
             axis = np.array([math.cos(pose[2]), math.sin(pose[2])])
             return 1 if float((self.target[:2] - pose[:2]) @ axis) >= 0.0 else -1
         me = self._my_xy()
@@ -517,31 +290,29 @@ class CoCarrier:
             return
         if self.slot is not None and self.target is not None and self.slot in free:
             return  # it keeps the slot it had in mind
-        pose = self.table_pose(self.table_id)
-        if self.params["slot_choice"] == "random":
+        pose = self.table_pose(self._table)
+        if self.params.slot_choice == "random":
             slot = free[int(self.rng.integers(len(free)))]
         else:
-            if self.params["slot_choice"] == "fill_order":
-                from anticipate.control.placement import fillable_slots
-
-                free = fillable_slots(free, self.pickup_area.centre, self.params["approach_half_width"])
+            if self.params.slot_choice == "fill_order":
+                free = fillable_slots(free, self.pickup_area.centre, self.params.approach_half_width)
             slot = free[int(np.argmin([np.hypot(s.x - pose[0], s.y - pose[1]) for s in free]))]
-        err = self.rng.normal(0.0, 1.0, 3) * [self.params["sigma_pos"], self.params["sigma_pos"],
-                                              self.params["sigma_yaw"]]
+        err = self.rng.normal(0.0, 1.0, 3) * [self.params.sigma_pos, self.params.sigma_pos,
+                                              self.params.sigma_yaw]
         self.slot = slot
         self.target = np.array([slot.x + err[0], slot.y + err[1], fold_pi(slot.theta + err[2])])
 
     def _go_to_end(self) -> None:
         """Walks to its end of the table, around the table (up to two detour points) if it stands at the
         other end."""
-        pose = self.table_pose(self.table_id)
-        goal = self._end_point(pose, self.side, self.params["stand_off"])
+        pose = self.table_pose(self._table)
+        goal = self._end_point(pose, self._side, self.params.stand_off)
         self._walk_goal = goal
         me = self._my_xy()
         axis = np.array([math.cos(pose[2]), math.sin(pose[2])])
         normal = np.array([-axis[1], axis[0]])
         rel = me - pose[:2]
-        along = float(rel @ axis) * self.side
+        along = float(rel @ axis) * self._side
         lateral = float(rel @ normal)
         half_w = 0.5 * self.table_width + 0.6
         self._detours = []
@@ -552,8 +323,8 @@ class CoCarrier:
             beside = pose[:2] + side_n * half_w * normal
             reach = (0.5 * self.table_length + 0.3) * axis
             if along < -0.5 * self.table_length:
-                self._detours.append(beside - self.side * reach)
-            self._detours.append(beside + self.side * reach)
+                self._detours.append(beside - self._side * reach)
+            self._detours.append(beside + self._side * reach)
         # each leg round the other furniture (people here do not push it out of their way)
         legs, here = [], me
         for point in [*self._detours, goal]:
@@ -562,9 +333,9 @@ class CoCarrier:
         self._detours = legs[:-1]
         self._walking_detour = bool(self._detours)
         if self._detours:
-            self.person.walk_to(self._detours.pop(0), self.params["walk_speed"])
+            self.person.walk_to(self._detours.pop(0), self.params.walk_speed)
         else:
-            self.person.walk_to(goal, self.params["walk_speed"], self._facing_yaw(pose, self.side))
+            self.person.walk_to(goal, self.params.walk_speed, self._facing_yaw(pose, self._side))
 
     def _footprints(self, exclude: str | None = None) -> list[np.ndarray]:
         """Ground-truth footprints ``[x, y, theta, length, width]`` of the furniture but
@@ -592,16 +363,18 @@ class CoCarrier:
             self.side = None
             self._set_state("idle", reason="no table in the pickup area")
             return
-        if self.params["side_choice"] == "lead":
+        if self.params.side_choice == "lead":
             self._choose_target()
         self.side = self._choose_side(self.table_id)
-        self._switch_pending = bool(self.rng.random() < self.params["p_switch"])
-        self._switch_dist = float(self.rng.uniform(self.params["switch_min_dist"],
-                                                   self.params["switch_max_dist"]))
+        self._switch_pending = bool(self.rng.random() < self.params.p_switch)
+        self._switch_dist = float(self.rng.uniform(self.params.switch_min_dist,
+                                                   self.params.switch_max_dist))
         self._set_state("approach", table=self.table_id, side=self.side,
                         will_switch=self._switch_pending)
         self._go_to_end()
-        self._first_goal = self._walk_goal.copy()
+        first_goal = self._walk_goal
+        assert first_goal is not None  # set by _go_to_end
+        self._first_goal = first_goal.copy()
 
     def _maybe_switch(self) -> None:
         if not self._switch_pending:
@@ -610,7 +383,7 @@ class CoCarrier:
             return
         self._switch_pending = False
         other = None
-        if self.rng.random() < self.params["p_switch_table"]:
+        if self.rng.random() < self.params.p_switch_table:
             other = self._choose_table(exclude=self.table_id)
         if other is not None:
             self.table_id = other
@@ -618,7 +391,7 @@ class CoCarrier:
             self.side = self._choose_side(other)
             self._log("switch_table", table=other, side=self.side)
         else:
-            self.side = -self.side
+            self.side = -self._side
             self._log("switch_side", table=self.table_id, side=self.side)
         self._go_to_end()
 
@@ -642,15 +415,15 @@ class CoCarrier:
         if last is not None and not carrying:
             dt = now - last
         self._last_tick_time = now
-        let_go_at = self.params["let_go_at"]
+        let_go_at = self.params.let_go_at
         if carrying and let_go_at is not None and now >= let_go_at and not self._let_go_done:
             self._let_go_done = True
             self.person.release()
             self._hold_offset = None
-            pose = self.table_pose(self.table_id)
-            away = self._end_point(pose, self.side, self.params["stand_off"]
-                                   + self.params["retreat_distance"] + 0.5)
-            self.person.walk_to(away, self.params["walk_speed"])  # lets go and walks off
+            pose = self.table_pose(self._table)
+            away = self._end_point(pose, self._side, self.params.stand_off
+                                   + self.params.retreat_distance + 0.5)
+            self.person.walk_to(away, self.params.walk_speed)  # lets go and walks off
             self._set_state("let_go", table=self.table_id)
             return
         handler = getattr(self, f"_tick_{self.state}", None)
@@ -658,7 +431,7 @@ class CoCarrier:
             handler(dt)
 
     def _tick_idle(self, dt: float) -> None:
-        if self.params["repeat"] and self.now - self._t_state >= self.params["rest_time"]:
+        if self.params.repeat and self.now - self._t_state >= self.params.rest_time:
             if self.tables_in_area():
                 self._begin_approach()
             else:
@@ -669,27 +442,27 @@ class CoCarrier:
             self._begin_approach()  # someone else took it: choose again
             return
         self._maybe_switch()
-        pose = self.table_pose(self.table_id)
-        goal = self._end_point(pose, self.side, self.params["stand_off"])
+        pose = self.table_pose(self._table)
+        goal = self._end_point(pose, self._side, self.params.stand_off)
         if np.hypot(*(goal - self._walk_goal)) > 0.1:
             self._go_to_end()
         if self._walking_detour and self.person.arrived:
             if self._detours:
-                self.person.walk_to(self._detours.pop(0), self.params["walk_speed"])
+                self.person.walk_to(self._detours.pop(0), self.params.walk_speed)
             else:
                 self._walking_detour = False
-                self.person.walk_to(goal, self.params["walk_speed"], self._facing_yaw(pose, self.side))
+                self.person.walk_to(goal, self.params.walk_speed, self._facing_yaw(pose, self._side))
             return
         if self.person.arrived:
             self.person.stop()
-            self.person.turn_to(self._facing_yaw(pose, self.side))
+            self.person.turn_to(self._facing_yaw(pose, self._side))
             self._set_state("wait", table=self.table_id, side=self.side)
 
     def _tick_wait(self, dt: float) -> None:
         if self.table_id not in self.tables_in_area():
             self._begin_approach()
             return
-        if not self.robot_holding(self.table_id):
+        if not self.robot_holding(self._table):
             self._t_state = self.now
             self._grasp_rest = None
             return
@@ -699,15 +472,15 @@ class CoCarrier:
             getter = getattr(self.world, "robot_pose", None)
             rpose = getter() if callable(getter) else None
             self._grasp_rest = None if rpose is None else se2_between(
-                np.asarray(rpose, float), self.table_pose(self.table_id))
-        if self.now - self._t_state >= self.params["reaction_time"]:
+                np.asarray(rpose, float), self.table_pose(self._table))
+        if self.now - self._t_state >= self.params.reaction_time:
             body = self.world.object_bodies[self.table_id]
             # The points are in the person's frame of the table: given in the body's frame they
             # gripped the robot's end whenever the folded yaw put that frame at pi from the body's.
-            self.person.grip(body, self.grip_points(), self.params["grip_force"],
-                             frame_yaw=float(self.table_pose(self.table_id)[2]))
+            self.person.grip(body, self.grip_points(), self.params.grip_force,
+                             frame_yaw=float(self.table_pose(self._table)[2]))
             # Where the body stands relative to the table when the hands close: kept while carrying.
-            tpose = self.table_pose(self.table_id)
+            tpose = self.table_pose(self._table)
             me = np.asarray(self.person.pose(), dtype=float)
             c, sn = math.cos(tpose[2]), math.sin(tpose[2])
             d = me[:2] - tpose[:2]
@@ -719,15 +492,15 @@ class CoCarrier:
             self._rest_in_robot = getattr(self, "_grasp_rest", None)
             if self._rest_in_robot is None and rpose is not None:
                 self._rest_in_robot = se2_between(np.asarray(rpose, float), tpose)
-            self._prev_table_pose = self.table_pose(self.table_id)
+            self._prev_table_pose = self.table_pose(self._table)
             self._lifted = 0.0
             self._set_state("lift", table=self.table_id)
 
     def _raise_hands(self, dt: float, up: bool) -> None:
         """Moves the hands toward ``lift_height`` (up) or back to the grip height (down)."""
         p = self.params
-        rate = p["lift_height"] / p["lift_time"] if p["lift_time"] > 0 else float("inf")
-        goal = p["lift_height"] if up else 0.0
+        rate = p.lift_height / p.lift_time if p.lift_time > 0 else float("inf")
+        goal = p.lift_height if up else 0.0
         dz = float(np.clip(goal - self._lifted, -rate * dt, rate * dt))
         if dz != 0.0:
             self.person.lift(dz)
@@ -736,9 +509,9 @@ class CoCarrier:
     def _tick_lift(self, dt: float) -> None:
         self._follow(dt)  # the robot lifts at the same time: hold the table where it is
         self._raise_hands(dt, up=True)
-        if self.now - self._t_state >= self.params["lift_time"]:
+        if self.now - self._t_state >= self.params.lift_time:
             self._choose_target()
-            if self.target is None:
+            if self.target is None or self.slot is None:  # set together
                 self._set_state("handover", reason="no free slot")
             else:
                 self._best_dist, self._best_time = None, self.now
@@ -746,27 +519,28 @@ class CoCarrier:
 
     def _target_errors(self, pose: np.ndarray) -> tuple[np.ndarray, float, float]:
         """Position error, its norm and the symmetric yaw error of the table to the target."""
-        err = self.target[:2] - pose[:2]
-        yaw_a = angle_diff(self.target[2], pose[2])
-        yaw_b = angle_diff(self.target[2] + math.pi, pose[2])
+        target = self._target
+        err = target[:2] - pose[:2]
+        yaw_a = angle_diff(target[2], pose[2])
+        yaw_b = angle_diff(target[2] + math.pi, pose[2])
         dyaw = yaw_a if abs(yaw_a) <= abs(yaw_b) else yaw_b
         return err, float(np.hypot(*err)), float(dyaw)
 
     def _command_table_motion(self, pose: np.ndarray, v_table: np.ndarray, w_table: float) -> None:
         """Moves the person's body so its end of the table moves at ``(v_table, w_table)``."""
-        end = self._end_point(pose, self.side, 0.0)
+        end = self._end_point(pose, self._side, 0.0)
         r = end - pose[:2]
         v_end = v_table + w_table * np.array([-r[1], r[0]])
         if self._hold_offset is not None:
             body_goal = transform_points(pose, self._hold_offset[:2])
             face = wrap_angle(pose[2] + self._hold_offset[2])
         else:
-            body_goal = self._end_point(pose, self.side, self.params["stand_off"])
-            face = self._facing_yaw(pose, self.side)
+            body_goal = self._end_point(pose, self._side, self.params.stand_off)
+            face = self._facing_yaw(pose, self._side)
         me = self._my_xy()
-        v_cmd = v_end + self.params["k_body"] * (body_goal - me)
+        v_cmd = v_end + self.params.k_body * (body_goal - me)
         yaw_err = angle_diff(face, float(self.person.pose()[2]))
-        omega = w_table + self.params["k_body"] * yaw_err
+        omega = w_table + self.params.k_body * yaw_err
         self.person.set_velocity_command(float(v_cmd[0]), float(v_cmd[1]), float(omega))
 
     def _robot_motion(self, dt: float) -> tuple[np.ndarray, np.ndarray, float] | None:
@@ -794,7 +568,7 @@ class CoCarrier:
         Returns:
             The table motion ``(vx, vy, w)`` it follows (map frame).
         """
-        pose = self.table_pose(self.table_id)
+        pose = self.table_pose(self._table)
         self._prev_table_pose = pose
         motion = self._robot_motion(dt)
         if motion is None:
@@ -806,8 +580,8 @@ class CoCarrier:
         v_cmd, w_cmd = v_table.copy(), w_table
         if relax and self._rest_in_robot is not None and self._prev_robot_pose is not None:
             rest = se2_compose(self._prev_robot_pose, self._rest_in_robot)
-            err = self._end_point(rest, self.side, 0.0) - self._end_point(pose, self.side, 0.0)
-            v_cmd = v_cmd + self.params["k_rest"] * err
+            err = self._end_point(rest, self._side, 0.0) - self._end_point(pose, self._side, 0.0)
+            v_cmd = v_cmd + self.params.k_rest * err
         self._command_table_motion(pose, v_cmd, w_cmd)
         return np.array([v_table[0], v_table[1], w_table])
 
@@ -815,57 +589,60 @@ class CoCarrier:
         now = self.now
         if now < self._pause_until:
             return True
-        if self.rng.random() < self.params["hesitation_rate"] * dt:
-            length = self.params["hesitation_duration"] * float(self.rng.uniform(0.5, 1.5))
+        if self.rng.random() < self.params.hesitation_rate * dt:
+            length = self.params.hesitation_duration * float(self.rng.uniform(0.5, 1.5))
             self._pause_until = now + length
             self._log("hesitate", duration=length)
             return True
         return False
 
     def _tick_guide(self, dt: float) -> None:
-        pose = self.table_pose(self.table_id)
+        pose = self.table_pose(self._table)
         self._prev_table_pose = pose
         err, dist, dyaw = self._target_errors(pose)
         p = self.params
-        if self.mode == "anticipation" and dist < p["handover_distance"]:
+        if self.mode == "anticipation" and dist < p.handover_distance:
             self._still_since = None
             self._set_state("handover", dist=dist)
             return
         if self._best_dist is None or dist < self._best_dist - 0.05:
             self._best_dist, self._best_time = dist, self.now
-        elif self.now - self._best_time >= p["stall_time"]:
+        elif self.now - self._best_time >= p.stall_time:
             self._command_table_motion(pose, np.zeros(2), 0.0)
             self._set_state("settle", dist=dist, yaw_err=dyaw, reason="no progress: gave up")
             return
         if self.mode == "baseline":
-            near = dist < p["arrive_tol"]
-            self._near_since = (self._near_since if self._near_since is not None else self.now) \
-                if near else None
-            patient = near and self.now - self._near_since >= p["arrive_patience"]
-            if near and (abs(dyaw) < p["arrive_yaw_tol"] or patient):
+            near = dist < p.arrive_tol
+            if not near:
+                self._near_since = None
+            elif self._near_since is None:
+                self._near_since = self.now
+            patient = (near and self._near_since is not None
+                       and self.now - self._near_since >= p.arrive_patience)
+            if near and (abs(dyaw) < p.arrive_yaw_tol or patient):
                 self._command_table_motion(pose, np.zeros(2), 0.0)
                 self._set_state("settle", dist=dist, yaw_err=dyaw)
                 return
         if self._paused(dt):
             self._command_table_motion(pose, np.zeros(2), 0.0)
             return
-        frac = float(np.clip(dist / p["slow_distance"], p["min_speed_fraction"], 1.0))
-        speed = min(p["carry_speed"] * frac, dist / max(dt, 1e-3))
+        frac = float(np.clip(dist / p.slow_distance, p.min_speed_fraction, 1.0))
+        speed = min(p.carry_speed * frac, dist / max(dt, 1e-3))
         v_table = err / dist * speed if dist > 1e-9 else np.zeros(2)
-        w_table = float(np.clip(p["k_yaw"] * dyaw, -p["max_yaw_rate"], p["max_yaw_rate"]))
+        w_table = float(np.clip(p.k_yaw * dyaw, -p.max_yaw_rate, p.max_yaw_rate))
         self._command_table_motion(pose, v_table, w_table)
 
     def _tick_settle(self, dt: float) -> None:
-        pose = self.table_pose(self.table_id)
+        pose = self.table_pose(self._table)
         self._command_table_motion(pose, np.zeros(2), 0.0)
-        if self.now - self._t_state >= self.params["settle_time"]:
+        if self.now - self._t_state >= self.params.settle_time:
             settled = [e for e in self.events if e.name == "settle"]
             reason = settled[-1].detail.get("reason") if settled else None
             self._set_state("lower", reason=reason or "set down at its own target")
 
     def _tick_handover(self, dt: float) -> None:
         vel = self._follow(dt, relax=True)
-        if not self.robot_holding(self.table_id):
+        if not self.robot_holding(self._table):
             self._set_state("lower", reason="the robot let go")
             return
         still = float(np.hypot(vel[0], vel[1])) < 0.01 and abs(vel[2]) < 0.01
@@ -874,28 +651,28 @@ class CoCarrier:
             return
         if self._still_since is None:
             self._still_since = self.now
-        if self.now - self._still_since >= self.params["handover_patience"]:
+        if self.now - self._still_since >= self.params.handover_patience:
             self._set_state("lower", reason="the robot stopped")
 
     def _tick_lower(self, dt: float) -> None:
         self._follow(dt)
         self._raise_hands(dt, up=False)
-        if self._lifted <= 1e-9 or self.now - self._t_state >= self.params["lift_time"] + 0.5:
+        if self._lifted <= 1e-9 or self.now - self._t_state >= self.params.lift_time + 0.5:
             reason = self.events[-1].detail.get("reason", "") if self.events else ""
             self._set_down(reason)
 
     def _set_down(self, reason: str) -> None:
         self.person.release()
         self._hold_offset = None
-        pose = self.table_pose(self.table_id)
-        self.carried.append(self.table_id)
+        pose = self.table_pose(self._table)
+        self.carried.append(self._table)
         self._log("release", table=self.table_id, reason=reason, table_pose=pose.tolist())
-        retreat = self._end_point(pose, self.side,
-                                  self.params["stand_off"] + self.params["retreat_distance"])
+        retreat = self._end_point(pose, self._side,
+                                  self.params.stand_off + self.params.retreat_distance)
         path = plan_walk(self._my_xy(), retreat, self._footprints())
         self._detours = path[:-1]
         self._walking_detour = False
-        self.person.walk_to(path[0], self.params["walk_speed"])
+        self.person.walk_to(path[0], self.params.walk_speed)
         self._retreat_over = False
         self._walk_progress = (self._my_xy(), self.now)
         self._set_state("done", table=self.table_id)
@@ -917,9 +694,9 @@ class CoCarrier:
             self._t_state = self.now
             return
         if self._detours:
-            self.person.walk_to(self._detours.pop(0), self.params["walk_speed"])
+            self.person.walk_to(self._detours.pop(0), self.params.walk_speed)
             self._walk_progress = (self._my_xy(), self.now)
             return
-        if self.params["repeat"] and self.now - self._t_state >= self.params["rest_time"]:
+        if self.params.repeat and self.now - self._t_state >= self.params.rest_time:
             if self.tables_in_area():
                 self._begin_approach()

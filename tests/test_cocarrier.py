@@ -5,10 +5,12 @@ import math
 import numpy as np
 import pytest
 
+from anticipate.cocarrier_params import SUBJECTS, CoCarrierParams, cocarrier_params
 from anticipate.errors import UserError
+from anticipate.furniture import FURNITURE_MASS
 from anticipate.scene import Area, ObjectClass, Slot
-from anticipate.sim.cocarrier import (PARAM_SCHEMA, SUBJECTS, CoCarrier, cocarrier_params,
-                                      validate_cocarrier_params)
+from anticipate.sim.cocarrier import POLICY_RATE, CoCarrier
+from anticipate.sim.walk_planning import plan_walk, segment_hits_polygon
 
 AREA = Area("table_pickup", ((1.0, 2.0), (4.0, 2.0), (4.0, 5.0), (1.0, 5.0)))
 SLOTS = [Slot("slot_t1", ObjectClass.TABLE, 7.8, 3.5, 0.0),
@@ -120,8 +122,8 @@ def make(params, seed=0, tables=None, start=(1.0, 3.5), holding=lambda tid: True
     world = FakeWorld(tables or {"table_1": [2.5, 3.5, 0.0], "table_2": [2.5, 2.6, 0.0]})
     person = FakePerson(world, start)
     world.person = person
-    cc = CoCarrier(person, world, params, np.random.default_rng(seed), tables=list(world.poses),
-                   pickup_area=AREA, slots=SLOTS, robot_holding=holding)
+    cc = CoCarrier(person, world, cocarrier_params(params), np.random.default_rng(seed),
+                   tables=list(world.poses), pickup_area=AREA, slots=SLOTS, robot_holding=holding)
     return world, person, cc
 
 
@@ -132,27 +134,40 @@ def run(world, cc, until, t_max=120.0):
 
 def test_presets_validate_and_differ():
     s1, s2 = cocarrier_params("subject_1"), cocarrier_params("subject_2")
-    assert s1["walk_speed"] > s2["walk_speed"] and s1["sigma_pos"] < s2["sigma_pos"]
-    assert set(PARAM_SCHEMA) <= set(s1)
+    assert s1 == SUBJECTS["subject_1"] and s1.subject == "subject_1"
+    assert s1.walk_speed > s2.walk_speed and s1.sigma_pos < s2.sigma_pos
     for name in SUBJECTS:
-        assert validate_cocarrier_params({"subject": name, "mode": "baseline"})["mode"] == "baseline"
+        params = cocarrier_params({"subject": name, "mode": "baseline"})
+        assert params.mode == "baseline" and params.walk_speed == SUBJECTS[name].walk_speed
+    # keyword overrides apply on top of a preset, of a mapping and of validated parameters
+    assert cocarrier_params("subject_2", mode="baseline").carry_speed == SUBJECTS["subject_2"].carry_speed
+    assert cocarrier_params({"walk_speed": 1.0}, walk_speed=1.5).walk_speed == 1.5
+    assert cocarrier_params(s1, mode="baseline") == CoCarrierParams(**{**vars(s1), "mode": "baseline"})
+    assert cocarrier_params(None) == CoCarrierParams()
 
 
 @pytest.mark.parametrize("bad, msg", [
-    ({"walk_speed": 3.0}, "walk_speed: must be <= 1.6"),
-    ({"walk_speed": "fast"}, "walk_speed: expected a number"),
-    ({"sigma_pos": float("nan")}, "sigma_pos: must be finite"),
-    ({"mode": "magic"}, "mode: expected one of anticipation, baseline"),
-    ({"subject": "subject_9"}, "subject: unknown subject"),
-    ({"colour": 1}, "colour: unknown key"),
-    ({"repeat": 1}, "repeat: expected true or false"),
-    ({"switch_min_dist": 4.0, "switch_max_dist": 2.0}, "switch_min_dist: must be <="),
+    ({"walk_speed": 3.0}, "walk_speed: must be between 0.8 and 1.6 m/s, got 3"),
+    ({"walk_speed": "fast"}, "walk_speed: expected a number, got the string 'fast'"),
+    ({"sigma_pos": float("nan")}, "sigma_pos: must be a finite number, got nan"),
+    ({"mode": "magic"}, "mode: expected one of anticipation, baseline, got 'magic'"),
+    ({"subject": "subject_9"}, "subject: expected one of subject_1, subject_2, got 'subject_9'"),
+    ({"repeat": 1}, "repeat: expected true or false, got 1 (int)"),
+    ({"let_go_at": -1.0}, "let_go_at: must be between 0 and 86400 s, got -1"),
+    ({"switch_min_dist": 4.0, "switch_max_dist": 2.0}, "switch_min_dist: must be <= switch_max_dist (4 > 2)"),
 ])
 def test_bad_params_give_one_line_user_error(bad, msg):
-    with pytest.raises(UserError, match=msg) as exc:
-        validate_cocarrier_params(bad, "carry.yaml: people[0].params")
-    assert str(exc.value).startswith("carry.yaml: people[0].params: ")
-    assert "\n" not in str(exc.value)
+    with pytest.raises(UserError) as exc:
+        cocarrier_params(bad, "carry.yaml: people[0].params")
+    assert str(exc.value) == f"carry.yaml: people[0].params: {msg}"
+
+
+def test_unknown_param_lists_the_known_keys():
+    with pytest.raises(UserError) as exc:
+        cocarrier_params({"colour": 1}, "bench carry")
+    msg = str(exc.value)
+    assert msg.startswith("bench carry: colour: unknown key (known: ") and "walk_speed" in msg
+    assert "\n" not in msg
 
 
 def test_approach_nearest_table_near_side_and_wait_for_robot():
@@ -162,14 +177,14 @@ def test_approach_nearest_table_near_side_and_wait_for_robot():
     assert cc.state == "approach" and cc.table_id == "table_1" and cc.side == -1
     assert cc.robot_side == 1
     run(world, cc, lambda c: c.state == "wait")
-    np.testing.assert_allclose(person.xy, [2.5 - 0.8 - cc.params["stand_off"], 3.5])
+    np.testing.assert_allclose(person.xy, [2.5 - 0.8 - cc.params.stand_off, 3.5])
     for _ in range(200):
         world.step()
     assert cc.state == "wait" and person.gripping is None  # never lifts before the robot holds
     holding["v"] = True
     t0 = world.time
     run(world, cc, lambda c: c.state == "lift")
-    assert world.time - t0 == pytest.approx(cc.params["reaction_time"], abs=0.05)
+    assert world.time - t0 == pytest.approx(cc.params.reaction_time, abs=0.05)
     assert person.gripping == world.object_bodies["table_1"]
 
 
@@ -217,7 +232,7 @@ def test_baseline_carry_sets_down_at_its_noisy_target():
     run(world, cc, lambda c: c.state == "done")
     assert cc.state == "done" and person.gripping is None
     pose = world.poses["table_1"]
-    assert np.hypot(*(pose[:2] - cc.target[:2])) < cc.params["arrive_tol"] + 0.01
+    assert np.hypot(*(pose[:2] - cc.target[:2])) < cc.params.arrive_tol + 0.01
     assert cc.slot.slot_id == "slot_t1"
     # its target is not the slot: human imprecision
     assert np.hypot(*(cc.target[:2] - [7.8, 3.5])) > 1e-3
@@ -228,7 +243,7 @@ def test_anticipation_hands_over_within_distance_and_follows_passively():
     run(world, cc, lambda c: c.state == "handover")
     assert cc.state == "handover"
     err = np.hypot(*(world.poses["table_1"][:2] - cc.target[:2]))
-    assert err == pytest.approx(cc.params["handover_distance"], abs=0.05)
+    assert err == pytest.approx(cc.params.handover_distance, abs=0.05)
     # the robot now drives the table: the person's hands follow without pulling
     world.robot_drives = True
     world.robot = cc._end_point(world.poses["table_1"], -cc.side, 0.45).tolist() + [0.0]
@@ -238,7 +253,7 @@ def test_anticipation_hands_over_within_distance_and_follows_passively():
         world.robot[:2] += [0.005, 0.0]
         world.step()
     assert cc.state == "handover"
-    end = cc._end_point(world.poses["table_1"], cc.side, cc.params["stand_off"])
+    end = cc._end_point(world.poses["table_1"], cc.side, cc.params.stand_off)
     assert np.hypot(*(person.xy - end)) < 0.05
     run(world, cc, lambda c: c.state == "done", t_max=world.time + 10)
     assert cc.state == "done" and any(e.detail.get("reason") == "the robot stopped" for e in cc.events)
@@ -270,7 +285,7 @@ def _sim_world(seed=0):
 
 
 def _sim_cocarrier(scenario, world, params, holding, seed=0):
-    return CoCarrier(world.people["operator"], world, params, np.random.default_rng(seed),
+    return CoCarrier(world.people["operator"], world, cocarrier_params(params), np.random.default_rng(seed),
                      tables=["table_1"], pickup_area=scenario.areas()["table_pickup"],
                      slots=[s.to_slot() for s in scenario.slots], robot_holding=holding)
 
@@ -291,7 +306,7 @@ def test_sim_waits_for_the_robot_then_lifts_its_end_and_lets_go():
         assert world.people["operator"].gripping
         assert world.object_height("table_1") > 0.01  # its end is up (the centre by about half)
         assert world.time < 12.0
-        from anticipate.control.carry import partner_holds_table
+        from anticipate.control.carried_object import partner_holds_table
         robot_xy = cc._end_point(cc.table_pose("table_1"), -cc.side, 2.0)
         assert partner_holds_table(world.ground_truth().persons, world.object_pose("table_1"), 1.6,
                                    robot_xy)
@@ -322,7 +337,7 @@ def test_sim_baseline_pushes_the_table_to_its_own_target_deterministically():
 
     cc, pose = run_once()
     assert cc.state == "done"
-    assert np.hypot(*(pose[:2] - cc.target[:2])) < cc.params["arrive_tol"] + 0.03
+    assert np.hypot(*(pose[:2] - cc.target[:2])) < cc.params.arrive_tol + 0.03
     cc2, pose2 = run_once()
     np.testing.assert_allclose(pose, pose2, atol=1e-9)
     assert [e.name for e in cc.events] == [e.name for e in cc2.events]
@@ -357,18 +372,19 @@ def _robot_carry(mode: str, seed: int = 0):
         start = pickup_goal_pose(cc.table_pose("table_1"), cc.robot_side, cfg.pickup.delta_grasp)
         robot = robot_ref["r"] = SimRobot(world.client, "tiago", start_pose=start, config=cfg,
                                           dt=world.dt)
-        if not hasattr(robot, "_attach"):
-            pytest.skip("SimRobot has no grasp attachment hook")
         world.attach_robot(robot.body, pose_fn=robot.ground_truth_pose)
         world.add_step_hook(robot.step)
         world.run(0.5)
         for arm in robot.arms:
-            robot._attach(arm, world.object_bodies["table_1"])
-        robot.set_compliance(True, cfg.carry.table_mass / 2)
+            robot.attach_grasp(arm, world.object_bodies["table_1"])
+        robot.set_compliance(True, FURNITURE_MASS["table"] / 2)
         offset = object_in_base(robot.ground_truth_pose(), world.object_pose("table_1"))
         ctl = CarryController(cfg.carry, use_goal=(mode == "anticipation"))
         layout = scenario.layout()
-        ee = lambda: {a: robot.ee_pose(a)[:3, 3] for a in robot.arms}
+
+        def ee():
+            return {a: robot.ee_pose(a)[:3, 3] for a in robot.arms}
+
         branches, step = set(), None
         while world.time < 90.0:
             world.run(0.05)  # 20 Hz
@@ -430,19 +446,25 @@ def _inside_rect(xy, pose, length, width, margin):
 
 
 def test_plan_walk_goes_round_furniture_and_straight_when_clear():
-    from anticipate.sim.cocarrier import plan_walk
-
     table = np.array([5.0, 0.0, math.pi / 2, 1.6, 0.8])
     assert len(plan_walk([0.0, 3.0], [10.0, 3.0], [table])) == 1  # clear line: straight
     path = plan_walk([0.0, 0.0], [10.0, 0.0], [table])
     assert len(path) >= 2
     np.testing.assert_allclose(path[-1], [10.0, 0.0])
     pts = np.vstack([[0.0, 0.0], *path])
-    for a, b in zip(pts[:-1], pts[1:]):
+    for a, b in zip(pts[:-1], pts[1:], strict=True):
         for t in np.linspace(0.0, 1.0, 200):
             assert not _inside_rect(a + t * (b - a), table[:3], 1.6, 0.8, 0.3)
     # standing right at a table (it just set it down) it still walks away
     assert len(plan_walk([5.0, -1.1], [5.0, -3.0], [table])) >= 1
+
+
+def test_segment_hits_polygon_crossing_inside_and_clear():
+    square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    assert segment_hits_polygon(np.array([-1.0, 0.5]), np.array([2.0, 0.5]), square)   # crosses it
+    assert segment_hits_polygon(np.array([0.5, 0.5]), np.array([3.0, 3.0]), square)    # starts inside
+    assert not segment_hits_polygon(np.array([-1.0, 2.0]), np.array([2.0, 2.0]), square)
+    assert not segment_hits_polygon(np.array([2.0, -1.0]), np.array([2.0, 2.0]), square)
 
 
 def test_fill_order_takes_the_nearest_slot_that_blocks_no_other():
@@ -453,11 +475,11 @@ def test_fill_order_takes_the_nearest_slot_that_blocks_no_other():
     near = Slot("near", ObjectClass.TABLE, 6.0, 3.5, 0.0)
     far = Slot("far", ObjectClass.TABLE, 9.0, 3.5, 0.0)
     params = {"sigma_pos": 0.0, "sigma_yaw": 0.0}
-    cc = CoCarrier(person, world, {**params, "slot_choice": "fill_order"}, np.random.default_rng(0),
+    cc = CoCarrier(person, world, cocarrier_params(params, slot_choice="fill_order"), np.random.default_rng(0),
                    tables=["table_1"], pickup_area=AREA, slots=[near, far],
                    robot_holding=lambda tid: True)
     assert cc.slot.slot_id == "far"
-    nearest = CoCarrier(person, world, {**params, "slot_choice": "nearest"}, np.random.default_rng(0),
+    nearest = CoCarrier(person, world, cocarrier_params(params, slot_choice="nearest"), np.random.default_rng(0),
                         tables=["table_1"], pickup_area=AREA, slots=[near, far],
                         robot_holding=lambda tid: True, attach=False)
     assert nearest.slot.slot_id == "near"
@@ -474,7 +496,8 @@ def test_approach_walks_round_a_table_in_the_way():
     world = FakeWorld({"table_1": [2.5, 3.5, 0.0], "table_2": [2.5, 2.2, 0.0]})
     person = FakePerson(world, (2.5, 5.0))
     world.person = person
-    cc = CoCarrier(person, world, {"p_switch": 0.0, "side_choice": "near", "table_choice": "random"},
+    cc = CoCarrier(person, world, cocarrier_params({"p_switch": 0.0, "side_choice": "near",
+                                                    "table_choice": "random"}),
                    np.random.default_rng(3), tables=["table_2"], pickup_area=AREA, slots=SLOTS,
                    robot_holding=lambda tid: False)
     assert cc.table_id == "table_2"
@@ -496,7 +519,7 @@ def test_retreat_stopped_by_a_wall_still_goes_for_the_next_table():
     world = FakeWorld({"table_1": [7.8, 1.9, math.pi / 2], "table_2": [2.5, 3.5, 0.0]})
     person = WalledPerson(world, (7.8, 1.0))
     world.person = person
-    cc = CoCarrier(person, world, {"rest_time": 1.0}, np.random.default_rng(0),
+    cc = CoCarrier(person, world, cocarrier_params({"rest_time": 1.0}), np.random.default_rng(0),
                    tables=["table_1", "table_2"], pickup_area=AREA, slots=SLOTS,
                    robot_holding=lambda tid: False)
     cc.table_id, cc.side = "table_1", -1
@@ -508,7 +531,6 @@ def test_retreat_stopped_by_a_wall_still_goes_for_the_next_table():
 
 
 def test_policy_acts_at_its_rate_while_walking_and_every_step_while_carrying():
-    from anticipate.sim.cocarrier import POLICY_RATE
 
     world, _, cc = make({"p_switch": 0.0})
     assert cc.rate == POLICY_RATE and cc.state == "approach"

@@ -10,12 +10,19 @@ import numpy as np
 import pytest
 import yaml
 
+from anticipate.cocarrier_params import SUBJECTS, CoCarrierParams
 from anticipate.errors import UserError
 from anticipate.geometry import polygon_area
 from anticipate.scenario import (
-    BUILTIN_SCENARIOS, Scenario, ScenarioError, builtin_scenario_path, load_scenario,
+    BUILTIN_SCENARIOS,
+    MAX_PEOPLE,
+    ScenarioError,
+    builtin_scenario_path,
+    load_layout_file,
+    load_scenario,
     scenario_from_dict,
 )
+from anticipate.scenario_specs import MAX_CAMERAS, Scenario
 from anticipate.scene import Layout, ObjectClass
 
 
@@ -39,7 +46,7 @@ def _base() -> dict:
                   "layout": [[6, 4], [9, 4], [9, 7], [6, 7]]},
         "slots": [{"id": "s1", "class": "table", "pose": [7.0, 5.5, 1.5708]},
                   {"id": "s2", "class": "chair", "pose": [7.9, 5.5, 3.1416]}],
-        "people": [{"id": "op", "role": "co-carrier", "start": [2.0, 2.5, 1.57], "params": {"noise": 0.1}},
+        "people": [{"id": "op", "role": "co-carrier", "start": [2.0, 2.5, 1.57], "params": {"walk_speed": 1.0}},
                    {"id": "w", "start": [8, 6.5, 0], "start_time": 1.0, "loop": True,
                     "waypoints": [{"xy": [8.5, 6.5], "speed": 1.0, "wait_s": 1.0}, {"xy": [6.5, 6.5]}]}],
     }
@@ -122,7 +129,7 @@ def test_valid_dict_round_trip(tmp_path):
     assert s.seed == 3 and s.time_s == 60.0
     assert s.cameras[1].width == 320 and s.cameras[0].width == 640
     assert s.robot.radius == pytest.approx(0.27)
-    assert s.person("op").params == {"noise": 0.1}
+    assert s.person("op").params == CoCarrierParams(walk_speed=1.0)
     w = s.person("w")
     assert w.loop and w.waypoints[0].wait_s == 1.0 and w.waypoints[1].speed == 1.2
     assert s.furniture_by_id("chair_1").size == (0.5, 0.5, 0.9)
@@ -228,16 +235,16 @@ def test_person_speed_out_of_range(tmp_path):
     d = _base()
     d["people"][1]["waypoints"][1]["speed"] = 2.5
     msg = _error(tmp_path, d)
-    assert ": people[1].waypoints[1].speed: walking speed must be within 0.8-1.6 m/s, got 2.5" in msg
+    assert msg.endswith(": people[1].waypoints[1].speed: must be between 0.8 and 1.6 m/s, got 2.5")
 
 
 def test_unknown_class_and_robot_model(tmp_path):
     d = _base()
     d["furniture"][1]["class"] = "sofa"
-    assert ": furniture[1].class: unknown class 'sofa' (known: table, chair)" in _error(tmp_path, d)
+    assert _error(tmp_path, d).endswith(": furniture[1].class: expected one of table, chair, got 'sofa'")
     d = _base()
     d["robot"]["model"] = "pr2"
-    assert ": robot.model: unknown robot model 'pr2' (known: tiago, hsr)" in _error(tmp_path, d)
+    assert _error(tmp_path, d).endswith(": robot.model: expected one of tiago, hsr, got 'pr2'")
 
 
 def test_empty_polygon(tmp_path):
@@ -245,7 +252,7 @@ def test_empty_polygon(tmp_path):
     d["areas"]["layout"] = [[6, 4], [9, 4], [12, 4]]
     assert ": areas.layout: the polygon is empty (zero area)" in _error(tmp_path, d)
     d["areas"]["layout"] = []
-    assert ": areas.layout: a polygon needs at least 3 vertices" in _error(tmp_path, d)
+    assert _error(tmp_path, d).endswith(": areas.layout: expected 3 or more vertices [x, y], got 0")
 
 
 def test_slot_class_without_pickup_area(tmp_path):
@@ -284,7 +291,10 @@ def test_role_rules(tmp_path):
     assert ": people[0].waypoints: a co-carrier is driven by its policy" in _error(tmp_path, d)
     d = _base()
     d["people"][0]["role"] = "dancer"
-    assert ": people[0].role: unknown role 'dancer'" in _error(tmp_path, d)
+    assert _error(tmp_path, d).endswith(": people[0].role: expected one of scripted, co-carrier, got 'dancer'")
+    d = _base()
+    d["people"][1]["params"] = {"walk_speed": 1.0}
+    assert _error(tmp_path, d).endswith(": people[1].params: only a co-carrier takes params")
 
 
 def test_wall_segment_forms(tmp_path):
@@ -294,7 +304,11 @@ def test_wall_segment_forms(tmp_path):
     occ = s.occluders[0]
     assert occ.thickness == 0.3 and occ.height == 1.5 and occ.length == pytest.approx(3.0)
     d["room"]["walls"][0] = [[0, 0], [0, 0]]
-    assert ": room.walls[0]: the segment has zero length" in _error(tmp_path, d)
+    assert _error(tmp_path, d).endswith(": room.walls[0]: the segment has zero length")
+    d["room"]["walls"][0] = {"segment": [[0, 0], [0, 0]], "height": 1.0}
+    assert _error(tmp_path, d).endswith(": room.walls[0].segment: the segment has zero length")
+    d["room"]["walls"][0] = {"segment": [[0, 0], [10, 0]], "height": 0.0}
+    assert _error(tmp_path, d).endswith(": room.walls[0].height: must be between 0.1 and 20 m, got 0")
     d = _base()
     d["room"]["walls"][1] = [[10, 0, 1], [10, 8]]
     assert ": room.walls[1][0]: expected 2 numbers [x, y], got 3" in _error(tmp_path, d)
@@ -306,14 +320,14 @@ def test_camera_checks(tmp_path):
     assert ": cameras[0].look_at: must differ from the camera position" in _error(tmp_path, d)
     d = _base()
     d["cameras"][1]["fov"] = 200
-    assert ": cameras[1].fov: must be <= 170, got 200" in _error(tmp_path, d)
+    assert _error(tmp_path, d).endswith(": cameras[1].fov: must be between 5 and 170 deg, got 200")
     d = _base()
     d["cameras"][1]["width"] = 320.5
-    assert ": cameras[1].width: expected an integer, got 320.5" in _error(tmp_path, d)
+    assert _error(tmp_path, d).endswith(": cameras[1].width: expected an integer, got 320.5 (float)")
 
 
 def test_cli_prints_one_line_without_traceback(tmp_path, capsys):
-    from anticipate.cli import main
+    from anticipate.app.cli import main
 
     d = _base()
     d["furniture"][1]["pose"] = [8.0, 2.0]
@@ -339,3 +353,94 @@ def test_bodies_overlapping_at_the_start(tmp_path):
     d = _base()
     d["people"][1]["start"] = [2.2, 2.6, 0.0]
     assert ": people[1].start: person 'w' overlaps person 'op'" in _error(tmp_path, d)
+
+
+# ---- co-carrier parameters: validated by the scenario loader, the file named ----------------
+
+
+@pytest.mark.parametrize("params, problem", [
+    ({"carry_speed": "fast"}, "carry_speed: expected a number, got the string 'fast'"),
+    ({"carry_speed": 5.0}, "carry_speed: must be between 0.05 and 1 m/s, got 5"),
+    ({"subject": "subject_3"}, "subject: expected one of subject_1, subject_2, got 'subject_3'"),
+    ({"noise": 0.1}, None),
+])
+def test_cocarrier_params_are_validated_with_the_scenario(tmp_path, params, problem):
+    d = _base()
+    d["people"][0]["params"] = params
+    msg = _error(tmp_path, d, "carry.yaml")
+    if problem is None:
+        assert ": people[0].params.noise: unknown key (known: " in msg
+    else:
+        assert msg == f"{tmp_path / 'carry.yaml'}: people[0].params.{problem}"
+
+
+def test_cocarrier_presets_and_defaults_in_the_scenario(tmp_path):
+    d = _base()
+    d["people"][0]["params"] = {"subject": "subject_2", "carry_speed": 0.3}
+    s = load_scenario(_write(tmp_path, d, "ok.yaml"))
+    assert s.person("op").params == CoCarrierParams(**{**vars(SUBJECTS["subject_2"]), "carry_speed": 0.3})
+    del d["people"][0]["params"]
+    assert load_scenario(_write(tmp_path, d, "ok.yaml")).person("op").params == CoCarrierParams()
+    assert load_scenario(_write(tmp_path, d, "ok.yaml")).person("w").params is None
+
+
+@pytest.mark.parametrize("command", [["snapshot"], ["demo", "--max-time", "1"]])
+def test_every_command_rejects_a_bad_cocarrier_param_the_same_way(tmp_path, capsys, command):
+    from anticipate.app.cli import main
+
+    d = _base()
+    d["people"][0]["params"] = {"carry_speed": "fast"}
+    path = _write(tmp_path, d, "lab.yaml")
+    rc = main([*command, "--scenario", str(path), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1
+    assert err[0] == (f"anticipate {command[0]}: error: {path}: people[0].params.carry_speed: "
+                      "expected a number, got the string 'fast'")
+    assert not (tmp_path / "out").exists()
+
+
+def test_hsr_radius_comes_from_the_robot_model(tmp_path):
+    d = _base()
+    d["robot"]["model"] = "hsr"
+    assert load_scenario(_write(tmp_path, d, "ok.yaml")).robot.radius == 0.22
+
+
+# ---- resource bounds -----------------------------------------------------------------------
+
+
+def test_counts_are_bounded(tmp_path):
+    d = _base()
+    d["cameras"] = [{"name": f"c{i}", "position": [0.3, 0.3, 2.5], "look_at": [5, 4, 0]}
+                    for i in range(MAX_CAMERAS + 1)]
+    assert _error(tmp_path, d).endswith(f": cameras: expected at most {MAX_CAMERAS} cameras, got {MAX_CAMERAS + 1}")
+    d = _base()
+    d["people"] = [d["people"][1]] * (MAX_PEOPLE + 1)
+    assert _error(tmp_path, d).endswith(f": people: expected at most {MAX_PEOPLE} people, got {MAX_PEOPLE + 1}")
+
+
+def test_camera_image_size_is_bounded(tmp_path):
+    d = _base()
+    d["cameras"][0].update(width=100000, height=100000)
+    assert _error(tmp_path, d).endswith(": cameras[0].width: must be between 16 and 4096 px, got 100000")
+    d["cameras"][0].update(width=4096, height=4096)
+    assert _error(tmp_path, d).endswith(": cameras[0].width: an image of 4096 x 4096 pixels has more than "
+                                        "8294400 pixels")
+
+
+def test_coordinates_and_time_limit_are_bounded(tmp_path):
+    d = _base()
+    d["furniture"][0]["pose"] = [2.0, 1e9, 0.0]
+    assert _error(tmp_path, d).endswith(": furniture[0].pose[1]: must be between -50 and 50, got 1000000000")
+    d = _base()
+    d["limits"]["time_s"] = 1e7
+    assert _error(tmp_path, d).endswith(": limits.time_s: must be between 0.1 and 86400 s, got 10000000")
+
+
+def test_layout_file(tmp_path):
+    path = _write(tmp_path, {"slots": _base()["slots"], "areas": _base()["areas"]}, "layout.yaml")
+    layout, areas = load_layout_file(path)
+    assert [s.slot_id for s in layout.slots] == ["s1", "s2"] and set(areas) == {"table_pickup", "chair_pickup",
+                                                                               "layout"}
+    bad = _write(tmp_path, {"areas": _base()["areas"]}, "bad.yaml")
+    with pytest.raises(ScenarioError, match=r"^.*bad\.yaml: slots: missing required key$"):
+        load_layout_file(bad)

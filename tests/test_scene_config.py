@@ -7,7 +7,15 @@ import pytest
 
 from anticipate.config import Config, ConfigError, apply_overrides, config_to_dict, load_config
 from anticipate.scene import (
-    NUM_KEYPOINTS, Area, Layout, ObjectClass, Person, SceneModel, SceneObject, Slot, StaticMap,
+    NUM_KEYPOINTS,
+    Area,
+    Layout,
+    ObjectClass,
+    Person,
+    SceneModel,
+    SceneObject,
+    Slot,
+    StaticMap,
 )
 
 
@@ -86,32 +94,54 @@ def test_config_yaml_override(tmp_path):
     assert config_to_dict(cfg)["alg1"]["t_pred"] == 3.0
 
 
-@pytest.mark.parametrize("text, fragment", [
-    ("alg1:\n  t_prd: 3\n", "alg1.t_prd: unknown key"),
-    ("nav2:\n  x: 1\n", "nav2: unknown key"),
-    ("alg1:\n  t_pred: fast\n", "alg1.t_pred: expected a number"),
-    ("alg1:\n  t_pred: .nan\n", "alg1.t_pred: must be finite"),
-    ("alg1:\n  inflation_samples: 2.5\n", "alg1.inflation_samples: expected an integer"),
-    ("alg1:\n  covariance_inflation: 1\n", "alg1.covariance_inflation: expected true or false"),
-    ("alg1: 3\n", "alg1: expected a mapping"),
-    ("alg1: [\n", "not valid YAML"),
+@pytest.mark.parametrize("text, problem", [
+    ("alg1:\n  t_prd: 3\n", "alg1.t_prd: unknown key (known: "),
+    ("nav2:\n  x: 1\n", "nav2: unknown key (known: alg1, baseline, carry, "),
+    ("alg1:\n  t_pred: fast\n", "alg1.t_pred: expected a number, got the string 'fast'"),
+    ("alg1:\n  t_pred: .nan\n", "alg1.t_pred: must be a finite number, got nan"),
+    ("alg1:\n  t_pred: 100\n", "alg1.t_pred: must be between 0.1 and 10 s, got 100"),
+    ("alg1:\n  inflation_samples: 2.5\n", "alg1.inflation_samples: expected an integer, got 2.5 (float)"),
+    ("alg1:\n  covariance_inflation: 1\n", "alg1.covariance_inflation: expected true or false, got 1 (int)"),
+    ("alg1: 3\n", "alg1: expected a mapping, got 3 (int)"),
+    ("alg1: [\n", "line 2, column 1: not valid YAML: expected the node content, but found '<stream end>'"),
+    ("- 1\n", "top level: expected a mapping, got a list of 1"),
+    ("nav:\n  costmap_resolution: 0\n", "nav.costmap_resolution: must be between 0.01 and 1 m, got 0"),
 ])
-def test_config_errors_name_file_and_key(tmp_path, text, fragment):
+def test_config_errors_name_file_and_key(tmp_path, text, problem):
     f = tmp_path / "bad.yaml"
     f.write_text(text)
     with pytest.raises(ConfigError) as err:
         load_config(f)
-    assert str(f) in str(err.value) and fragment in str(err.value)
+    assert str(err.value).startswith(f"{f}: {problem}"), str(err.value)
+    assert "\n" not in str(err.value)
+
+
+def test_empty_config_file_is_the_defaults(tmp_path):
+    f = tmp_path / "empty.yaml"
+    f.write_text("# nothing\n")
+    assert load_config(f) == Config()
+
+
+def test_table_facts_come_from_the_furniture():
+    from anticipate.furniture import TABLE_SIZE
+
+    cfg = Config()
+    assert cfg.carry.table_length == TABLE_SIZE[0]
+    assert (cfg.perception.table_length, cfg.perception.table_width, cfg.perception.table_height) == TABLE_SIZE
+    assert not hasattr(cfg.carry, "table_mass")
 
 
 def test_config_missing_file(tmp_path):
-    with pytest.raises(ConfigError, match="cannot read"):
+    with pytest.raises(ConfigError) as err:
         load_config(tmp_path / "missing.yaml")
+    assert str(err.value) == f"{tmp_path / 'missing.yaml'}: cannot read: no such file"
 
 
 def test_apply_overrides_rejects_unknown():
     with pytest.raises(ConfigError, match="overrides: pickup.delta: unknown key"):
         apply_overrides(Config(), {"pickup": {"delta": 1}})
+    base = apply_overrides(Config(), {"pickup": {"tau_p": 2.0}})
+    assert apply_overrides(base, {"alg1": {"t_pred": 3.0}}).pickup.tau_p == 2.0  # a base is overridden
 
 
 def test_area_centre_is_cached_and_a_copy():

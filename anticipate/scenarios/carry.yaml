@@ -1,6 +1,6 @@
 # Collaborative carrying (paper Table II): one table in the pickup area, one table slot 5.3 m
 # away, a co-carrier and four cameras in an 11 x 7 m room. `anticipate bench carry` runs it with
-# each co-carrier subject (sim/cocarrier.py SUBJECTS: subject_1, subject_2), with and without
+# each co-carrier subject (anticipate/cocarrier_params.py SUBJECTS: subject_1, subject_2), with and without
 # anticipation; without `params` here the person takes the co-carrier defaults.
 name: carry
 seed: 0

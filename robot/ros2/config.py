@@ -7,18 +7,22 @@ overrides any of them::
 
     ros = load_ros2_config("my_robot.yaml")
 
-This module is pure Python: it imports no rclpy, so configs can be built and validated anywhere.
+Every number has finite bounds and every list its length, checked by the one validator
+(:mod:`anticipate.validation`); a problem raises :class:`~anticipate.config.ConfigError` with ONE
+line ``"<file>: <dotted.key>: <problem>"``. This module is pure Python: it imports no rclpy, so
+configs can be built and validated anywhere.
 """
 
 from __future__ import annotations
 
-import dataclasses
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
-import yaml
-
-from anticipate.config import ConfigError, apply_dataclass_overrides
+from anticipate.config import ConfigError
+from anticipate.validation import Rule, bounded, choice, from_mapping, mapping_of, sequence, vector
+from anticipate.yaml_reader import load_yaml_mapping
 
 __all__ = [
     "DEFAULTS_YAML",
@@ -35,6 +39,10 @@ __all__ = [
 
 DEFAULTS_YAML = Path(__file__).with_name("ros2_defaults.yaml")
 """The TIAGo++ defaults as a YAML file (a template to copy and edit)."""
+
+_MAX_ARMS = 4
+_XYZ = "numbers [x, y, z]"
+_RANGE = "numbers [min, max]"
 
 
 @dataclass
@@ -53,15 +61,15 @@ class TopicNames:
     """Nav2 BT navigator goal topic (``PoseStamped``)."""
     virtual_cloud: str = "/anticipate/virtual_obstacles"
     """Alg. 1 cloud for the Nav2 obstacle layer (``PointCloud2`` in ``base_link``)."""
-    arm_trajectory: dict[str, str] = field(default_factory=lambda: {
+    arm_trajectory: dict[str, str] = mapping_of({
         "left": "/arm_left_controller/joint_trajectory",
         "right": "/arm_right_controller/joint_trajectory",
-    })
+    }, max_items=_MAX_ARMS)
     head_trajectory: str = "/head_controller/joint_trajectory"
-    gripper_trajectory: dict[str, str] = field(default_factory=lambda: {
+    gripper_trajectory: dict[str, str] = mapping_of({
         "left": "/gripper_left_controller/joint_trajectory",
         "right": "/gripper_right_controller/joint_trajectory",
-    })
+    }, max_items=_MAX_ARMS)
     compliance_service: str = "/arm_compliance/set_enabled"
     """``std_srvs/SetBool``: true = gravity compensation with low stiffness."""
     compliance_payload: str = "/arm_compliance/payload_kg"
@@ -101,10 +109,10 @@ class FrameNames:
 class QosConfig:
     """Quality of service of the subscriptions and publishers."""
 
-    sensor_reliability: str = "best_effort"
+    sensor_reliability: str = choice("best_effort", ("best_effort", "reliable"))
     """Subscriptions to joint states, odometry, scan, images: ``best_effort`` (matches both
     reliable and best-effort publishers) or ``reliable``."""
-    depth: int = 10
+    depth: int = bounded(10, 1, 1000)
     """History depth of every queue."""
     map_transient_local: bool = True
     """``/map`` is latched by the map server (transient-local durability)."""
@@ -114,18 +122,20 @@ class QosConfig:
 class JointNames:
     """Joint names of the TIAGo++ and gripper positions."""
 
-    arms: dict[str, list[str]] = field(default_factory=lambda: {
+    arms: dict[str, list[str]] = mapping_of({
         arm: [f"arm_{arm}_{i}_joint" for i in range(1, 8)] for arm in ("left", "right")
-    })
-    head: list[str] = field(default_factory=lambda: ["head_1_joint", "head_2_joint"])
+    }, max_items=_MAX_ARMS, item=Rule(length=7, what="joint names"))
+    """Per arm, its 7 joints from shoulder to wrist."""
+    head: list[str] = sequence(["head_1_joint", "head_2_joint"], length=2, what="joint names (pan, tilt)")
     """Pan, tilt."""
-    grippers: dict[str, list[str]] = field(default_factory=lambda: {
+    grippers: dict[str, list[str]] = mapping_of({
         arm: [f"gripper_{arm}_left_finger_joint", f"gripper_{arm}_right_finger_joint"]
         for arm in ("left", "right")
-    })
-    gripper_open: float = 0.044
+    }, max_items=_MAX_ARMS, item=Rule(min_items=1, max_items=4, what="finger joint names"))
+    """Per arm, its gripper's finger joints."""
+    gripper_open: float = bounded(0.044, 0.0, 0.2, unit="m")
     """Finger joint position when open, m."""
-    gripper_closed: float = 0.0
+    gripper_closed: float = bounded(0.0, 0.0, 0.2, unit="m")
     """Finger joint position when fully closed (nothing held), m."""
 
 
@@ -133,55 +143,59 @@ class JointNames:
 class HeadGeometry:
     """Approximate head kinematics for look-at and the camera pose (no tf on this side)."""
 
-    pan_origin: list[float] = field(default_factory=lambda: [0.18, 0.0, 1.25])
+    pan_origin: list[float] = vector([0.18, 0.0, 1.25], -5.0, 5.0, length=3, what=_XYZ, unit="m")
     """Pan/tilt axes intersection in ``base_link`` (torso at mid height), m."""
-    camera_offset: list[float] = field(default_factory=lambda: [0.07, 0.0, 0.10])
+    camera_offset: list[float] = vector([0.07, 0.0, 0.10], -5.0, 5.0, length=3, what=_XYZ, unit="m")
     """Camera optical centre relative to the pan/tilt point in the head frame, m."""
-    tilt_sign: float = 1.0
+    tilt_sign: float = bounded(1.0, -1.0, 1.0)
     """+1 when a positive tilt joint angle looks up (TIAGo's ``head_2_joint``), -1 otherwise."""
-    pan_limits: list[float] = field(default_factory=lambda: [-1.24, 1.24])
-    tilt_limits: list[float] = field(default_factory=lambda: [-0.98, 0.79])
+    pan_limits: list[float] = vector([-1.24, 1.24], -2.0 * math.pi, 2.0 * math.pi, length=2, what=_RANGE,
+                                     unit="rad")
+    """Pan joint limits ``[min, max]``, rad."""
+    tilt_limits: list[float] = vector([-0.98, 0.79], -2.0 * math.pi, 2.0 * math.pi, length=2, what=_RANGE,
+                                      unit="rad")
+    """Tilt joint limits ``[min, max]``, rad."""
 
 
 @dataclass
 class BehaviourConfig:
     """Timing and tolerances of the backend's own logic."""
 
-    command_rate: float = 20.0
+    command_rate: float = bounded(20.0, 0.1, 1000.0, unit="Hz")
     """The base command is re-published (or zeroed) at this rate, Hz."""
-    joint_tolerance: float = 0.02
+    joint_tolerance: float = bounded(0.02, 1e-4, 1.0)
     """A joint trajectory is done when every joint is within this of its target, rad or m."""
-    trajectory_time_tolerance: float = 1.0
+    trajectory_time_tolerance: float = bounded(1.0, 0.0, 60.0, unit="s")
     """... or this long after the trajectory's duration, s (then SUCCEEDED with a message)."""
-    trajectory_sample_period: float = 0.1
+    trajectory_sample_period: float = bounded(0.1, 0.001, 1.0, unit="s")
     """Jerk-limited arm motions are sent as points this far apart (positions + velocities), s."""
-    default_joint_speed: float = 0.6
+    default_joint_speed: float = bounded(0.6, 0.01, 10.0, unit="rad/s")
     """Joint speed that sets a trajectory's duration when none is given, rad/s."""
-    gripper_tolerance: float = 0.002
+    gripper_tolerance: float = bounded(0.002, 1e-5, 0.05, unit="m")
     """A gripper is open or closed when every finger is within this of its target, m."""
-    gripper_duration: float = 1.0
+    gripper_duration: float = bounded(1.0, 0.01, 60.0, unit="s")
     """Duration of an open or close trajectory, s."""
-    grasp_min_opening: float = 0.003
+    grasp_min_opening: float = bounded(0.003, 0.0, 0.1, unit="m")
     """Fingers that stop above this position (per finger) are holding something, m."""
-    grasp_stall_velocity: float = 0.002
+    grasp_stall_velocity: float = bounded(0.002, 0.0, 1.0, unit="m/s")
     """Fingers moving slower than this are stopped, m/s."""
-    grasp_stall_time: float = 0.15
+    grasp_stall_time: float = bounded(0.15, 0.0, 10.0, unit="s")
     """Fingers are stalled (a close done, an object held) once they stayed stopped this long, s."""
-    goal_update_threshold: float = 0.05
+    goal_update_threshold: float = bounded(0.05, 0.0, 10.0)
     """``update_goal`` re-sends the Nav2 goal only when it moved this much (m, or rad), m."""
-    nav_min_progress: float = 0.05
+    nav_min_progress: float = bounded(0.05, 0.0, 10.0, unit="m")
     """Navigation must get this much closer within ``nav.progress_timeout``, m."""
-    state_timeout: float = 5.0
+    state_timeout: float = bounded(5.0, 0.01, 600.0, unit="s")
     """``wait_for_state`` default timeout, s."""
-    warn_throttle: float = 2.0
+    warn_throttle: float = bounded(2.0, 0.0, 3600.0, unit="s")
     """Repeated warnings of one kind are printed at most this often, s."""
-    rgbd_sync_tolerance: float = 0.02
+    rgbd_sync_tolerance: float = bounded(0.02, 0.0, 1.0, unit="s")
     """Colour and depth images whose stamps differ by more than this are not one RGB-D frame, s."""
-    odom_history: float = 3.0
+    odom_history: float = bounded(3.0, 0.1, 60.0, unit="s")
     """Odometry kept to dead-reckon from the last map pose, s."""
     use_odom_as_map: bool = False
     """No localisation running: take the odometry pose as the ``map`` pose (odom == map)."""
-    virtual_cloud_stale: float = 1.0
+    virtual_cloud_stale: float = bounded(1.0, 0.01, 60.0, unit="s")
     """The virtual cloud goes empty when ``publish_virtual_obstacles`` was not called for this
     long, s (a stopped producer must not leave phantom obstacles, nor hide real ones)."""
 
@@ -196,48 +210,27 @@ class Ros2Config:
     joints: JointNames = field(default_factory=JointNames)
     head: HeadGeometry = field(default_factory=HeadGeometry)
     behaviour: BehaviourConfig = field(default_factory=BehaviourConfig)
-    laser_origin: list[float] = field(default_factory=lambda: [0.202, 0.0, 0.099])
+    laser_origin: list[float] = vector([0.202, 0.0, 0.099], -5.0, 5.0, length=3, what=_XYZ, unit="m")
     """Laser scanner position in ``base_link`` (TIAGo base laser), m."""
 
 
-def _validate(ros: Ros2Config, source: str) -> Ros2Config:
-    if ros.qos.sensor_reliability not in ("best_effort", "reliable"):
-        raise ConfigError(f"{source}: qos.sensor_reliability: expected best_effort or reliable, "
-                          f"got {ros.qos.sensor_reliability!r}")
-    for arm, names in ros.joints.arms.items():
-        if len(names) != 7:
-            raise ConfigError(f"{source}: joints.arms.{arm}: expected 7 joint names, got {len(names)}")
-    if len(ros.joints.head) != 2:
-        raise ConfigError(f"{source}: joints.head: expected 2 joint names (pan, tilt)")
-    for key in ("pan_origin", "camera_offset"):
-        if len(getattr(ros.head, key)) != 3:
-            raise ConfigError(f"{source}: head.{key}: expected 3 numbers")
-    if len(ros.laser_origin) != 3:
-        raise ConfigError(f"{source}: laser_origin: expected 3 numbers")
-    if ros.behaviour.command_rate <= 0:
-        raise ConfigError(f"{source}: behaviour.command_rate: must be positive")
-    return ros
+def apply_ros2_overrides(ros: Ros2Config, overrides: Any, source: str = "overrides") -> Ros2Config:
+    """A new config with ``overrides`` (a nested mapping like the YAML file) applied and validated.
 
-
-def apply_ros2_overrides(ros: Ros2Config, overrides: dict, source: str = "overrides") -> Ros2Config:
-    """A new config with ``overrides`` (a nested mapping like the YAML file) applied."""
-    return _validate(apply_dataclass_overrides(ros, overrides, source), source)
+    Raises:
+        ConfigError: ``"<source>: <dotted.key>: <problem>"``.
+    """
+    return from_mapping(Ros2Config, overrides, source=source, error=ConfigError, base=ros)
 
 
 def load_ros2_config(path: str | Path | None = None, base: Ros2Config | None = None) -> Ros2Config:
     """TIAGo++ defaults, overridden by the YAML file at ``path`` (if given).
 
     Raises:
-        ConfigError: The file is unreadable, not YAML, or has an unknown key or a bad value.
+        ConfigError: The file is unreadable, too large or too deeply nested, not YAML, or has an
+            unknown key or a bad value.
     """
     ros = base or Ros2Config()
     if path is None:
         return ros
-    path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text()) or {}
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
-    return apply_ros2_overrides(ros, data, str(path))
+    return apply_ros2_overrides(ros, load_yaml_mapping(path, error=ConfigError), str(path))

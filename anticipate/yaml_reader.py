@@ -1,0 +1,108 @@
+"""Reading an input file's YAML within bounds: one reader for the config, scenario and ROS 2 files.
+
+:func:`load_yaml_mapping` bounds what a file could exhaust before anything is built from it: its
+size (:data:`MAX_FILE_BYTES`) and its nesting depth (:data:`MAX_DEPTH`). The depth is checked
+while PyYAML composes the document: its composer recurses once per level, so a file nested
+thousands of levels deep would exhaust the interpreter's recursion limit; here it stops at the
+first level too many. Every problem raises the caller's
+:class:`~anticipate.errors.ValidationError` subclass with ONE line naming the file.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from anticipate.errors import ValidationError
+from anticipate.validation import describe
+
+__all__ = ["MAX_FILE_BYTES", "MAX_DEPTH", "load_yaml_mapping"]
+
+MAX_FILE_BYTES = 1_048_576
+"""Largest input file read, bytes (1 MiB; the largest built-in scenario is a few kB)."""
+
+MAX_DEPTH = 16
+"""Deepest nesting of mappings and lists in an input file (a scenario needs 6 levels)."""
+
+
+class _TooDeep(yaml.YAMLError):
+    def __init__(self, mark: Any) -> None:
+        super().__init__(mark)
+        self.mark = mark
+
+
+class _BoundedLoader(yaml.SafeLoader):
+    """PyYAML's safe loader that stops composing at :data:`MAX_DEPTH` levels (its composer
+    recurses once per level and would exhaust the interpreter's stack on a deep file)."""
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self._depth = 0
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        if self.check_event(yaml.SequenceStartEvent, yaml.MappingStartEvent):
+            if self._depth >= MAX_DEPTH:
+                raise _TooDeep(self.peek_event().start_mark)
+        self._depth += 1
+        try:
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+
+def _where(mark: Any) -> str:
+    return f"line {mark.line + 1}, column {mark.column + 1}" if mark is not None else "top level"
+
+
+def load_yaml_mapping(path: str | Path, *, error: type[ValidationError], source: str | None = None,
+                      allow_empty: bool = True) -> dict[str, Any]:
+    """The mapping at the top of the YAML file ``path``, read within the resource bounds.
+
+    Args:
+        path: The file.
+        error: The :class:`~anticipate.errors.ValidationError` subclass to raise.
+        source: How messages name the file (default: ``str(path)``).
+        allow_empty: An empty file is ``{}`` (else an error).
+
+    Raises:
+        ValidationError: ``"<source>: cannot read: ..."``, ``"<source>: too large: ..."``,
+            ``"<source>: line L, column C: not valid YAML: ..."``,
+            ``"<source>: line L, column C: nested more than 16 levels deep"`` or
+            ``"<source>: top level: expected a mapping, ..."``.
+    """
+    path = Path(path)
+    name = str(path) if source is None else source
+    try:
+        with path.open("rb") as stream:
+            raw = stream.read(MAX_FILE_BYTES + 1)
+    except FileNotFoundError:
+        raise error(f"{name}: cannot read: no such file") from None
+    except IsADirectoryError:
+        raise error(f"{name}: cannot read: is a directory") from None
+    except OSError as exc:
+        raise error(f"{name}: cannot read: {(exc.strerror or str(exc)).lower()}") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise error(f"{name}: too large: more than {MAX_FILE_BYTES} bytes")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise error(f"{name}: cannot read: not UTF-8 text (byte {exc.start})") from None
+    loader = _BoundedLoader(text)
+    try:
+        data = loader.get_single_data()
+    except _TooDeep as exc:
+        raise error(f"{name}: {_where(exc.mark)}: nested more than {MAX_DEPTH} levels deep") from None
+    except yaml.YAMLError as exc:
+        problem = " ".join(str(getattr(exc, "problem", None) or "invalid syntax").split())
+        raise error(f"{name}: {_where(getattr(exc, 'problem_mark', None))}: not valid YAML: {problem}") from None
+    finally:
+        loader.dispose()
+    if data is None:
+        if not allow_empty:
+            raise error(f"{name}: top level: the file is empty")
+        return {}
+    if not isinstance(data, dict):
+        raise error(f"{name}: top level: expected a mapping, got {describe(data)}")
+    return data
