@@ -24,11 +24,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from anticipate.config import PerceptionConfig
+from anticipate.furniture import CHAIR_SIZE
 from anticipate.geometry import wrap_angle
-from anticipate.robot.interface import RGBDFrame
 from anticipate.perception.detector import Detection
 from anticipate.perception.fusion import ObjectObservation
 from anticipate.perception.pointcloud import frame_point_cloud
+from anticipate.robot.interface import RGBDFrame
 
 __all__ = [
     "ChairDetection",
@@ -70,7 +71,7 @@ class ChairDetection:
     n_backrest: int
     camera: str = ""
     object_hint: str | None = None
-    size: tuple[float, float, float] = (0.45, 0.45, 0.9)
+    size: tuple[float, float, float] = (0.45, 0.45, CHAIR_SIZE[2])
 
     def to_observation(self, stamp: float) -> ObjectObservation:
         """This estimate as a fusion input; its std grows as the confidence falls."""
@@ -183,7 +184,7 @@ def estimate_chair_pose(mask: np.ndarray, frame: RGBDFrame, cfg: PerceptionConfi
     return ChairDetection(pose=pose, confidence=conf, backrest_centre=bc, backrest_direction=d,
                           backrest_top=top, n_points=len(pts), n_backrest=nb,
                           camera=frame.camera, object_hint=object_hint,
-                          size=size if size is not None else (cfg.chair_depth, cfg.chair_depth, 0.9))
+                          size=size if size is not None else (cfg.chair_depth, cfg.chair_depth, CHAIR_SIZE[2]))
 
 
 def detect_chairs(frame: RGBDFrame, detections: list[Detection], cfg: PerceptionConfig,

@@ -38,6 +38,7 @@ class Detection:
 
     @property
     def area(self) -> int:
+        """Pixels in the mask."""
         return int(np.count_nonzero(self.mask))
 
     def touches_border(self, margin: int = 1) -> bool:
@@ -64,11 +65,13 @@ class SegmentationDetector(Detector):
         min_area: Instances with fewer pixels are dropped (the detector would miss them).
     """
 
-    def __init__(self, classes: tuple[str, ...] | None = ("table", "chair"), min_area: int = 30):
+    def __init__(self, classes: tuple[str, ...] | None = ("table", "chair"), min_area: int = 30) -> None:
         self.classes = None if classes is None else tuple(classes)
         self.min_area = int(min_area)
 
     def detect(self, frame: RGBDFrame) -> list[Detection]:
+        """One detection per labelled instance of ``frame.segmentation`` (of the kept classes, large
+        enough), in the order of the instance ids."""
         seg = frame.segmentation
         if seg is None or not frame.instance_labels:
             return []

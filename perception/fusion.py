@@ -18,20 +18,20 @@ from __future__ import annotations
 
 import math
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 from filterpy.kalman import KalmanFilter
+from numpy.typing import ArrayLike
 from scipy.optimize import linear_sum_assignment
 
 from anticipate.config import PerceptionConfig
-from anticipate.geometry import fold_pi, wrap_angle
+from anticipate.geometry import circular_mean, fold_pi, wrap_angle
 from anticipate.scene import ObjectClass, SceneObject
 
 __all__ = [
     "ObjectObservation",
-    "circular_mean",
     "fuse_object_observations",
     "ObjectTrack",
     "ObjectTracker",
@@ -68,18 +68,12 @@ class ObjectObservation:
 
     @property
     def symmetry(self) -> int:
+        """The class's yaw symmetry (2: theta and theta + pi are the same pose)."""
         return ObjectClass(self.cls).yaw_symmetry
 
 
-def circular_mean(angles: np.ndarray, weights: np.ndarray | None = None, symmetry: int = 1) -> float:
-    """Weighted mean of angles with ``symmetry``-fold symmetry (2: theta == theta + pi)."""
-    a = np.asarray(angles, dtype=float) * symmetry
-    w = np.ones(len(a)) if weights is None else np.asarray(weights, dtype=float)
-    m = math.atan2(float((w * np.sin(a)).sum()), float((w * np.cos(a)).sum())) / symmetry
-    return fold_pi(m) if symmetry == 2 else wrap_angle(m)
-
-
-def _yaw_dist(a, b, symmetry):
+def _yaw_dist(a: ArrayLike, b: ArrayLike, symmetry: int) -> np.ndarray:
+    """Distance of yaws on the circle of period ``2 pi / symmetry``, in [0, pi / symmetry]."""
     period = 2.0 * np.pi / symmetry
     d = (np.asarray(a, float) - np.asarray(b, float)) % period
     return np.minimum(d, period - d)
@@ -87,13 +81,18 @@ def _yaw_dist(a, b, symmetry):
 
 def fuse_object_observations(observations: list[ObjectObservation],
                              cfg: PerceptionConfig) -> list[ObjectObservation]:
-    """Per object: cross-view association, outlier rejection against the median, weighted mean.
+    r"""Per object: cross-view association, outlier rejection against the median, weighted mean.
 
     Association is greedy by confidence: an observation joins the first cluster of its class
     whose seed is within ``cfg.object_gate`` and that has no observation from the same camera
     yet. In each cluster the members farther than ``cfg.outlier_trans`` (or ``cfg.outlier_yaw``)
     from the cluster's median are rejected (with two members that disagree, the more confident
-    one stays); the rest are averaged with their confidences as weights.
+    one stays); the rest (``c_i`` their confidences) are averaged, the yaw by
+    :func:`anticipate.geometry.circular_mean` with the same weights:
+
+    .. math:: \bar p = \frac{\sum_i c_i p_i}{\sum_i c_i}, \quad
+              \sigma = \Big(\sum_i \sigma_i^{-2}\Big)^{-1/2}, \quad
+              c = 1 - \prod_i \big(1 - \operatorname{clip}(c_i, 0, 0.999)\big)
 
     Returns:
         One fused observation per cluster (its ``object_hint`` is the members' most common hint).
@@ -136,7 +135,7 @@ def fuse_object_observations(observations: list[ObjectObservation],
             keep = np.array([True, bool(agree)])
         else:
             keep = np.array([True])
-        members = [m for m, k in zip(cl, keep) if k]
+        members = [m for m, k in zip(cl, keep, strict=True) if k]
         P, wk = poses[keep], w[keep]
         xy = (wk[:, None] * P[:, :2]).sum(axis=0) / wk.sum()
         yaw = circular_mean(P[:, 2], wk, sym)
@@ -167,8 +166,10 @@ class ObjectTrack:
             cameras counts k: independent confirmations).
         confirmed: Reached ``track_confirm_hits``.
         last_update: Stamp of the last update.
+        last_predict: Time the filter was last predicted to.
         unseen_time: Time the object's place was looked at without finding it, s.
         confidence: Latest fused confidence.
+        hints: How often each detector hint named this track's object.
     """
 
     track_id: int
@@ -182,21 +183,25 @@ class ObjectTrack:
     last_predict: float = 0.0
     unseen_time: float = 0.0
     confidence: float = 0.0
-    hints: Counter = field(default_factory=Counter)
+    hints: Counter[str] = field(default_factory=Counter)
 
     @property
     def symmetry(self) -> int:
+        """The class's yaw symmetry (2: theta and theta + pi are the same pose)."""
         return ObjectClass(self.cls).yaw_symmetry
 
     @property
     def pose(self) -> np.ndarray:
+        """The filtered ``(x, y, theta)``, theta folded by the class's symmetry."""
         x = self.kf.x.ravel()
         th = fold_pi(x[2]) if self.symmetry == 2 else wrap_angle(x[2])
         return np.array([x[0], x[1], th])
 
     def to_scene_object(self, stamp: float | None = None) -> SceneObject:
+        """The track as a scene object, stamped with its last update unless ``stamp`` is given."""
+        length, width, height = self.size
         return SceneObject(object_id=self.object_id, cls=ObjectClass(self.cls), pose=self.pose,
-                           size=tuple(self.size), stamp=self.last_update if stamp is None else stamp,
+                           size=(length, width, height), stamp=self.last_update if stamp is None else stamp,
                            covariance=np.array(self.kf.P[:3, :3], dtype=float),
                            confidence=float(self.confidence))
 
@@ -218,7 +223,7 @@ class ObjectTracker:
     """
 
     def __init__(self, cfg: PerceptionConfig, move_speed: float = 0.5, turn_speed: float = 0.5,
-                 static_fraction: float = 1e-4):
+                 static_fraction: float = 1e-4) -> None:
         self.cfg = cfg
         self.move_speed = move_speed
         self.turn_speed = turn_speed
@@ -334,7 +339,7 @@ class ObjectTracker:
                     if d <= self.cfg.object_gate:
                         cost[i, j] = d
             rows, cols = linear_sum_assignment(cost)
-            for i, j in zip(rows, cols):
+            for i, j in zip(rows, cols, strict=True):
                 if cost[i, j] < 1e6:
                     self._update(self.tracks[i], obs[j], now)
                     matched_t.add(i)

@@ -28,13 +28,14 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
+from numpy.typing import ArrayLike
 
 from anticipate.config import PerceptionConfig
 from anticipate.geometry import fold_pi, wrap_angle
-from anticipate.robot.interface import RGBDFrame
-from anticipate.perception.chairs import chair_pose_from_points, split_backrest, fit_backrest_line
+from anticipate.perception.chairs import chair_pose_from_points, fit_backrest_line, split_backrest
 from anticipate.perception.detector import Detection, Detector, SegmentationDetector
 from anticipate.perception.pointcloud import frame_point_cloud
+from anticipate.robot.interface import RGBDFrame
 
 __all__ = [
     "GraspPerception",
@@ -123,7 +124,6 @@ def fit_plane_ransac(points: np.ndarray, threshold: float = 0.01, iterations: in
     counts = (np.abs(sample @ normals.T - offsets) < threshold).sum(axis=0)
     best = int(np.argmax(counts))
     best_mask = np.abs(p @ normals[best] - offsets[best]) < threshold
-    best_count = int(best_mask.sum())
     q = p[best_mask]
     c = q.mean(axis=0)
     _, _, vt = np.linalg.svd(q - c, full_matrices=False)
@@ -151,7 +151,7 @@ def tabletop_corners(top_points: np.ndarray) -> np.ndarray:
     return np.column_stack([box, np.full(4, float(p[:, 2].mean()))])
 
 
-def front_edge(corners: np.ndarray, origin=(0.0, 0.0)) -> tuple[int, int]:
+def front_edge(corners: np.ndarray, origin: ArrayLike = (0.0, 0.0)) -> tuple[int, int]:
     """Indices ``(i, i+1)`` of the rectangle edge whose midpoint is nearest ``origin`` (the robot)."""
     c = np.asarray(corners, float)[:, :2]
     mids = 0.5 * (c + np.roll(c, -1, axis=0))

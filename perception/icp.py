@@ -7,6 +7,7 @@ ground plane. Only ``(x, y, theta)`` change; the height is known.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -16,7 +17,19 @@ from scipy.spatial import cKDTree
 
 from anticipate.geometry import transform_points, wrap_angle
 
-__all__ = ["IcpResult", "rectangle_closest_points", "box_top_surface_points", "box_top_surface_model", "icp_se2", "rigid_fit_2d"]
+__all__ = [
+    "IcpResult",
+    "ClosestPoints",
+    "rectangle_closest_points",
+    "box_top_surface_points",
+    "box_top_surface_model",
+    "icp_se2",
+    "rigid_fit_2d",
+]
+
+ClosestPoints = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+"""An exact closest-point function of a model surface: ``local (N, 2) -> (points (N, 2),
+distances (N,))``, both in the model frame."""
 
 
 @dataclass
@@ -39,7 +52,8 @@ class IcpResult:
 
 
 @lru_cache(maxsize=16)
-def _top_surface_cached(length: float, width: float, height: float, spacing: float):
+def _top_surface_cached(length: float, width: float, height: float,
+                        spacing: float) -> tuple[np.ndarray, cKDTree]:
     mesh = trimesh.creation.box(extents=(length, width, height))
     lo, hi = mesh.bounds
     xs = np.arange(lo[0], hi[0] + 1e-9, spacing)
@@ -65,7 +79,13 @@ def box_top_surface_model(length: float, width: float, height: float = 0.05,
 
 def rigid_fit_2d(src: np.ndarray, dst: np.ndarray,
                  weights: np.ndarray | None = None) -> np.ndarray:
-    """Least-squares SE(2) ``(x, y, theta)`` mapping ``src`` ``(N, 2)`` onto ``dst`` (2D Procrustes).
+    r"""Least-squares SE(2) ``(x, y, theta)`` mapping ``src`` ``(N, 2)`` onto ``dst`` (2D Procrustes).
+
+    With the normalised weights :math:`w_i`, the weighted means :math:`\bar s, \bar d` and the
+    centred points :math:`a_i = s_i - \bar s`, :math:`b_i = d_i - \bar d`:
+
+    .. math:: \theta = \operatorname{atan2}\Big(\sum_i w_i\, a_i \times b_i,\ \sum_i w_i\, a_i \cdot b_i\Big),
+              \qquad t = \bar d - R(\theta)\, \bar s
 
     Returns NaNs when fewer than two points are given.
     """
@@ -87,7 +107,7 @@ def rigid_fit_2d(src: np.ndarray, dst: np.ndarray,
     return np.array([t[0], t[1], th])
 
 
-def rectangle_closest_points(length: float, width: float):
+def rectangle_closest_points(length: float, width: float) -> ClosestPoints:
     """Closest-point function of a filled ``length x width`` rectangle (a box's top face): the
     exact nearest surface point, for :func:`icp_se2` without a KD-tree."""
     hl, hw = 0.5 * float(length), 0.5 * float(width)
@@ -103,12 +123,14 @@ def rectangle_closest_points(length: float, width: float):
 
 def icp_se2(model_tree: cKDTree | None, model_points: np.ndarray | None, data_xy: np.ndarray,
             init_pose: np.ndarray, iterations: int = 15, max_corr: float = 0.1,
-            tol: float = 1e-4, closest=None) -> IcpResult:
-    """Point-to-point ICP restricted to SE(2): refines the model's pose against data points.
+            tol: float = 1e-4, closest: ClosestPoints | None = None) -> IcpResult:
+    r"""Point-to-point ICP restricted to SE(2): refines the model's pose against data points.
 
     Data points are mapped into the model frame with the current pose, matched to their nearest
     model point (a KD-tree over the model), those farther than ``max_corr`` are dropped (clutter,
-    hands, mixed depth at the edges), and the SE(2) increment is the Procrustes fit of the pairs.
+    hands, mixed depth at the edges), and the SE(2) increment :math:`\delta` is the Procrustes
+    fit (:func:`rigid_fit_2d`) of the matched data onto their model points; the pose becomes
+    :math:`x \leftarrow x \oplus \delta^{-1}`.
 
     Args:
         model_tree: KD-tree over ``model_points`` (unused with ``closest``).
@@ -118,8 +140,7 @@ def icp_se2(model_tree: cKDTree | None, model_points: np.ndarray | None, data_xy
         iterations: Maximum iterations.
         max_corr: Correspondence gate, m.
         tol: Stop when the increment is below this (m and rad).
-        closest: Optional exact closest-point function of the model surface,
-            ``local (N, 2) -> (points (N, 2), distances (N,))`` (e.g.
+        closest: Optional exact closest-point function of the model surface (e.g.
             :func:`rectangle_closest_points`), used instead of the KD-tree.
 
     Returns:
@@ -142,6 +163,7 @@ def icp_se2(model_tree: cKDTree | None, model_points: np.ndarray | None, data_xy
             matched, dist = closest(local)
             ok = dist <= max_corr
         else:
+            assert model_tree is not None and model_points is not None, "no model to match"
             dist, idx = model_tree.query(local, distance_upper_bound=max_corr)
             ok = np.isfinite(dist)
             matched = np.zeros_like(local)

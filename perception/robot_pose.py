@@ -1,20 +1,15 @@
-"""The robot seen from outside: SE(2) pose from keypoints on its body (paper Sec. III-B).
+"""The robot seen from outside: its SE(2) pose from keypoints on its body (paper Sec. III-B).
 
 Keypoints on the robot are detected in the external views like a person's joints
-(:class:`anticipate.perception.persons.KeypointView`) and triangulated. Their reference positions
-in ``base_link`` come from the robot's kinematic model at the joint configuration the robot
-reports: fixed ones on the base and articulated ones (torso top, head) that move with the joints
-(the paper's extension of Bultmann et al. 2023). :func:`robot_pose_from_keypoints` fits the SE(2)
-pose by weighted 2D Procrustes of the reference points onto the triangulated ones, with a
-covariance from the residuals, :func:`refine_pose_multiview` refines it on the pixels of every
-view (Huber-weighted) and :func:`robot_pose_from_views` drops views that do not agree with the
-others (:func:`view_residuals_px`). :class:`RobotPoseTracker` filters the fits (constant velocity,
-chi-square gate against outliers) into a :class:`anticipate.scene.RobotModelState`.
-
-:class:`LocalizationFilter` is the robot side: an EKF on the robot's ``(x, y, theta)`` in ``map``
-predicted by odometry increments (whose noise grows with the distance driven and the angle
-turned) and updated by the external fixes weighted by their covariance, with a chi-square gate;
-it drives the bounded localization correction of :class:`anticipate.sim.lab.LocalizationCorrector`.
+(:class:`~anticipate.perception.keypoint_views.KeypointView`) and triangulated. Their reference
+positions in ``base_link`` come from the robot's kinematic model at the joint configuration the
+robot reports: fixed ones on the base and articulated ones (torso top, head) that move with the
+joints (the paper's extension of Bultmann et al. 2023). :func:`robot_pose_from_keypoints` fits
+the SE(2) pose by weighted 2D Procrustes of the reference points onto the triangulated ones,
+with a covariance from the residuals, :func:`refine_pose_multiview` refines it on the pixels of
+every view (Huber-weighted) and :func:`robot_pose_from_views` chains both and drops views that
+do not agree with the others (:func:`view_residuals_px`). The fits are filtered over time by
+:class:`~anticipate.perception.robot_pose_tracker.RobotPoseTracker`.
 """
 
 from __future__ import annotations
@@ -25,15 +20,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from anticipate.config import PerceptionConfig
-from anticipate.geometry import se2_compose, wrap_angle
-from anticipate.scene import RobotModelState
+from anticipate.geometry import wrap_angle
 from anticipate.perception.icp import rigid_fit_2d
-from anticipate.perception.persons import KeypointView, _triangulate_batch, _ViewBatch
-from anticipate.perception.tracking import CV3_MEASUREMENT, CVPredictor, kf_update, make_cv_filter
+from anticipate.perception.keypoint_views import KeypointView, ViewBatch
+from anticipate.perception.triangulation import triangulate_batch
+from anticipate.robot.interface import CameraIntrinsics
 
 __all__ = ["RobotPoseFit", "robot_pose_from_keypoints", "refine_pose_multiview", "view_residuals_px",
-           "robot_pose_from_views", "RobotPoseTracker", "LocalizationFilter"]
+           "robot_pose_from_views"]
 
 
 @dataclass
@@ -60,11 +54,16 @@ class RobotPoseFit:
 def robot_pose_from_keypoints(observed: np.ndarray, reference: np.ndarray,
                               weights: np.ndarray | None = None, min_keypoints: int = 3,
                               sigma_floor: float = 0.01) -> RobotPoseFit | None:
-    """SE(2) pose by 2D Procrustes of reference keypoints (``base_link``) onto observed (``map``).
+    r"""SE(2) pose by 2D Procrustes of reference keypoints (``base_link``) onto observed (``map``).
 
     Only the ground-plane coordinates enter (the height is known from the model). The covariance
-    is the Gauss-Newton one, ``sigma^2 (J^T J)^-1``, with ``sigma`` the residual std (at least
-    ``sigma_floor``).
+    is the Gauss-Newton one, with :math:`\tilde w_i = w_i / \bar w` the normalised weights, the
+    ground-plane residuals :math:`r_i` of the :math:`n` keypoints and :math:`J` the Jacobian of
+    the predicted points w.r.t. ``(x, y, theta)``:
+
+    .. math:: \Sigma = \sigma^2 \big(J^T \tilde W J\big)^{-1}, \qquad
+              \sigma = \max\Big(\sigma_{floor}, \sqrt{\textstyle\sum_i \tilde w_i \lVert r_i \rVert^2
+              / (2n - 3)}\Big)
 
     Args:
         observed: ``(K, 3)`` triangulated keypoints in ``map``, NaN rows where unseen.
@@ -109,7 +108,18 @@ def robot_pose_from_keypoints(observed: np.ndarray, reference: np.ndarray,
     return RobotPoseFit(pose, cov, int(n), float(np.sqrt(np.mean(np.sum(res ** 2, axis=1)))))
 
 
-def _view_observations(views: list[KeypointView], reference: np.ndarray) -> list[tuple]:
+_ViewObservation = tuple[np.ndarray, np.ndarray, CameraIntrinsics, np.ndarray, np.ndarray]
+"""One view's keypoints: the map-to-optical-frame ``(R, t)``, the intrinsics, the indices of the
+keypoints it sees and their pixels ``(n, 2)``."""
+
+_Stacked = dict[str, np.ndarray]
+"""Observations one row per (view, keypoint) (:func:`_stack_observations`)."""
+
+_Refined = tuple[np.ndarray, np.ndarray, float, int, np.ndarray]
+"""``(pose, covariance, rms_px, n_observations, pixel residuals (2N,))``."""
+
+
+def _view_observations(views: list[KeypointView], reference: np.ndarray) -> list[_ViewObservation]:
     """Per view that sees any keypoint: ``(R, t, intrinsics, keypoint indices, pixels)``."""
     return [o[1:] for o in _indexed_view_observations(views, reference)]
 
@@ -117,7 +127,7 @@ def _view_observations(views: list[KeypointView], reference: np.ndarray) -> list
 _WORLD_TO_CAMERA: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
 
 
-def _world_to_camera(camera_pose) -> tuple[np.ndarray, np.ndarray]:
+def _world_to_camera(camera_pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(R, t)`` of the map-to-optical-frame transform of a camera pose, cached (the external
     cameras do not move)."""
     T = np.asarray(camera_pose, float)
@@ -130,7 +140,8 @@ def _world_to_camera(camera_pose) -> tuple[np.ndarray, np.ndarray]:
     return Rt
 
 
-def _indexed_view_observations(views: list[KeypointView], reference: np.ndarray) -> list[tuple]:
+def _indexed_view_observations(views: list[KeypointView],
+                               reference: np.ndarray) -> list[tuple[int, *_ViewObservation]]:
     """:func:`_view_observations` with each view's index in ``views`` first."""
     ref = np.asarray(reference, float)
     ref_ok = np.isfinite(ref).all(axis=1)
@@ -146,7 +157,8 @@ def _indexed_view_observations(views: list[KeypointView], reference: np.ndarray)
     return obs
 
 
-def _project_reference(x: np.ndarray, ref: np.ndarray, R: np.ndarray, t: np.ndarray, K):
+def _project_reference(x: np.ndarray, ref: np.ndarray, R: np.ndarray, t: np.ndarray,
+                       K: CameraIntrinsics) -> tuple[np.ndarray, np.ndarray] | None:
     """Pixels ``(N, 2)`` of the reference points at pose ``x`` and their Jacobian ``(N, 2, 3)``
     w.r.t. ``(x, y, theta)``; None when a point is behind the camera."""
     c, s = math.cos(x[2]), math.sin(x[2])
@@ -168,7 +180,7 @@ def _project_reference(x: np.ndarray, ref: np.ndarray, R: np.ndarray, t: np.ndar
     return uv, np.stack([du, dv], axis=1)
 
 
-def _stack_observations(obs: list[tuple], ref: np.ndarray) -> dict:
+def _stack_observations(obs: list[_ViewObservation], ref: np.ndarray) -> _Stacked:
     """The observations of :func:`_view_observations` as one row per (view, keypoint), in
     their order: camera rotation/translation, intrinsics, reference point and pixel per row."""
     counts = [len(o[3]) for o in obs]
@@ -180,10 +192,10 @@ def _stack_observations(obs: list[tuple], ref: np.ndarray) -> dict:
             "uv": np.vstack([o[4] for o in obs])}
 
 
-def _project_stacked(x: np.ndarray, S: dict):
+def _project_stacked(x: np.ndarray, S: _Stacked) -> tuple[np.ndarray, np.ndarray] | None:
     """:func:`_project_reference` of every row of :func:`_stack_observations` at once: residuals
-    ``(2N,)`` (u, v per row) and their Jacobian ``(2N, 3)``; ``(None, None)`` when a point is
-    behind its camera."""
+    ``(2N,)`` (u, v per row) and their Jacobian ``(2N, 3)``; None when a point is behind its
+    camera."""
     ref, R = S["ref"], S["R"]
     if "r0" not in S:  # per-row constants (the stacked rows do not change during a fit)
         S["r0"], S["r1"] = ref[:, 0:1], ref[:, 1:2]
@@ -198,7 +210,7 @@ def _project_stacked(x: np.ndarray, S: dict):
     pc = np.einsum("nij,nj->ni", R, pw) + S["t"]
     z = pc[:, 2]
     if (z <= 1e-6).any():
-        return None, None
+        return None
     # d(camera point)/d(x, y, theta): the first two columns of R, then R's xy part times dth
     dpc = np.empty((len(ref), 3, 3))
     dpc[:, :, :2] = S["R01"]
@@ -235,13 +247,18 @@ def view_residuals_px(pose: np.ndarray, views: list[KeypointView], reference: np
 def refine_pose_multiview(pose: np.ndarray, views: list[KeypointView], reference: np.ndarray,
                           iterations: int = 8, huber_px: float | None = 4.0
                           ) -> tuple[np.ndarray, np.ndarray, float, int] | None:
-    """Multi-view 3-DoF PnP: ``(x, y, theta)`` minimising the pixel reprojection error of the
+    r"""Multi-view 3-DoF PnP: ``(x, y, theta)`` minimising the pixel reprojection error of the
     reference keypoints (``base_link``, heights known) over every view that sees them.
 
     Gauss-Newton with an analytic Jacobian (rigid body on the ground plane), iteratively
-    reweighted with Huber weights on each keypoint's pixel residual (``huber_px``; None: plain
-    least squares) so that a single wrong detection pulls the pose only linearly; the covariance
-    is ``sigma^2 (J^T W J)^-1`` with ``sigma`` the weighted RMS pixel residual (at least 0.5 px).
+    reweighted with Huber weights on each keypoint's pixel residual :math:`r_i` (``huber_px``
+    :math:`= h`; None: plain least squares) so that a single wrong detection pulls the pose only
+    linearly; the covariance follows from the weighted residual of the :math:`2N` pixel
+    coordinates:
+
+    .. math:: w_i = \min\Big(1, \frac{h}{\lVert r_i \rVert}\Big), \qquad
+              \Sigma = \sigma^2 \big(J^T W J\big)^{-1}, \qquad
+              \sigma^2 = \max\Big(\frac{\sum_i w_i \lVert r_i \rVert^2}{2N - 3}, 0.5^2\Big)
 
     Returns:
         ``(pose, covariance, rms_px, n_observations)`` or None with fewer than 3 observations.
@@ -254,8 +271,8 @@ def refine_pose_multiview(pose: np.ndarray, views: list[KeypointView], reference
     return None if out is None else out[:4]
 
 
-def _refine_stacked(pose: np.ndarray, stacked: dict, iterations: int = 8,
-                    huber_px: float | None = 4.0):
+def _refine_stacked(pose: np.ndarray, stacked: _Stacked, iterations: int = 8,
+                    huber_px: float | None = 4.0) -> _Refined | None:
     """:func:`refine_pose_multiview` on :func:`_stack_observations` rows; also returns the
     pixel residuals ``(2N,)`` at the refined pose (u, v per row)."""
     n_obs = len(stacked["ref"])
@@ -263,18 +280,19 @@ def _refine_stacked(pose: np.ndarray, stacked: dict, iterations: int = 8,
         return None
     x = np.asarray(pose, float).copy()
 
-    def weights(r):
+    def weights(r: np.ndarray) -> np.ndarray:
         if huber_px is None:
             return np.ones(len(r))
         norm = np.repeat(np.hypot(r[0::2], r[1::2]), 2)  # per keypoint, both pixel axes
         return np.minimum(1.0, huber_px / np.maximum(norm, 1e-12))
 
-    def cost(r, w):
+    def cost(r: np.ndarray, w: np.ndarray) -> float:
         return float(np.sum(w * r ** 2))
 
-    r, J = _project_stacked(x, stacked)
-    if r is None:
+    projected = _project_stacked(x, stacked)
+    if projected is None:
         return None
+    r, J = projected
     w = weights(r)
     current = cost(r, w)
     ridge = 1e-9 * np.eye(3)
@@ -285,10 +303,10 @@ def _refine_stacked(pose: np.ndarray, stacked: dict, iterations: int = 8,
         except np.linalg.LinAlgError:
             return None
         x_new = x + delta
-        r_new, J_new = _project_stacked(x_new, stacked)
-        if r_new is None or cost(r_new, w) > current:
+        projected = _project_stacked(x_new, stacked)
+        if projected is None or cost(projected[0], w) > current:
             break
-        x, r, J = x_new, r_new, J_new
+        x, (r, J) = x_new, projected
         w = weights(r)
         current = cost(r, w)
         if np.abs(delta).max() < 1e-8:
@@ -304,7 +322,7 @@ def _refine_stacked(pose: np.ndarray, stacked: dict, iterations: int = 8,
     return x, cov, rms, n_obs, r
 
 
-def _batch_observations(batch: _ViewBatch, ref: np.ndarray) -> tuple[np.ndarray, dict]:
+def _batch_observations(batch: ViewBatch, ref: np.ndarray) -> tuple[np.ndarray, _Stacked]:
     """:func:`_stack_observations` of :func:`_view_observations` of a batch of views: the view
     index of each row and the stacked rows (view by view, keypoints in order)."""
     K = len(ref)
@@ -319,7 +337,7 @@ def _batch_observations(batch: _ViewBatch, ref: np.ndarray) -> tuple[np.ndarray,
                 "uv": batch.px[vi, ki]}
 
 
-def _subset_stacked(stacked: dict, rows: np.ndarray) -> dict:
+def _subset_stacked(stacked: _Stacked, rows: np.ndarray) -> _Stacked:
     """The rows ``rows`` of :func:`_stack_observations` output (as if stacked from fewer views)."""
     return {k: v[rows] for k, v in stacked.items()}
 
@@ -337,13 +355,13 @@ def robot_pose_from_views(views: list[KeypointView], reference: np.ndarray,
     and the pose refined again without it.
     """
     views = [v for v in views if v is not None]
-    batch = _ViewBatch(views)
+    batch = ViewBatch(views)
     if len(views) and not batch.seen.any(axis=1).all():  # views that see nothing are dropped
-        views = [v for v, s in zip(views, batch.seen.any(axis=1)) if s]
-        batch = _ViewBatch(views)
+        views = [v for v, s in zip(views, batch.seen.any(axis=1), strict=True) if s]
+        batch = ViewBatch(views)
     if not views:
         return None
-    pts, n_views = _triangulate_batch(batch, [np.arange(len(views))])[0]
+    pts, n_views = triangulate_batch(batch, [np.arange(len(views))])[0]
     w = np.where(n_views >= 2, 1.0, np.where(n_views == 1, 0.25, 0.0))
     init = robot_pose_from_keypoints(pts, reference, w, min_keypoints)
     if init is None:
@@ -367,193 +385,13 @@ def robot_pose_from_views(views: list[KeypointView], reference: np.ndarray,
         med = statistics.median(finite) if finite else math.inf
         bad = np.isfinite(res) & (res > outlier_px) & (res > 3.0 * med)
         if bad.any() and (~bad).sum() >= 2:
-            kept = [v for v, b in zip(views, bad) if not b]
+            kept = [v for v, b in zip(views, bad, strict=True) if not b]
             again = _refine_stacked(ref[0], _subset_stacked(stacked, ~bad[obs_view]))
             if again is not None:
                 ref = again
-                rejected = tuple(v.camera for v, b in zip(views, bad) if b)
+                rejected = tuple(v.camera for v, b in zip(views, bad, strict=True) if b)
                 views = kept
     pose, cov, rms, n_obs, _ = ref
     if np.hypot(*(pose[:2] - init.pose[:2])) > 0.5:  # diverged: keep the closed-form start
         return init
     return RobotPoseFit(pose, cov, init.n_keypoints, init.rms, len(views), rejected)
-
-
-class RobotPoseTracker:
-    """Constant-velocity Kalman filter on ``(x, y, theta)`` of the robot's external pose.
-
-    A fit whose innovation lies outside the chi-square gate (``cfg.robot_track_gate``) is
-    rejected as an outlier; after three rejections in a row the track restarts on the fit (the
-    robot was moved, not the fits wrong). The last valid fit is kept for the robot side's own
-    fusion with odometry (:meth:`latest_measurement`): the filtered state's errors are correlated
-    in time, the single fits' are not.
-
-    Args:
-        cfg: ``track_lost_after``: without measurements for this long, no state is given;
-            ``robot_track_gate``.
-        accel_noise: Process noise of the position, (m/s^2)^2 / Hz; None: the config's
-            ``robot_track_accel_noise`` (the yaw's is ``robot_track_yaw_accel_noise``).
-        footprint_radius: Radius reported in the :class:`RobotModelState`.
-    """
-
-    restart_after_rejections = 3
-
-    def __init__(self, cfg: PerceptionConfig, accel_noise: float | None = None,
-                 footprint_radius: float = 0.27):
-        self.cfg = cfg
-        q = float(cfg.robot_track_accel_noise if accel_noise is None else accel_noise)
-        self.accel_noise = np.array([q, q, float(cfg.robot_track_yaw_accel_noise)])
-        self.footprint_radius = footprint_radius
-        self.kf = None
-        self.last_update = -math.inf
-        self.last_predict = -math.inf
-        self.rejected = 0
-        self._rejected_in_row = 0
-        self._latest: tuple[RobotPoseFit, float] | None = None
-        self._predictor = CVPredictor(3, self.accel_noise)
-
-    def _predict(self, now: float) -> None:
-        dt = now - self.last_predict
-        if self.kf is None or dt <= 0:
-            return
-        self._predictor.predict(self.kf, dt)
-        self.last_predict = now
-
-    def _start(self, fit: RobotPoseFit, now: float) -> None:
-        self.kf = make_cv_filter(fit.pose, np.diag(fit.covariance) + 1e-6, 0.25)
-        self.kf.H = CV3_MEASUREMENT  # (the same [I 0]: lets the update use its structure)
-        self.last_update = self.last_predict = now
-        self._rejected_in_row = 0
-
-    def update(self, fit: RobotPoseFit | None, now: float) -> None:
-        """Adds one measurement (None: only time passes)."""
-        if fit is None or not np.all(np.isfinite(fit.pose)) or not np.all(np.isfinite(fit.covariance)):
-            return
-        self._latest = (fit, float(now))
-        if self.kf is None or now - self.last_update > self.cfg.track_lost_after:
-            self._start(fit, now)
-            return
-        self._predict(now)
-        z = fit.pose.copy()
-        z[2] = self.kf.x[2, 0] + wrap_angle(z[2] - self.kf.x[2, 0])
-        R = fit.covariance + np.eye(3) * 1e-6
-        innovation = z - self.kf.x[:3, 0]
-        S = self.kf.P[:3, :3] + R
-        try:
-            d2 = float(innovation @ np.linalg.solve(S, innovation))
-        except np.linalg.LinAlgError:
-            return
-        if d2 > self.cfg.robot_track_gate:
-            self.rejected += 1
-            self._rejected_in_row += 1
-            if self._rejected_in_row >= self.restart_after_rejections:
-                self._start(fit, now)
-            return
-        self._rejected_in_row = 0
-        self.kf.R = R
-        kf_update(self.kf, z.reshape(3, 1))
-        self.kf.x[2, 0] = wrap_angle(self.kf.x[2, 0])
-        self.last_update = now
-
-    def latest_measurement(self) -> tuple[RobotPoseFit, float] | None:
-        """The last valid fit given to :meth:`update` and its stamp (gated or not), or None."""
-        return self._latest
-
-    def state(self, now: float) -> RobotModelState | None:
-        """The filtered robot model (velocity in ``base_link``), None if unseen too long."""
-        if self.kf is None or now - self.last_update > self.cfg.track_lost_after:
-            return None
-        self._predict(now)
-        x = self.kf.x.ravel()
-        c, s = math.cos(x[2]), math.sin(x[2])
-        v_base = np.array([c * x[3] + s * x[4], -s * x[3] + c * x[4], x[5]])
-        return RobotModelState(pose=np.array([x[0], x[1], wrap_angle(x[2])]), velocity=v_base,
-                               stamp=now, covariance=np.array(self.kf.P[:3, :3]),
-                               footprint_radius=self.footprint_radius)
-
-
-class LocalizationFilter:
-    """EKF of the robot's pose in ``map`` from odometry increments and external fixes.
-
-    The state is ``(x, y, theta)`` with covariance ``P``. :meth:`predict` composes an odometry
-    increment (``base_link`` of the previous pose) and adds process noise that grows with it:
-    position variance ``(noise_lin d)^2 + time_lin^2 dt``, heading variance
-    ``(noise_rot |dtheta|)^2 + (noise_yaw_per_m d)^2 + time_yaw^2 dt`` (``d`` the distance
-    driven, ``dt`` the time elapsed), propagated through the motion's Jacobian so that a heading
-    error turns into a position error as the robot drives on. :meth:`update` fuses an external
-    fix weighted by its covariance; a fix outside the chi-square gate is rejected, and after
-    ``localization_reset_after`` rejections in a row the filter restarts on the fix.
-
-    Args:
-        cfg: The ``perception`` config (``localization_*`` fields).
-        pose: Initial belief (the robot's start pose), ``(x, y, theta)``.
-        covariance: Initial covariance; default from ``localization_initial_std_*``.
-    """
-
-    def __init__(self, cfg: PerceptionConfig, pose, covariance: np.ndarray | None = None) -> None:
-        self.cfg = cfg
-        self.x = np.asarray(pose, float).reshape(3).copy()
-        if covariance is None:
-            covariance = np.diag([cfg.localization_initial_std_lin ** 2] * 2
-                                 + [cfg.localization_initial_std_yaw ** 2])
-        self.P = np.asarray(covariance, float).reshape(3, 3).copy()
-        self.accepted = 0
-        self.rejected = 0
-        self._rejected_in_row = 0
-        self.last_mahalanobis2 = math.nan
-
-    def predict(self, increment, dt: float = 0.0) -> None:
-        """Moves the belief by an odometry increment ``(dx, dy, dtheta)`` in the previous pose's
-        frame, over ``dt`` seconds."""
-        inc = np.asarray(increment, float).reshape(3)
-        if not np.all(np.isfinite(inc)):
-            return
-        dt = max(float(dt), 0.0) if math.isfinite(dt) else 0.0
-        c, s = math.cos(self.x[2]), math.sin(self.x[2])
-        dxm, dym = c * inc[0] - s * inc[1], s * inc[0] + c * inc[1]  # increment in map
-        F = np.array([[1.0, 0.0, -dym], [0.0, 1.0, dxm], [0.0, 0.0, 1.0]])
-        d = math.hypot(inc[0], inc[1])
-        cfg = self.cfg
-        var_lin = (cfg.localization_odom_noise_lin * d) ** 2 + cfg.localization_time_noise_lin ** 2 * dt
-        var_yaw = ((cfg.localization_odom_noise_rot * abs(inc[2])) ** 2
-                   + (cfg.localization_odom_noise_yaw_per_m * d) ** 2
-                   + cfg.localization_time_noise_yaw ** 2 * dt)
-        self.x = se2_compose(self.x, inc)
-        self.P = F @ self.P @ F.T + np.diag([var_lin, var_lin, var_yaw])
-
-    def update(self, pose, covariance) -> bool:
-        """Fuses an external fix ``(x, y, theta)`` with covariance ``(3, 3)``.
-
-        Returns:
-            True when the fix was used (fused, or the filter restarted on it), False when it
-            was invalid or gated out.
-        """
-        z = np.asarray(pose, float).reshape(-1)
-        R = np.asarray(covariance, float)
-        if z.shape != (3,) or R.shape != (3, 3) or not (np.all(np.isfinite(z)) and np.all(np.isfinite(R))):
-            return False
-        R = 0.5 * (R + R.T) + np.eye(3) * 1e-9
-        y = z - self.x
-        y[2] = wrap_angle(y[2])
-        S = self.P + R
-        try:
-            S_inv_y = np.linalg.solve(S, y)
-        except np.linalg.LinAlgError:
-            return False
-        self.last_mahalanobis2 = float(y @ S_inv_y)
-        if self.last_mahalanobis2 > self.cfg.localization_gate:
-            self.rejected += 1
-            self._rejected_in_row += 1
-            if self._rejected_in_row >= self.cfg.localization_reset_after:
-                self.x, self.P = z.copy(), R.copy()
-                self._rejected_in_row = 0
-                return True
-            return False
-        self._rejected_in_row = 0
-        K = np.linalg.solve(S, self.P).T  # P S^-1 (P and S symmetric)
-        self.x = self.x + K @ y
-        self.x[2] = wrap_angle(self.x[2])
-        I_K = np.eye(3) - K
-        self.P = I_K @ self.P @ I_K.T + K @ R @ K.T  # Joseph form: stays symmetric positive
-        self.accepted += 1
-        return True

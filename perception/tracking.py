@@ -8,20 +8,30 @@ from __future__ import annotations
 
 import numpy as np
 from filterpy.kalman import KalmanFilter
+from numpy.typing import ArrayLike
 
 __all__ = ["cv_transition", "cv_process_noise", "cv_measurement", "make_cv_filter", "CV3_MEASUREMENT",
            "kf_predict", "kf_update", "kf_update_many", "CVPredictor"]
 
 
 def cv_transition(n: int, dt: float) -> np.ndarray:
-    """``(2n, 2n)`` F of a constant-velocity model: p' = p + dt v, v' = v."""
+    r"""``(2n, 2n)`` F of a constant-velocity model: :math:`p' = p + \Delta t\, v`, :math:`v' = v`.
+
+    .. math:: F = \begin{bmatrix} I_n & \Delta t\, I_n \\ 0 & I_n \end{bmatrix}
+    """
     F = np.eye(2 * n)
     F[:n, n:] = np.eye(n) * dt
     return F
 
 
-def cv_process_noise(n: int, dt: float, q) -> np.ndarray:
-    """``(2n, 2n)`` Q of a white-acceleration model with spectral density ``q`` per axis."""
+def cv_process_noise(n: int, dt: float, q: ArrayLike) -> np.ndarray:
+    r"""``(2n, 2n)`` Q of a white-acceleration model with spectral density ``q_i`` per axis ``i``.
+
+    .. math:: Q_i = q_i \begin{bmatrix} \Delta t^3 / 3 & \Delta t^2 / 2 \\
+              \Delta t^2 / 2 & \Delta t \end{bmatrix}
+
+    on the rows and columns ``(i, n + i)`` (position and velocity of axis ``i``).
+    """
     qv = np.broadcast_to(np.asarray(q, dtype=float), (n,))
     Q = np.zeros((2 * n, 2 * n))
     for i in range(n):
@@ -32,11 +42,11 @@ def cv_process_noise(n: int, dt: float, q) -> np.ndarray:
 
 
 def cv_measurement(n: int) -> np.ndarray:
-    """``(n, 2n)`` H measuring the positions of a constant-velocity state."""
+    """``(n, 2n)`` H measuring the positions of a constant-velocity state: ``[I_n 0]``."""
     return np.hstack([np.eye(n), np.zeros((n, n))])
 
 
-def make_cv_filter(position: np.ndarray, position_var, velocity_var) -> KalmanFilter:
+def make_cv_filter(position: np.ndarray, position_var: ArrayLike, velocity_var: ArrayLike) -> KalmanFilter:
     """A filterpy KalmanFilter on ``(p, v)`` started at ``position`` with zero velocity."""
     p = np.asarray(position, dtype=float).ravel()
     n = len(p)
@@ -123,7 +133,7 @@ class CVPredictor:
 
     MAX_MODELS = 64
 
-    def __init__(self, n: int, accel_noise) -> None:
+    def __init__(self, n: int, accel_noise: ArrayLike) -> None:
         self.n = int(n)
         self.accel_noise = accel_noise
         self._models: dict[float, tuple[np.ndarray, np.ndarray]] = {}

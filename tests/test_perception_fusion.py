@@ -5,13 +5,8 @@ import math
 import numpy as np
 
 from anticipate.config import PerceptionConfig
-from anticipate.geometry import yaw_error_symmetric
-from anticipate.perception.fusion import (
-    ObjectObservation,
-    ObjectTracker,
-    circular_mean,
-    fuse_object_observations,
-)
+from anticipate.geometry import circular_mean, yaw_error_symmetric
+from anticipate.perception.fusion import ObjectObservation, ObjectTracker, fuse_object_observations
 
 CFG = PerceptionConfig()
 

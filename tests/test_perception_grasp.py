@@ -6,6 +6,7 @@ import math
 import numpy as np
 import trimesh
 
+from _perception_synth import default_intrinsics, look_at_pose, table_frame
 from anticipate.config import PerceptionConfig
 from anticipate.geometry import transform_points, yaw_error_symmetric
 from anticipate.perception.chairs import chair_pose_from_points, estimate_chair_pose
@@ -16,8 +17,6 @@ from anticipate.perception.grasp import (
     table_grasps_from_points,
 )
 from anticipate.robot.interface import RGBDFrame
-
-from _perception_synth import default_intrinsics, look_at_pose, table_frame
 
 CFG = PerceptionConfig()
 
@@ -40,7 +39,6 @@ def table_points(pose, n=4000, seed=0):
 
 def chair_points(pose, size=(0.45, 0.45, 0.9), n=3000, seed=0, seat=True):
     """Surface samples of a chair: seat at 0.45 m, backrest on the -x side (sim/assets.py)."""
-    rng = np.random.default_rng(seed)
     L, W, H = size
     parts = [trimesh.creation.box(extents=(0.04, W, H - 0.45))]
     parts[0].apply_translation((-0.5 * L + 0.02, 0.0, 0.45 + 0.5 * (H - 0.45)))

@@ -1,19 +1,24 @@
-"""Multi-view person keypoints, tracks and Algorithm 1's filter (perception/persons.py)."""
+"""Multi-view person keypoints (perception/keypoint_views.py, triangulation.py), tracks and
+Algorithm 1's filter (perception/persons.py)."""
 
 import numpy as np
-
-from anticipate.config import Config, PerceptionConfig
-from anticipate.perception import filter_outlier
-from anticipate.perception.persons import (
-    KeypointView,
-    PersonTracker,
-    cluster_views,
-    triangulate_keypoints,
-)
-from anticipate.perception.pointcloud import project_points
-from anticipate.scene import Person
+from filterpy.kalman import KalmanFilter
 
 from _perception_synth import default_intrinsics, look_at_pose
+from anticipate.config import PerceptionConfig
+from anticipate.perception.keypoint_views import KeypointView, ViewBatch, backproject_keypoints
+from anticipate.perception.persons import PersonTracker
+from anticipate.perception.pointcloud import project_points, projection_matrix
+from anticipate.perception.tracking import (
+    CV3_MEASUREMENT,
+    cv_measurement,
+    cv_process_noise,
+    cv_transition,
+    kf_predict,
+    kf_update,
+    kf_update_many,
+)
+from anticipate.perception.triangulation import cluster_views, triangulate_batch, triangulate_keypoints
 
 CFG = PerceptionConfig()
 INTR = default_intrinsics()
@@ -128,19 +133,6 @@ def test_missing_keypoints_are_nan_and_bad_views():
     assert tr2.persons(now=0.2) == []
 
 
-def test_filter_outlier_range_and_keypoints():
-    cfg = Config()
-    full = body((1.0, 0.0))
-    half = full.copy()
-    half[:9] = np.nan  # 8 of 17 valid: fewer than half
-    far = body((7.0, 0.0))
-    ps = [Person(1, full, np.zeros(3), 0.0), Person(2, half, np.zeros(3), 0.0),
-          Person(3, far, np.zeros(3), 0.0), Person(4, np.full((17, 3), np.nan), np.zeros(3), 0.0)]
-    kept = filter_outlier(ps, np.array([0.0, 0.0, 0.0]), cfg)
-    assert [p.track_id for p in kept] == [1]
-    assert [p.track_id for p in filter_outlier(ps, np.array([6.0, 0.0, 0.0]), cfg.alg1)] == [1, 3]
-
-
 def test_triangulation_exact_without_noise_and_degenerate_views_defined():
     kp = body((0.4, 0.1))
     rng = np.random.default_rng(3)
@@ -168,9 +160,6 @@ def test_clustering_without_hip_depth_uses_the_other_keypoints():
 def _reference_triangulation(views):
     """Per keypoint, one view at a time: DLT rows of the views that see it, three solves
     reweighted by each view's depth of the estimate; one view: its depth back-projected."""
-    from anticipate.perception.persons import backproject_keypoints
-    from anticipate.perception.pointcloud import projection_matrix
-
     K = len(views[0].keypoints_px)
     out, n_views = np.full((K, 3), np.nan), np.zeros(K, int)
     for k in range(K):
@@ -182,7 +171,7 @@ def _reference_triangulation(views):
             w = [1.0] * len(seen)
             for _ in range(3):
                 rows = []
-                for P, v, wi in zip(Ps, seen, w):
+                for P, v, wi in zip(Ps, seen, w, strict=True):
                     u, vv = v.keypoints_px[k]
                     rows += [wi * (u * P[2] - P[0]), wi * (vv * P[2] - P[1])]
                 A = np.array(rows)
@@ -206,8 +195,6 @@ def _walking_views(rng, t):
 
 
 def test_batched_triangulation_matches_per_keypoint_reference():
-    from anticipate.perception.persons import _ViewBatch, _triangulate_batch
-
     rng = np.random.default_rng(11)
     for t in np.linspace(0.0, 3.0, 8):
         views = _walking_views(rng, t)
@@ -223,8 +210,8 @@ def test_batched_triangulation_matches_per_keypoint_reference():
         # all persons in one batch (padded to the largest view count): the same points
         flat = [v for vs in persons for v in vs]
         idx = np.cumsum([0] + [len(vs) for vs in persons])
-        batched = _triangulate_batch(_ViewBatch(flat), [np.arange(idx[i], idx[i + 1]) for i in range(3)])
-        for views_i, (pts, n) in zip(persons, batched):
+        batched = triangulate_batch(ViewBatch(flat), [np.arange(idx[i], idx[i + 1]) for i in range(3)])
+        for views_i, (pts, n) in zip(persons, batched, strict=True):
             alone, alone_n = triangulate_keypoints(views_i)
             assert np.array_equal(n, alone_n)
             assert np.nanmax(np.abs(pts - alone)) < 1e-9
@@ -241,7 +228,7 @@ def test_tracker_step_matches_per_person_pipeline():
         people = tr.update(views, now=t)
         clusters = cluster_views(views)
         assert len(people) == len(clusters) == 3
-        for p, cl in zip(people, clusters):
+        for p, cl in zip(people, clusters, strict=True):
             kp, n = triangulate_keypoints(cl)
             assert np.array_equal(p.n_views, n)
             assert np.nanmax(np.abs(p.keypoints - kp)) < 1e-9
@@ -251,11 +238,6 @@ def test_tracker_step_matches_per_person_pipeline():
 
 
 def test_kalman_steps_match_filterpy():
-    from filterpy.kalman import KalmanFilter
-
-    from anticipate.perception.tracking import CV3_MEASUREMENT, kf_predict, kf_update
-    from anticipate.perception.tracking import cv_measurement, cv_process_noise, cv_transition
-
     rng = np.random.default_rng(13)
     for H in (CV3_MEASUREMENT, cv_measurement(3)):
         a, b = KalmanFilter(dim_x=6, dim_z=3), KalmanFilter(dim_x=6, dim_z=3)
@@ -278,10 +260,6 @@ def test_kalman_steps_match_filterpy():
 
 
 def test_stacked_kalman_updates_match_filterpy():
-    from filterpy.kalman import KalmanFilter
-
-    from anticipate.perception.tracking import CV3_MEASUREMENT, kf_update_many
-
     rng = np.random.default_rng(15)
     for n in (1, 2, 4):
         ours, theirs, zs = [], [], []
@@ -294,6 +272,6 @@ def test_stacked_kalman_updates_match_filterpy():
                 lst.append(kf)
             zs.append(rng.normal(size=(3, 1)))
         kf_update_many(ours, zs)
-        for a, b, z in zip(ours, theirs, zs):
+        for a, b, z in zip(ours, theirs, zs, strict=True):
             b.update(z)
             assert np.array_equal(a.x, b.x) and np.array_equal(a.P, b.P)

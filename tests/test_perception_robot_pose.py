@@ -1,26 +1,33 @@
-"""Robot pose from external keypoints (perception/robot_pose.py) and the localization corrector
-that fuses it with drifting odometry (sim/lab.py ``LocalizationCorrector``), on synthetic views."""
+"""Robot pose from external keypoints (perception/robot_pose.py, robot_pose_tracker.py), the
+localization filter (perception/localization.py) and the corrector that fuses it with drifting
+odometry (perception/localization_corrector.py ``LocalizationCorrector``), on synthetic views."""
 
 import math
 
 import numpy as np
 
-from anticipate.config import PerceptionConfig
+from _perception_synth import default_intrinsics, look_at_pose
+from anticipate.config import Config, PerceptionConfig
+from anticipate.experiments.perception import long_drive
 from anticipate.geometry import se2_compose, se2_inverse, transform_points, wrap_angle
-from anticipate.perception.persons import KeypointView
+from anticipate.perception.keypoint_views import KeypointView
+from anticipate.perception.localization import LocalizationFilter
+from anticipate.perception.localization_corrector import LocalizationCorrector
 from anticipate.perception.pointcloud import project_points
 from anticipate.perception.robot_pose import (
-    LocalizationFilter,
     RobotPoseFit,
-    RobotPoseTracker,
+    _project_reference,
+    _project_stacked,
+    _stack_observations,
+    _view_observations,
     refine_pose_multiview,
     robot_pose_from_keypoints,
     robot_pose_from_views,
     view_residuals_px,
 )
-from anticipate.sim.lab import LocalizationCorrector
-
-from _perception_synth import default_intrinsics, look_at_pose
+from anticipate.perception.robot_pose_tracker import RobotPoseTracker
+from anticipate.perception.triangulation import triangulate_keypoints
+from anticipate.scenario import load_scenario
 
 CFG = PerceptionConfig()
 INTR = default_intrinsics()
@@ -127,7 +134,10 @@ def test_huber_limits_one_wrong_keypoint():
     start = pose + np.array([0.05, -0.05, 0.05])
     robust = refine_pose_multiview(start, views, ref)
     plain = refine_pose_multiview(start, views, ref, huber_px=None)
-    err = lambda r: np.hypot(*(r[0][:2] - pose[:2])) + abs(wrap_angle(r[0][2] - pose[2]))
+
+    def err(r):
+        return np.hypot(*(r[0][:2] - pose[:2])) + abs(wrap_angle(r[0][2] - pose[2]))
+
     assert err(robust) < 0.5 * err(plain)
     assert np.all(np.linalg.eigvalsh(robust[1]) > 0)
 
@@ -185,7 +195,8 @@ def drive_loop(steps, dt=0.2, v=0.4, lin=0.02, rot=0.01, yaw_per_m=0.005):
         w = 0.25 if (k // 40) % 2 else 0.0
         true_inc = np.array([v * dt, 0.0, w * dt])
         truth.append(se2_compose(truth[-1], true_inc))
-        incs.append(np.array([true_inc[0] * (1 + lin), 0.0, true_inc[2] * (1 + rot) + yaw_per_m * true_inc[0] * (1 + lin)]))
+        incs.append(np.array([true_inc[0] * (1 + lin), 0.0,
+                              true_inc[2] * (1 + rot) + yaw_per_m * true_inc[0] * (1 + lin)]))
     return truth, incs
 
 
@@ -232,7 +243,7 @@ def test_filter_gate_reset_and_bad_input():
     assert flt.P[1, 1] > P[1, 1] + 1e-4 * 1.0 ** 2
 
 
-# ---- the corrector (sim/lab.py) with a fake robot and sensor network --------------------------
+# ---- the corrector (perception/localization_corrector.py) with a fake robot and sensor network
 class FakeRobot:
     """Odometry with drift composed with a map->odom correction, like the simulated robot."""
 
@@ -305,10 +316,6 @@ def test_corrector_takes_up_a_large_offset_gradually():
 
 # ---- in the simulated lab: the bench's drifting drive, shortened -------------------------------
 def test_lab_drive_correction_beats_drifting_odometry():
-    from anticipate.bench.perception import long_drive
-    from anticipate.config import Config
-    from anticipate.scenario import load_scenario
-
     r = long_drive(load_scenario("lab"), Config(), seed=0, duration=20.0, drift=(0.03, 0.01, 0.01))
     odom, corrected = r["odom"], r["corrected"]
     assert odom[-1, 0] > 0.05  # ~8 m driven with 3 % scale error and 0.57 deg/m heading bias
@@ -319,10 +326,6 @@ def test_lab_drive_correction_beats_drifting_odometry():
 
 
 def test_stacked_projection_matches_the_per_view_projection():
-    from anticipate.perception.robot_pose import (
-        _project_reference, _project_stacked, _stack_observations, _view_observations,
-    )
-
     rng = np.random.default_rng(3)
     ref = np.column_stack([rng.uniform(-0.3, 0.3, (9, 2)), rng.uniform(0.2, 1.4, 9)])
     pose = np.array([1.0, -0.5, 0.4])
@@ -348,8 +351,6 @@ def test_stacked_projection_matches_the_per_view_projection():
 def _reference_fit(views, ref, outlier_px=8.0):
     """robot_pose_from_views composed of the public steps, one view at a time for the residuals:
     triangulation + Procrustes, refinement, per-view residuals, refinement without outliers."""
-    from anticipate.perception.persons import triangulate_keypoints
-
     views = [v for v in views if v is not None and np.any(v.valid)]
     pts, n = triangulate_keypoints(views)
     init = robot_pose_from_keypoints(pts, ref, np.where(n >= 2, 1.0, np.where(n == 1, 0.25, 0.0)))
@@ -358,9 +359,9 @@ def _reference_fit(views, ref, outlier_px=8.0):
     res = view_residuals_px(out[0], views, ref)
     bad = np.isfinite(res) & (res > outlier_px) & (res > 3.0 * np.nanmedian(res))
     if len(views) >= 3 and bad.any() and (~bad).sum() >= 2:
-        kept = [v for v, b in zip(views, bad) if not b]
+        kept = [v for v, b in zip(views, bad, strict=True) if not b]
         out = refine_pose_multiview(out[0], kept, ref)
-        rejected = tuple(v.camera for v, b in zip(views, bad) if b)
+        rejected = tuple(v.camera for v, b in zip(views, bad, strict=True) if b)
     return out[0], out[1], rejected
 
 

@@ -5,10 +5,8 @@ import math
 import numpy as np
 import pytest
 
-pytest.importorskip("pybullet")
-
-from anticipate.geometry import wrap_angle, yaw_error_symmetric  # noqa: E402
-from anticipate.scenario import load_scenario  # noqa: E402
+from anticipate.geometry import wrap_angle, yaw_error_symmetric
+from anticipate.scenario import load_scenario
 
 pytestmark = pytest.mark.sim
 
@@ -127,11 +125,11 @@ def test_moved_table_is_followed_while_someone_in_contact_moves():
         assert len(sn.scene_model().objects) == 6
         # the person still at it may nudge it: verified once more after the settle period
         for _ in range(int(30 * 2.5 * sn.cfg.render_settle_period)):
-            if not sn._moved_tracks:
+            if not sn.render_scheduler.moved_tracks:
                 break
             world.step(8)
             sn.update()
-        assert not sn._moved_tracks  # settled: no more renders
+        assert not sn.render_scheduler.moved_tracks  # settled: no more renders
         renders = sn.stats.renders
         _advance(world, sn, 30)
         assert sn.stats.renders == renders
@@ -182,11 +180,12 @@ def test_people_walking_past_furniture_do_not_trigger_renders():
 
 def test_vectorised_projection_matches_project_points(lab):
     from anticipate.perception.pointcloud import project_points
+    from anticipate.sim.keypoint_detector import camera_rig, project_all
 
-    world, _, sn = lab
+    world, _, _ = lab
     cams = list(world.cameras.values())
     pts = np.random.default_rng(0).uniform([0, 0, 0], [20, 12, 2], (60, 3))
-    uv, z, inside = sn._project_all(sn._camera_rig(cams), pts)
+    uv, z, inside = project_all(camera_rig(cams), pts)
     for ci, cam in enumerate(cams):
         uv1, z1 = project_points(pts, cam.intrinsics, cam.pose)
         i = cam.intrinsics
@@ -198,27 +197,6 @@ def test_vectorised_projection_matches_project_points(lab):
         assert np.allclose(z1, z[ci])
         assert np.allclose(np.nan_to_num(uv1, nan=-1.0), np.nan_to_num(uv[ci], nan=-1.0))
     assert inside.any() and not inside.all()
-
-
-def test_a_track_is_carried_along_only_by_two_movers_moving_alike(lab):
-    world, _, sn = lab
-    track = next(t for t in sn.object_tracker.tracks if t.cls == "table")
-    x0 = track.kf.x[:2, 0].copy()
-    before = {"robot": np.array([0.0, 0.0, 0.0]), "person_1": np.array([2.0, 0.0, np.nan])}
-    alike = {"robot": np.array([0.3, 0.1, 0.0]), "person_1": np.array([2.3, 0.1, np.nan])}
-    try:
-        sn._carry_along(track, ["robot"], before, alike)  # one mover: no shift
-        assert np.allclose(track.kf.x[:2, 0], x0)
-        apart = {"robot": np.array([-0.3, 0.0, 0.0]), "person_1": np.array([2.3, 0.0, np.nan])}
-        sn._carry_along(track, ["robot", "person_1"], before, apart)  # not alike: no shift
-        assert np.allclose(track.kf.x[:2, 0], x0)
-        still = {"robot": np.array([0.3, 0.1, 0.0]), "person_1": np.array([2.02, 0.0, np.nan])}
-        sn._carry_along(track, ["robot", "person_1"], before, still)  # one stood still
-        assert np.allclose(track.kf.x[:2, 0], x0)
-        sn._carry_along(track, ["robot", "person_1"], before, alike)
-        assert np.allclose(track.kf.x[:2, 0], x0 + [0.3, 0.1])
-    finally:
-        track.kf.x[0, 0], track.kf.x[1, 0] = x0
 
 
 def test_a_chair_pulled_and_turned_by_the_robot_alone_is_followed():
@@ -267,24 +245,31 @@ def test_a_chair_pulled_and_turned_by_the_robot_alone_is_followed():
 
 
 def test_motion_views_render_a_far_table_just_large_enough_and_a_chair_at_full_size(lab):
-    from anticipate.sim.sensor_network import _MIN_MOTION_AREA_PX, _MIN_OBJECT_AREA_PX
+    from anticipate.sim.view_geometry import (
+        MIN_MOTION_AREA_PX,
+        MIN_OBJECT_AREA_PX,
+        MOTION_SCALE_STEP,
+        expected_area,
+        view_scale,
+    )
 
     world, _, sn = lab
     scale = sn.cfg.object_motion_render_scale
+    top = sn.cfg.table_top_thickness
     seen = {"small": 0, "chair": 0}
     for t in sn.object_tracker.tracks:
         for cam in world.cameras.values():
-            full = sn._expected_area(cam, t)
-            sc, area = sn._view_scale(cam, t, scale)
-            if full < _MIN_OBJECT_AREA_PX:
+            full = expected_area(cam, t, top)
+            sc, area = view_scale(cam, t, scale, top)
+            if full < MIN_OBJECT_AREA_PX:
                 assert (sc, area) == (0.0, 0.0)
-            elif full * scale ** 2 >= _MIN_MOTION_AREA_PX:
+            elif full * scale ** 2 >= MIN_MOTION_AREA_PX:
                 assert sc == scale
             elif t.cls == "table":  # too small at the motion scale: the smallest grid scale
                 seen["small"] += 1
-                assert scale < sc <= 1.0 and area >= _MIN_MOTION_AREA_PX - 1e-6
+                assert scale < sc <= 1.0 and area >= MIN_MOTION_AREA_PX - 1e-6
                 assert area == pytest.approx(full * sc * sc)
-                assert full * (sc - 0.125) ** 2 < _MIN_MOTION_AREA_PX
+                assert full * (sc - MOTION_SCALE_STEP) ** 2 < MIN_MOTION_AREA_PX
             else:
                 seen["chair"] += 1
                 assert sc == 1.0 and area == pytest.approx(full)
@@ -332,25 +317,27 @@ def test_batched_detector_matches_plain_detector(lab):
     world, robot, sn = lab
     now = world.time
     bodies = [(pp.body_id, np.asarray(pp.keypoints(), float), pid) for pid, pp in world.people.items()]
-    bodies.append((robot.body, sn._robot_body()[1], "robot"))
-    state = sn.rng.bit_generator.state
-    got = sn._detect_keypoints(bodies, now)
-    after = sn.rng.bit_generator.state
+    bodies.append((robot.body, sn.robot_keypoints()[1], "robot"))
+    detector = sn.keypoint_detector
+    cams = list(world.cameras.values())
+    state = detector.rng.bit_generator.state
+    got = detector.detect(cams, bodies, now)
+    after = detector.rng.bit_generator.state
     rng = np.random.default_rng()
     rng.bit_generator.state = state
     want = _reference_detection(sn, world, bodies, rng)
     assert rng.bit_generator.state == after
     # one body at a time: the same views, the same draws
-    sn.rng.bit_generator.state = state
+    detector.rng.bit_generator.state = state
     apart = {}
     for b in bodies:
-        apart.update(sn._detect_keypoints([b], now))
-    assert sn.rng.bit_generator.state == after
-    sn.rng.bit_generator.state = state  # (the other tests draw as if this one had not run)
+        apart.update(detector.detect(cams, [b], now))
+    assert detector.rng.bit_generator.state == after
+    detector.rng.bit_generator.state = state  # (the other tests draw as if this one had not run)
     assert sum(len(v) for v in got.values()) >= 6
     for hint, views in got.items():
         assert [v.camera for v in views] == [c for c, _, _ in want[hint]] == [v.camera for v in apart[hint]]
-        for v, (_, px, d), a in zip(views, want[hint], apart[hint]):
+        for v, (_, px, d), a in zip(views, want[hint], apart[hint], strict=True):
             assert np.array_equal(v.keypoints_px, a.keypoints_px, equal_nan=True)
             assert np.array_equal(v.depth, a.depth, equal_nan=True)
             assert np.array_equal(np.isfinite(v.keypoints_px), np.isfinite(px))

@@ -5,21 +5,18 @@ import math
 import numpy as np
 import pytest
 
+from _perception_synth import default_intrinsics, look_at_pose, table_frame, table_mask
 from anticipate.config import PerceptionConfig
-from anticipate.geometry import fold_pi, yaw_error_symmetric
+from anticipate.geometry import fold_pi, rectangle_corners, yaw_error_symmetric
 from anticipate.perception.detector import SegmentationDetector
-from anticipate.perception.tables import (
+from anticipate.perception.mask_quadrilateral import (
     best_iou_quadrilateral,
-    detect_tables,
     douglas_peucker_vertices,
-    estimate_table_pose,
-    ground_plane_pnp,
     mask_outer_contour,
 )
+from anticipate.perception.plane_pnp import ground_plane_pnp
 from anticipate.perception.pointcloud import project_points
-from anticipate.geometry import rectangle_corners
-
-from _perception_synth import default_intrinsics, look_at_pose, table_frame, table_mask
+from anticipate.perception.tables import detect_tables, estimate_table_pose
 
 CFG = PerceptionConfig()
 INTR = default_intrinsics()
