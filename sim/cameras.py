@@ -8,43 +8,49 @@ depth image is metric depth along the optical axis (the OpenGL z-buffer linearis
 near and far planes). Segmentation comes from PyBullet's object-and-link mask, mapped to compact
 instance ids (0 = background and floor) with a label function.
 
-:class:`ExternalCamera` is one fixed camera of the scenario at about 2.5 m (``frame_id`` ``map``).
+:class:`ExternalCamera` is one fixed camera of the scenario (``frame_id`` ``map``).
 """
 
 from __future__ import annotations
 
-from typing import Callable, Sequence
+import inspect
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 import pybullet as p
+from numpy.typing import ArrayLike, DTypeLike
 
+from anticipate.perception.pointcloud import project_points
 from anticipate.robot.interface import CameraIntrinsics, RGBDFrame
 
 __all__ = [
     "LabelFn",
+    "LabelIdFn",
     "look_at_pose",
     "projection_matrix",
     "view_matrix",
     "linearise_depth",
     "crop_intrinsics",
     "render_rgbd",
-    "project_points",
     "ExternalCamera",
     "register_labeler",
 ]
 
-LabelFn = Callable[[int, int], "tuple[str, str] | None"]
+LabelFn = Callable[[int, int], tuple[str, str] | None]
 """``(body_unique_id, link_index) -> (class, object_id)`` or None for background."""
+
+LabelIdFn = Callable[[tuple[str, str]], int]
+"""``(class, object_id) -> compact instance id`` (the world's stable registry)."""
 
 #: PyBullet's object-and-link segmentation packs the link index (+1) above bit 24.
 _OBJECT_BITS = (1 << 24) - 1
 
 #: client id -> (label_fn, label_id) of the world living in that client (see register_labeler).
-_LABELERS: dict[int, tuple[LabelFn, Callable[[tuple[str, str]], int]]] = {}
+_LABELERS: dict[int, tuple[LabelFn, LabelIdFn | None]] = {}
 
 
-def register_labeler(client: int, label_fn: LabelFn | None,
-                     label_id: Callable[[tuple[str, str]], int] | None = None) -> None:
+def register_labeler(client: int, label_fn: LabelFn | None, label_id: LabelIdFn | None = None) -> None:
     """Makes ``label_fn``/``label_id`` the default labels of every render in ``client``.
 
     The world registers itself, so a camera rendered without an explicit label function (e.g.
@@ -57,9 +63,7 @@ def register_labeler(client: int, label_fn: LabelFn | None,
         _LABELERS[client] = (label_fn, label_id)
 
 
-def _takes_no_arguments(fn) -> bool:
-    import inspect
-
+def _takes_no_arguments(fn: Callable[..., object]) -> bool:
     try:
         params = inspect.signature(fn).parameters.values()
     except (TypeError, ValueError):
@@ -69,8 +73,7 @@ def _takes_no_arguments(fn) -> bool:
     return not required and not any(q.kind is q.VAR_POSITIONAL for q in params)
 
 
-def look_at_pose(position: Sequence[float], target: Sequence[float],
-                 up: Sequence[float] = (0.0, 0.0, 1.0)) -> np.ndarray:
+def look_at_pose(position: ArrayLike, target: ArrayLike, up: ArrayLike = (0.0, 0.0, 1.0)) -> np.ndarray:
     """The 4x4 optical-frame pose of a camera at ``position`` looking at ``target``.
 
     z points at the target, x to the image's right (horizontal when looking forward), y down.
@@ -78,8 +81,7 @@ def look_at_pose(position: Sequence[float], target: Sequence[float],
     pos = np.asarray(position, dtype=float)
     z = np.asarray(target, dtype=float) - pos
     z /= np.linalg.norm(z)
-    up = np.asarray(up, dtype=float)
-    x = np.cross(z, up)
+    x = np.cross(z, np.asarray(up, dtype=float))
     if np.linalg.norm(x) < 1e-6:  # looking straight down or up: pick any horizontal x
         x = np.cross(z, np.array([0.0, 1.0, 0.0]))
     x /= np.linalg.norm(x)
@@ -131,26 +133,8 @@ def linearise_depth(zbuffer: np.ndarray, near: float, far: float) -> np.ndarray:
     return (far * near / (far - (far - near) * zb)).astype(np.float32)
 
 
-def project_points(points: np.ndarray, camera_pose_optical: np.ndarray,
-                   intrinsics: CameraIntrinsics) -> tuple[np.ndarray, np.ndarray]:
-    """Projects ``(N, 3)`` points of the camera pose's parent frame to pixels.
-
-    Returns:
-        ``(uv, depth)``: ``(N, 2)`` pixel coordinates (column, row) and ``(N,)`` depths along the
-        optical axis (<= 0 for points behind the camera; their ``uv`` is meaningless).
-    """
-    pts = np.atleast_2d(np.asarray(points, dtype=float))
-    T = np.asarray(camera_pose_optical, dtype=float)
-    local = (pts - T[:3, 3]) @ T[:3, :3]
-    z = local[:, 2]
-    safe = np.where(np.abs(z) < 1e-9, 1e-9, z)
-    u = intrinsics.fx * local[:, 0] / safe + intrinsics.cx
-    v = intrinsics.fy * local[:, 1] / safe + intrinsics.cy
-    return np.stack([u, v], axis=1), z
-
-
 def _compact_segmentation(raw: np.ndarray, label_fn: LabelFn | None,
-                          label_id: Callable[[tuple[str, str]], int] | None):
+                          label_id: LabelIdFn | None) -> tuple[np.ndarray, dict[int, tuple[str, str]]]:
     """Maps PyBullet's packed (body, link) mask to compact ids and their labels.
 
     The distinct (body, link) pairs are few, so they are found through a small dense key
@@ -167,13 +151,13 @@ def _compact_segmentation(raw: np.ndarray, label_fn: LabelFn | None,
     present_keys = np.nonzero(counts)[0]
     lut = np.zeros(len(counts), dtype=np.int32)
     key_labels: dict[int, tuple[str, str]] = {}
-    for k in present_keys:
-        if k == 0:
+    for present_key in present_keys:
+        if present_key == 0:
             continue
-        b, l1 = divmod(int(k) - 1, stride)
+        b, l1 = divmod(int(present_key) - 1, stride)
         label = label_fn(b, l1 - 1)
         if label is not None:
-            key_labels[int(k)] = label
+            key_labels[int(present_key)] = label
     present = sorted(set(key_labels.values()))
     if label_id is None:  # per-frame ids in sorted label order: deterministic
         ids = {lab: i + 1 for i, lab in enumerate(present)}
@@ -184,7 +168,7 @@ def _compact_segmentation(raw: np.ndarray, label_fn: LabelFn | None,
     return lut[key], {idx: lab for lab, idx in ids.items() if idx > 0}
 
 
-def _as_array(values, dtype) -> np.ndarray:
+def _as_array(values: np.ndarray | Sequence[Any], dtype: DTypeLike) -> np.ndarray:
     """PyBullet images are numpy arrays or (without numpy support) flat tuples: convert fast."""
     if isinstance(values, np.ndarray):
         return values.astype(dtype, copy=False).reshape(-1)
@@ -195,7 +179,7 @@ def _as_array(values, dtype) -> np.ndarray:
 
 def render_rgbd(client: int, camera_pose_optical_4x4: np.ndarray, intrinsics: CameraIntrinsics,
                 near: float, far: float, label_fn: LabelFn | None = None, *,
-                label_id: Callable[[tuple[str, str]], int] | None = None,
+                label_id: LabelIdFn | None = None,
                 frame_id: str = "map", stamp: float = 0.0, camera: str = "",
                 camera_pose_out: np.ndarray | None = None) -> RGBDFrame:
     """Renders an RGB-D frame with PyBullet's TinyRenderer.
@@ -252,7 +236,7 @@ class ExternalCamera:
         far: Far plane, m (depth beyond reads 0 = invalid).
     """
 
-    def __init__(self, name: str, position: Sequence[float], look_at: Sequence[float], fov: float,
+    def __init__(self, name: str, position: ArrayLike, look_at: ArrayLike, fov: float,
                  width: int, height: int, near: float = 0.1, far: float = 30.0) -> None:
         self.name = name
         self.position = np.asarray(position, dtype=float)
@@ -264,15 +248,16 @@ class ExternalCamera:
         """4x4 optical-frame pose in ``map``."""
 
     def render(self, client: int, label_fn: LabelFn | None = None, *,
-               label_id: Callable[[tuple[str, str]], int] | None = None,
+               label_id: LabelIdFn | None = None,
                stamp: float = 0.0) -> RGBDFrame:
         """One frame (``frame_id`` ``map``)."""
         return render_rgbd(client, self.pose, self.intrinsics, self.near, self.far, label_fn,
                            label_id=label_id, frame_id="map", stamp=stamp, camera=self.name)
 
     def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Pixels and depths of ``(N, 3)`` map points (see :func:`project_points`)."""
-        return project_points(points, self.pose, self.intrinsics)
+        """Pixels (NaN behind the camera) and optical depths of ``(N, 3)`` map points (see
+        :func:`anticipate.perception.pointcloud.project_points`)."""
+        return project_points(points, self.intrinsics, self.pose)
 
     def __repr__(self) -> str:
         return (f"ExternalCamera({self.name!r}, position={self.position.tolist()}, "

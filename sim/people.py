@@ -1,85 +1,42 @@
 """Simulated people: a physical body that walks, turns, stops, grips and pulls furniture.
 
-A person is one dynamic body (a 70 kg capsule, 1.75 m tall, radius 0.25 m) kept upright and moved
-by a fixed constraint to the world whose pivot follows a reference pose; the constraint's
-``maxForce`` limits how hard the person pushes furniture and the robot, so contact is physical
-and bounded. The body's weight is carried by a counter-gravity force (the capsule does not touch
-the floor), so the force limit applies to the horizontal push only.
+A person (:class:`SimPerson`) is one dynamic body (a 70 kg capsule, 1.75 m tall, radius 0.25 m by
+default: :class:`~anticipate.sim.person_model.PersonBody`) kept upright and moved by a fixed
+constraint to the world whose pivot follows a reference pose; the constraint's ``maxForce`` limits
+how hard the person pushes furniture and the robot, so contact is physical and bounded. The body's
+weight is carried by a counter-gravity force (the capsule does not touch the floor), so the force
+limit applies to the horizontal push only.
 
-The reference pose moves with a commanded velocity that comes from one of four modes:
-
-- idle (standing, optionally turning to a yaw),
-- goal-directed walking (:meth:`SimPerson.walk_to`): turn toward the goal, walk at a speed with
-  a bounded acceleration, slow down and stop at the goal,
-- scripted waypoints (:meth:`SimPerson.follow_waypoints`): walk the list from a start time,
-  waiting at each waypoint as long as asked, optionally in a loop,
-- a map-frame velocity command (:meth:`SimPerson.set_velocity_command`), used while carrying.
-
-A leash keeps the reference within a few centimetres of the body, so a person blocked by a wall
-does not accumulate a pull that would make them jump once free.
+The reference pose moves with a commanded velocity that approaches, at a bounded acceleration,
+the velocity the person's walking mode asks for (:class:`~anticipate.sim.walking.WalkController`:
+idle, goal-directed walking, scripted waypoints, or a velocity command while carrying). A leash
+keeps the reference within a few centimetres of the body, so a person blocked by a wall does not
+accumulate a pull that would make them jump once free.
 
 The 17 COCO keypoints (:meth:`SimPerson.keypoints`) come from the body's pose and a walking gait
-whose phase advances with the distance walked (legs and arms swing in opposition); while
+whose phase advances with the distance walked (:mod:`anticipate.sim.person_model`); while
 gripping, the wrists sit on the gripped points.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import pybullet as p
 
-from anticipate.scenario import WaypointSpec
+from anticipate.scenario_specs import WaypointSpec
+from anticipate.sim.person_model import PersonBody, gait_keypoints, keypoints_in_map, place_gripping_hands
+from anticipate.sim.walking import WalkController, wrap_yaw
 
-__all__ = ["PersonBody", "SimPerson"]
-
-
-@dataclass(frozen=True)
-class PersonBody:
-    """Physical and gait parameters of a simulated person.
-
-    Attributes:
-        radius: Collision capsule radius, m.
-        height: Body height, m.
-        mass: Mass, kg.
-        max_force: Force limit of the constraint that moves the body, N (a firm human push).
-        max_yaw_rate: Turning rate limit, rad/s.
-        accel: Walking acceleration limit, m/s^2.
-        arrive_tolerance: Distance at which a goal counts as reached, m.
-        yaw_tolerance: Yaw error at which a turn counts as done, rad.
-        hip_height: Height of the root joint (hip centre), m.
-        stride: Distance per full gait cycle (two steps), m.
-        leash: Largest distance between the reference and the body, m.
-        clearance: Gap between the capsule's bottom and the floor, m.
-    """
-
-    radius: float = 0.25
-    height: float = 1.75
-    mass: float = 70.0
-    max_force: float = 400.0
-    max_yaw_rate: float = 2.5
-    accel: float = 1.5
-    arrive_tolerance: float = 0.05
-    yaw_tolerance: float = 0.05
-    hip_height: float = 0.95
-    stride: float = 1.4
-    leash: float = 0.15
-    clearance: float = 0.02
-
+__all__ = ["SimPerson"]
 
 _GRAVITY = 9.81
+"""Gravity carried by the counter-gravity force, m/s^2."""
 
-
-def wrap_angle(a: float) -> float:
-    """Scalar wrap to [-pi, pi) (the per-step controller avoids numpy's per-call overhead)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
-def _norm(v) -> float:
-    return math.hypot(float(v[0]), float(v[1]))
+_MAX_YAW_LAG = 0.3
+"""Largest yaw of the reference ahead of the body, rad."""
 
 
 class SimPerson:
@@ -125,27 +82,15 @@ class SimPerson:
         self._ref_yaw = th
         self._v_cmd = np.zeros(2)
         self._omega_cmd = 0.0
-        self._mode = "idle"
-        self._goal: np.ndarray | None = None
-        self._goal_speed = 0.0
-        self._face_yaw: float | None = None
-        self._turn_yaw: float | None = None
-        self._waypoints: list[WaypointSpec] = []
-        self._wp_index = 0
-        self._wp_start = 0.0
-        self._wp_loop = False
-        self._wait_until: float | None = None
-        self._vel_cmd = np.zeros(3)
-        self._time = 0.0
+        self._walk = WalkController(bp)
         self._phase = 0.0
-        self._arrived = True
         self._grips: list[tuple[int, np.ndarray]] = []  # (constraint id, local point on body)
         self._grip_body: int | None = None
         self._grip_hand_local: list[np.ndarray] = []   # hand pivots in the person frame
         self._grip_hands: list[int] = []               # 0 = left, 1 = right
 
     # ---- construction ------------------------------------------------------------------------
-    def _visual_shape(self, color) -> int:
+    def _visual_shape(self, color: Sequence[float]) -> int:
         bp = self.params
         z0 = -self._z  # floor, in the body frame
         skin = [0.85, 0.68, 0.55, 1.0]
@@ -186,16 +131,16 @@ class SimPerson:
     @property
     def arrived(self) -> bool:
         """True when the last walk (goal or scripted path) is finished and the person stands."""
-        return self._arrived
+        return self._walk.arrived
 
     @property
     def walking(self) -> bool:
         """True while moving under a walking mode (goal or waypoints) or a velocity command."""
-        return (self._mode in ("goal", "waypoints") and not self._arrived) or (
-            self._mode == "velocity" and bool(np.any(self._vel_cmd != 0.0)))
+        return self._walk.walking
 
     @property
     def gripping(self) -> bool:
+        """True while the hands grip a body."""
         return bool(self._grips)
 
     @property
@@ -206,48 +151,29 @@ class SimPerson:
     @property
     def mode(self) -> str:
         """``idle``, ``goal``, ``waypoints`` or ``velocity``."""
-        return self._mode
+        return self._walk.mode
 
     # ---- commands ------------------------------------------------------------------------------
     def walk_to(self, xy: Sequence[float], speed: float, face_yaw: float | None = None) -> None:
         """Walks to ``xy`` at ``speed`` m/s, turning toward it; then turns to ``face_yaw`` if given."""
-        self._mode = "goal"
-        self._goal = np.asarray(xy, dtype=float)[:2].copy()
-        self._goal_speed = max(0.0, float(speed))
-        self._face_yaw = None if face_yaw is None else float(face_yaw)
-        self._arrived = False
+        self._walk.walk_to(xy, speed, face_yaw)
 
     def follow_waypoints(self, waypoints: Sequence[WaypointSpec], start_time: float,
                          loop: bool = False) -> None:
         """Walks the waypoints in order from simulated time ``start_time`` (repeating if ``loop``)."""
-        self._mode = "waypoints"
-        self._waypoints = list(waypoints)
-        self._wp_index = 0
-        self._wp_start = float(start_time)
-        self._wp_loop = bool(loop)
-        self._wait_until = None
-        self._goal = None
-        self._arrived = not self._waypoints
+        self._walk.follow_waypoints(waypoints, start_time, loop)
 
     def stop(self) -> None:
         """Stands still (decelerating) where it is."""
-        self._mode = "idle"
-        self._goal = None
-        self._turn_yaw = None
-        self._vel_cmd[:] = 0.0
-        self._arrived = True
+        self._walk.stop()
 
     def turn_to(self, yaw: float) -> None:
         """Stops walking and turns on the spot to ``yaw``."""
-        self.stop()
-        self._turn_yaw = float(yaw)
-        self._arrived = False
+        self._walk.turn_to(yaw)
 
     def set_velocity_command(self, vx: float, vy: float, omega: float) -> None:
         """Moves with a map-frame velocity (the force stays limited); replaces other modes."""
-        self._mode = "velocity"
-        self._vel_cmd = np.array([vx, vy, omega], dtype=float)
-        self._arrived = False
+        self._walk.set_velocity_command(vx, vy, omega)
 
     def grip(self, body_id: int, local_points: Sequence[np.ndarray], max_force: float = 150.0,
              frame_yaw: float | None = None) -> None:
@@ -331,17 +257,18 @@ class SimPerson:
 
         Plain floats throughout: this runs every physics step for every person (numpy's
         per-call overhead on 2-vectors cost more than the physics of the body)."""
-        self._time += dt
+        walk = self._walk
+        walk.advance(dt)
         bp = self.params
         cid = self.client
         pos, orn = p.getBasePositionAndOrientation(self.body_id, physicsClientId=cid)
         px, py = pos[0], pos[1]
         qx, qy, qz, qw = orn
         yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-        vdx, vdy, omega_des = self._desired_motion_xy(px, py, yaw)
+        vdx, vdy, omega_des = walk.desired_motion(px, py, yaw)
         vx, vy = float(self._v_cmd[0]), float(self._v_cmd[1])
         dvx, dvy = vdx - vx, vdy - vy
-        accel = bp.accel * (2.0 if self._mode == "velocity" else 1.0)
+        accel = bp.accel * (2.0 if walk.mode == "velocity" else 1.0)
         n = math.hypot(dvx, dvy)
         if n > accel * dt:
             k = accel * dt / n
@@ -350,15 +277,15 @@ class SimPerson:
         self._v_cmd = np.array([vx, vy])
         self._omega_cmd = max(-bp.max_yaw_rate, min(bp.max_yaw_rate, float(omega_des)))
         rx, ry = float(self._ref[0]) + vx * dt, float(self._ref[1]) + vy * dt
-        ref_yaw = wrap_angle(self._ref_yaw + self._omega_cmd * dt)
+        ref_yaw = wrap_yaw(self._ref_yaw + self._omega_cmd * dt)
         lx, ly = rx - px, ry - py
         d = math.hypot(lx, ly)
         if d > bp.leash:
             rx, ry = px + lx * (bp.leash / d), py + ly * (bp.leash / d)
         self._ref = np.array([rx, ry])
-        yaw_lag = wrap_angle(ref_yaw - yaw)
-        if abs(yaw_lag) > 0.3:
-            ref_yaw = wrap_angle(yaw + math.copysign(0.3, yaw_lag))
+        yaw_lag = wrap_yaw(ref_yaw - yaw)
+        if abs(yaw_lag) > _MAX_YAW_LAG:
+            ref_yaw = wrap_yaw(yaw + math.copysign(_MAX_YAW_LAG, yaw_lag))
         self._ref_yaw = ref_yaw
         half = 0.5 * ref_yaw
         p.changeConstraint(self._cid, jointChildPivot=[rx, ry, self._z],
@@ -369,136 +296,15 @@ class SimPerson:
         speed = math.hypot(vx, vy)
         self._phase = (self._phase + 2.0 * math.pi * speed * dt / bp.stride) % (2.0 * math.pi)
 
-    def _desired_motion(self, xy: np.ndarray, yaw: float) -> tuple[np.ndarray, float]:
-        """Desired map-frame velocity ``(2,)`` and yaw rate of the current mode at ``xy``, ``yaw``."""
-        vx, vy, om = self._desired_motion_xy(float(xy[0]), float(xy[1]), float(yaw))
-        return np.array([vx, vy]), om
-
-    def _desired_motion_xy(self, x: float, y: float, yaw: float) -> tuple[float, float, float]:
-        bp = self.params
-        if self._mode == "velocity":
-            v = self._vel_cmd
-            return float(v[0]), float(v[1]), float(v[2])
-        if self._mode == "waypoints":
-            return self._waypoint_motion(x, y, yaw)
-        if self._mode == "goal" and self._goal is not None:
-            vx, vy, om, done = self._goal_motion(x, y, yaw, float(self._goal[0]), float(self._goal[1]),
-                                                 self._goal_speed, self._face_yaw)
-            if done:
-                self._arrived = True
-            return vx, vy, om
-        if self._turn_yaw is not None:
-            err = wrap_angle(self._turn_yaw - yaw)
-            if abs(err) < bp.yaw_tolerance:
-                self._arrived = True
-                return 0.0, 0.0, 0.0
-            return 0.0, 0.0, 4.0 * err
-        return 0.0, 0.0, 0.0
-
-    def _goal_motion(self, x: float, y: float, yaw: float, gx: float, gy: float, speed: float,
-                     face_yaw: float | None) -> tuple[float, float, float, bool]:
-        """Velocity ``(vx, vy)`` and yaw rate toward the goal ``(gx, gy)``: turn toward it first,
-        brake to stop on it. Returns ``(vx, vy, omega, done)``."""
-        bp = self.params
-        ex, ey = gx - x, gy - y
-        dist = math.hypot(ex, ey)
-        if dist < bp.arrive_tolerance:
-            if face_yaw is None:
-                return 0.0, 0.0, 0.0, True
-            e = wrap_angle(face_yaw - yaw)
-            return 0.0, 0.0, 4.0 * e, abs(e) < bp.yaw_tolerance
-        heading = math.atan2(ey, ex)
-        yaw_err = wrap_angle(heading - yaw)
-        omega = 4.0 * yaw_err
-        # Walk only roughly facing the goal (people turn, then go); brake to stop on the goal.
-        align = max(0.0, math.cos(yaw_err)) ** 2 if abs(yaw_err) < 1.2 else 0.0
-        brake = math.sqrt(2.0 * bp.accel * max(dist - 0.5 * bp.arrive_tolerance, 0.0))
-        v = min(speed, brake) * align / dist
-        return ex * v, ey * v, omega, False
-
-    def _waypoint_motion(self, x: float, y: float, yaw: float) -> tuple[float, float, float]:
-        if self._time < self._wp_start or not self._waypoints:
-            return 0.0, 0.0, 0.0
-        if self._wait_until is not None:
-            if self._time < self._wait_until:
-                return 0.0, 0.0, 0.0
-            self._wait_until = None
-            self._advance_waypoint()
-            if self._arrived:
-                return 0.0, 0.0, 0.0
-        wp = self._waypoints[self._wp_index]
-        vx, vy, om, done = self._goal_motion(x, y, yaw, float(wp.xy[0]), float(wp.xy[1]), wp.speed, None)
-        if done:
-            if wp.wait_s > 0.0:
-                self._wait_until = self._time + wp.wait_s
-            else:
-                self._advance_waypoint()
-        return vx, vy, om
-
-    def _advance_waypoint(self) -> None:
-        if self._wp_index + 1 < len(self._waypoints):
-            self._wp_index += 1
-        elif self._wp_loop:
-            self._wp_index = 0
-        else:
-            self._arrived = True
-            self._mode = "idle"
-            self._turn_yaw = None
-
     # ---- keypoints -----------------------------------------------------------------------------
     def keypoints(self) -> np.ndarray:
         """Ground-truth ``(17, 3)`` COCO keypoints in ``map`` (see the module docstring)."""
         pos, yaw = self._body_pose()
-        local = self._local_keypoints(yaw, pos)
-        c, s = math.cos(yaw), math.sin(yaw)
-        out = local.copy()
-        out[:, 0] = pos[0] + c * local[:, 0] - s * local[:, 1]
-        out[:, 1] = pos[1] + s * local[:, 0] + c * local[:, 1]
-        return out
-
-    def _local_keypoints(self, yaw: float, pos: np.ndarray) -> np.ndarray:
-        bp = self.params
-        scale = bp.height / 1.75
-        speed = _norm(self._v_cmd)
-        amp = min(1.0, speed / 1.0)
-        phi = self._phase
-        kp = np.zeros((17, 3))
-        kp[0] = (0.10, 0.0, 1.62)
-        kp[1] = (0.08, 0.035, 1.66)
-        kp[2] = (0.08, -0.035, 1.66)
-        kp[3] = (0.0, 0.075, 1.63)
-        kp[4] = (0.0, -0.075, 1.63)
-        kp[5] = (0.0, 0.19, 1.45)
-        kp[6] = (0.0, -0.19, 1.45)
-        kp[11] = (0.0, 0.10, bp.hip_height / scale)
-        kp[12] = (0.0, -0.10, bp.hip_height / scale)
-        thigh, shin, upper, fore = 0.45, 0.42, 0.30, 0.27
-        for side, sign in ((0, 1.0), (1, -1.0)):
-            swing = sign * 0.35 * amp * math.sin(phi)
-            flex = 0.5 * amp * max(0.0, math.sin(phi + sign * 0.5 * math.pi))
-            hip = kp[11 + side]
-            knee = hip + thigh * np.array([math.sin(swing), 0.0, -math.cos(swing)])
-            ankle = knee + shin * np.array([math.sin(swing - flex), 0.0, -math.cos(swing - flex)])
-            kp[13 + side], kp[15 + side] = knee, ankle
-            arm = -sign * 0.4 * amp * math.sin(phi)
-            sh = kp[5 + side]
-            elbow = sh + upper * np.array([math.sin(arm), 0.0, -math.cos(arm)])
-            wrist = elbow + fore * np.array([math.sin(arm + 0.25), 0.0, -math.cos(arm + 0.25)])
-            kp[7 + side], kp[9 + side] = elbow, wrist
-        kp *= scale
+        local = gait_keypoints(self.params, self._phase, math.hypot(float(self._v_cmd[0]), float(self._v_cmd[1])))
         if self._grips:
-            world = self.grip_points_world()
-            c, s = math.cos(yaw), math.sin(yaw)
-            for (hand, w) in zip(self._grip_hands, world):
-                d = w - pos
-                local = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], w[2]])
-                sh = kp[5 + hand]
-                kp[9 + hand] = local
-                mid = 0.5 * (sh + local)
-                outward = 0.06 if hand == 0 else -0.06
-                kp[7 + hand] = mid + np.array([0.0, outward, -0.08])
-        return kp
+            place_gripping_hands(local, self._grip_hands, self.grip_points_world(), pos, yaw)
+        return keypoints_in_map(local, pos, yaw)
 
     def __repr__(self) -> str:
         x, y, th = self.pose()
-        return f"SimPerson({self.person_id!r}, pose=({x:.2f}, {y:.2f}, {th:.2f}), mode={self._mode})"
+        return f"SimPerson({self.person_id!r}, pose=({x:.2f}, {y:.2f}, {th:.2f}), mode={self._walk.mode})"

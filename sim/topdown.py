@@ -9,12 +9,19 @@ their paths. The demo reuses it for ``DIR/topdown.png``.
 from __future__ import annotations
 
 import math
-from typing import Mapping, Sequence
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from anticipate.furniture import FURNITURE_SIZE
 from anticipate.geometry import rectangle_corners
-from anticipate.scenario import DEFAULT_SIZES, Scenario
+from anticipate.scenario_specs import PERSON_RADIUS, Scenario
+
+if TYPE_CHECKING:  # (matplotlib is imported only when a plot is drawn)
+    from matplotlib.axes import Axes
 
 __all__ = ["plot_topdown", "save_topdown"]
 
@@ -26,7 +33,7 @@ _AREA_STYLE = {
 _PERSON_COLORS = ["#1f4fbf", "#b33030", "#2f9944", "#997326", "#7f3f99"]
 
 
-def plot_topdown(ax, scenario: Scenario, *,
+def plot_topdown(ax: Axes, scenario: Scenario, *,
                  objects: Mapping[str, Sequence[float]] | None = None,
                  robot_pose: Sequence[float] | None = None,
                  robot_radius: float | None = None,
@@ -64,7 +71,7 @@ def plot_topdown(ax, scenario: Scenario, *,
                              facecolor="#a04040" if wall.occluder else "#555555",
                              edgecolor="none"))
     for slot in scenario.slots:
-        size = DEFAULT_SIZES[slot.cls]
+        size = FURNITURE_SIZE[slot.cls]
         corners = rectangle_corners(slot.pose, size[0], size[1])
         filled = slot.slot_id in filled_slots
         ax.add_patch(Polygon(corners, closed=True, fill=filled, facecolor="#7fbf7f" if filled else "none",
@@ -72,15 +79,15 @@ def plot_topdown(ax, scenario: Scenario, *,
         _arrow(ax, slot.pose, 0.3, "#2d7a2d", zorder=4)
         ax.text(slot.pose[0], slot.pose[1], slot.slot_id, fontsize=6, color="#2d7a2d",
                 ha="center", va="center", zorder=4)
-    for spec in scenario.furniture:
-        pose = np.asarray(objects[spec.object_id] if objects and spec.object_id in objects else spec.pose,
-                          dtype=float)
-        corners = rectangle_corners(pose, spec.size[0], spec.size[1])
-        color = "#c8964f" if spec.cls == "table" else "#4f6fa8"
+    for furniture in scenario.furniture:
+        pose = np.asarray(objects[furniture.object_id] if objects and furniture.object_id in objects
+                          else furniture.pose, dtype=float)
+        corners = rectangle_corners(pose, furniture.size[0], furniture.size[1])
+        color = "#c8964f" if furniture.cls == "table" else "#4f6fa8"
         ax.add_patch(Polygon(corners, closed=True, facecolor=color, edgecolor="black", linewidth=0.8,
                              alpha=0.9, zorder=5))
         _arrow(ax, pose, 0.3, "black", zorder=6)
-        ax.text(pose[0], pose[1], spec.object_id, fontsize=6, ha="center", va="center", zorder=6)
+        ax.text(pose[0], pose[1], furniture.object_id, fontsize=6, ha="center", va="center", zorder=6)
     if show_cameras:
         for cam in scenario.cameras:
             x, y = cam.position[:2]
@@ -99,7 +106,7 @@ def plot_topdown(ax, scenario: Scenario, *,
         ax.plot(rp[:, 0], rp[:, 1], color="#d62728", linewidth=1.0, zorder=8)
     rpose = np.asarray(robot_pose if robot_pose is not None else scenario.robot.start, dtype=float)
     rr = robot_radius if robot_radius is not None else scenario.robot.radius
-    ax.add_patch(Circle(rpose[:2], rr, facecolor="#ff9896", edgecolor="#d62728", zorder=9))
+    ax.add_patch(Circle((rpose[0], rpose[1]), rr, facecolor="#ff9896", edgecolor="#d62728", zorder=9))
     _arrow(ax, rpose, rr + 0.2, "#d62728", zorder=9)
     ax.text(rpose[0], rpose[1] - rr - 0.15, scenario.robot.model, fontsize=6, ha="center",
             va="top", color="#d62728", zorder=9)
@@ -119,7 +126,8 @@ def plot_topdown(ax, scenario: Scenario, *,
             ax.plot(pp[:, 0], pp[:, 1], color=color, linewidth=1.2, linestyle="-", zorder=8)
         pose = np.asarray(people[spec.person_id] if people and spec.person_id in people else spec.start,
                           dtype=float)
-        ax.add_patch(Circle(pose[:2], 0.25, facecolor=color, edgecolor="black", alpha=0.85, zorder=10))
+        ax.add_patch(Circle((pose[0], pose[1]), PERSON_RADIUS, facecolor=color, edgecolor="black", alpha=0.85,
+                            zorder=10))
         _arrow(ax, pose, 0.45, color, zorder=10)
         label = spec.person_id + (" (co-carrier)" if spec.role == "co-carrier" else "")
         ax.text(pose[0] + 0.3, pose[1] + 0.3, label, fontsize=6, color=color, zorder=10)
@@ -133,13 +141,13 @@ def plot_topdown(ax, scenario: Scenario, *,
     ax.set_title(title or f"scenario {scenario.name}")
 
 
-def _arrow(ax, pose, length: float, color: str, zorder: int) -> None:
-    x, y, th = (float(v) for v in pose[:3])
+def _arrow(ax: Axes, pose: ArrayLike, length: float, color: str, zorder: int) -> None:
+    x, y, th = (float(v) for v in np.asarray(pose, dtype=float)[:3])
     ax.annotate("", xy=(x + length * math.cos(th), y + length * math.sin(th)), xytext=(x, y),
                 arrowprops=dict(arrowstyle="->", color=color, lw=0.8), zorder=zorder)
 
 
-def save_topdown(path, scenario: Scenario, **kwargs) -> None:
+def save_topdown(path: str | Path, scenario: Scenario, **kwargs: Any) -> None:
     """Draws :func:`plot_topdown` into a new figure and saves it to ``path`` (Agg backend)."""
     import matplotlib
 

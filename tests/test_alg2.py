@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 
 from anticipate.config import PickupConfig
-from anticipate.control.pickup import (anticipate_pickup_pose, approach_side, baseline_pickup_pose,
-                                       pickup_goal_pose)
+from anticipate.control.pickup import anticipate_pickup_pose, approach_side, baseline_pickup_pose, pickup_goal_pose
 from anticipate.scene import NUM_KEYPOINTS, Area, ObjectClass, Person, SceneObject
 
 AREA = Area("table_pickup", ((0.0, 0.0), (6.0, 0.0), (6.0, 4.0), (0.0, 4.0)))  # centre (3, 2)
@@ -94,7 +93,7 @@ def test_exact_zero_projection_counts_as_plus_one_and_baseline_matches():
 
 
 def test_touchscreen_model_enters_after_delay_robot_takes_other_end():
-    from anticipate.control.baseline import TouchscreenModel
+    from anticipate.sim.touchscreen import TouchscreenModel
 
     ts = TouchscreenModel(delay=8.0)
     assert ts.update(0.0, False, "t1", -1) is None          # not in the area yet
@@ -110,7 +109,7 @@ def test_touchscreen_model_enters_after_delay_robot_takes_other_end():
 
 
 def test_touchscreen_jitter_is_seeded():
-    from anticipate.control.baseline import TouchscreenModel
+    from anticipate.sim.touchscreen import TouchscreenModel
 
     def entry_time(seed):
         ts = TouchscreenModel(4.0, np.random.default_rng(seed), jitter=1.0)

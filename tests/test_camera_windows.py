@@ -1,15 +1,14 @@
 """Window renders: part of an external camera's image, rendered alone (sim/cameras.py
-``crop_intrinsics``, sim/sensor_network.py ``_window``)."""
+``crop_intrinsics``, sim/view_geometry.py ``view_window``, sim/object_pipeline.py
+``cut_by_window``)."""
 
 import numpy as np
 import pytest
 
-pytest.importorskip("pybullet")
-
-from anticipate.perception.detector import Detection, SegmentationDetector  # noqa: E402
-from anticipate.perception.tables import detect_tables  # noqa: E402
-from anticipate.robot.interface import CameraIntrinsics  # noqa: E402
-from anticipate.scenario import load_scenario  # noqa: E402
+from anticipate.perception.detector import Detection, SegmentationDetector
+from anticipate.perception.tables import detect_tables
+from anticipate.robot.interface import CameraIntrinsics
+from anticipate.scenario import load_scenario
 
 pytestmark = pytest.mark.sim
 
@@ -63,12 +62,13 @@ def test_window_render_is_the_window_of_the_whole_image(lab):
 
 def test_table_pose_from_its_window_matches_the_whole_image(lab):
     from anticipate.sim.cameras import crop_intrinsics
+    from anticipate.sim.view_geometry import expected_area, view_window
 
     world, sn = lab
     track = next(t for t in sn.object_tracker.tracks if t.cls == "table" and t.confirmed)
     cams = world.cameras
-    name = max(cams, key=lambda n: sn._expected_area(cams[n], track))
-    window = sn._window(cams[name], [track])
+    name = max(cams, key=lambda n: expected_area(cams[n], track, sn.cfg.table_top_thickness))
+    window = view_window(cams[name], [track])
     assert window is not None, "a table 3-10 m away fits a window of the image"
     u0, v0, u1, v1 = window
     assert (u1 - u0) * (v1 - v0) < 0.5 * cams[name].intrinsics.width * cams[name].intrinsics.height
@@ -87,17 +87,17 @@ def test_table_pose_from_its_window_matches_the_whole_image(lab):
 
 
 def test_detections_cut_by_an_inner_window_edge_are_dropped():
-    from anticipate.sim.sensor_network import SensorNetwork
+    from anticipate.sim.object_pipeline import cut_by_window
 
     image = CameraIntrinsics.from_fov(640, 480, 60.0)
     mask = np.zeros((100, 200), bool)
     inner = Detection(box=(0, 10, 50, 60), mask=mask, cls="table", score=1.0)
     inside = Detection(box=(5, 10, 50, 60), mask=mask, cls="table", score=1.0)
     # the window's left edge lies inside the image: the first detection goes on beyond it
-    assert SensorNetwork._cut_by_window(inner, image, (100, 100, 300, 200))
-    assert not SensorNetwork._cut_by_window(inside, image, (100, 100, 300, 200))
+    assert cut_by_window(inner, image, (100, 100, 300, 200))
+    assert not cut_by_window(inside, image, (100, 100, 300, 200))
     # a window edge on the image border cuts nothing the whole image would not
-    assert not SensorNetwork._cut_by_window(inner, image, (0, 100, 200, 200))
+    assert not cut_by_window(inner, image, (0, 100, 200, 200))
     bottom = Detection(box=(5, 10, 50, 99), mask=mask, cls="chair", score=1.0)
-    assert SensorNetwork._cut_by_window(bottom, image, (0, 100, 200, 200))
-    assert not SensorNetwork._cut_by_window(bottom, image, (0, 380, 200, 480))
+    assert cut_by_window(bottom, image, (0, 100, 200, 200))
+    assert not cut_by_window(bottom, image, (0, 380, 200, 480))

@@ -10,11 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("pybullet")
-
-from anticipate.cli import main  # noqa: E402
-from anticipate.commands.demo import run_demo  # noqa: E402
-from anticipate.scenario import load_scenario  # noqa: E402
+from anticipate.app.cli import main
+from anticipate.app.commands.demo import run_demo
+from anticipate.scenario import load_scenario
 
 SMALL = Path(__file__).parent / "data" / "demo_small.yaml"
 REPORT_FIELDS = ("status", "tables_placed", "chairs_placed", "placements", "min_clearance_m",
@@ -35,7 +33,7 @@ def test_short_demo_places_a_table_and_a_chair(tmp_path):
     assert set(by_class) == {"table", "chair"}
     table, chair = by_class["table"], by_class["chair"]
     assert table["trans_error_m"] <= 0.05 and table["yaw_error_deg"] <= 3.0, table
-    # SPEC target for chairs too: 5 cm / 3 deg (this run: about 3 cm / 0.5 deg).
+    # the demo's target for chairs too: 5 cm / 3 deg
     assert chair["trans_error_m"] <= 0.05 and chair["yaw_error_deg"] <= 3.0, chair
     assert report["collisions"] == 0
     assert report["sim_time_s"] > 0 and report["wall_time_s"] > 0
@@ -62,7 +60,8 @@ def test_demo_command_rejects_a_bad_scenario(tmp_path, capsys):
 
 
 def test_lab_wiring_furniture_navigation_and_touchscreen():
-    from anticipate.sim.lab import FurnitureAwareNavigator, build_lab
+    from anticipate.control.furniture_navigator import FurnitureAwareNavigator
+    from anticipate.sim.lab import build_lab
 
     with build_lab(load_scenario(SMALL), seed=0) as lab:
         assert isinstance(lab.navigator, FurnitureAwareNavigator)

@@ -5,14 +5,14 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pybullet as p
 import pytest
 
-p = pytest.importorskip("pybullet")
-
-from anticipate.geometry import yaw_error_symmetric  # noqa: E402
-from anticipate.scenario import WaypointSpec, scenario_from_dict  # noqa: E402
-from anticipate.scene import COCO_KEYPOINTS, person_root  # noqa: E402
-from anticipate.sim.world import SimWorld  # noqa: E402
+from anticipate.geometry import yaw_error_symmetric
+from anticipate.scenario import scenario_from_dict
+from anticipate.scenario_specs import WaypointSpec
+from anticipate.scene import COCO_KEYPOINTS, person_root
+from anticipate.sim.world import SimWorld
 
 pytestmark = pytest.mark.sim
 

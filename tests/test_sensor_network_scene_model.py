@@ -1,26 +1,26 @@
-"""The sensor network's scene model: the object part is rebuilt only when a track changed."""
+"""The sensor network's scene model: the object part is rebuilt only when a track changed
+(sim/object_pipeline.py ``ObjectPipeline.scene_objects``)."""
 
 from __future__ import annotations
-
-from types import SimpleNamespace
 
 import numpy as np
 
 from anticipate.config import Config
+from anticipate.furniture import CHAIR_SIZE, TABLE_SIZE
 from anticipate.perception.fusion import ObjectObservation, ObjectTracker
-from anticipate.sim.sensor_network import SensorNetwork
+from anticipate.sim.object_pipeline import ObjectPipeline
 
 
-def _network_with_tracks():
+def _pipeline_with_tracks():
     tracker = ObjectTracker(Config().perception)
-    obs = [ObjectObservation("table", np.array([1.0, 2.0, 0.3]), 0.9, (1.6, 0.8, 0.75), 0.0,
+    obs = [ObjectObservation("table", np.array([1.0, 2.0, 0.3]), 0.9, TABLE_SIZE, 0.0,
                              object_hint="table_1"),
-           ObjectObservation("chair", np.array([-1.0, 0.5, 1.0]), 0.8, (0.5, 0.5, 0.9), 0.0,
+           ObjectObservation("chair", np.array([-1.0, 0.5, 1.0]), 0.8, CHAIR_SIZE, 0.0,
                              object_hint="chair_1")]
     for k in range(4):                      # confirmed after track_confirm_hits updates
         tracker.update([ObjectObservation(o.cls, o.pose, o.confidence, o.size, 0.5 * k,
                                           object_hint=o.object_hint) for o in obs], 0.5 * k)
-    return SimpleNamespace(object_tracker=tracker, _scene_objects_cache=None), tracker
+    return ObjectPipeline(Config().perception, tracker), tracker
 
 
 def _fresh(tracker):
@@ -35,22 +35,22 @@ def _same(a, b):
 
 
 def test_scene_objects_cached_until_a_track_changes():
-    net, tracker = _network_with_tracks()
-    first = SensorNetwork._scene_objects(net)
+    pipeline, tracker = _pipeline_with_tracks()
+    first = pipeline.scene_objects()
     assert len(first) == 2 and _same(first, _fresh(tracker))
-    again = SensorNetwork._scene_objects(net)
-    assert again is not first and all(a is b for a, b in zip(again, first))   # cached objects
+    again = pipeline.scene_objects()
+    assert again is not first and all(a is b for a, b in zip(again, first, strict=True))   # cached objects
 
     tracker.tracks[0].kf.x[0, 0] += 0.25          # a carried object shifted in place
-    moved = SensorNetwork._scene_objects(net)
+    moved = pipeline.scene_objects()
     assert moved[0] is not first[0] and _same(moved, _fresh(tracker))
     assert moved[0].pose[0] == first[0].pose[0] + 0.25
 
     tracker.tracks[1].object_id = "chair_9"       # an identity restored by name
-    renamed = SensorNetwork._scene_objects(net)
+    renamed = pipeline.scene_objects()
     assert renamed[1].object_id == "chair_9" and _same(renamed, _fresh(tracker))
 
     tracker.update([], 5.0)                        # an update (prediction, unseen time)
-    assert _same(SensorNetwork._scene_objects(net), _fresh(tracker))
+    assert _same(pipeline.scene_objects(), _fresh(tracker))
     tracker.tracks.pop(0)                          # a track dropped
-    assert _same(SensorNetwork._scene_objects(net), _fresh(tracker))
+    assert _same(pipeline.scene_objects(), _fresh(tracker))
