@@ -18,13 +18,15 @@ from __future__ import annotations
 
 import os
 import tempfile
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import trimesh
 
-from anticipate.scenario import DEFAULT_SIZES, FURNITURE_MASS
+from anticipate.furniture import CHAIR_SIZE, FURNITURE_MASS, TABLE_SIZE
 
 __all__ = [
     "TABLE_TOP_THICKNESS",
@@ -46,23 +48,27 @@ __all__ = [
 ]
 
 TABLE_TOP_THICKNESS = 0.04
+"""Thickness of the tabletop slab, m."""
 TABLE_LEG_WIDTH = 0.05
+"""Side of a table leg's square collision box, m."""
 TABLE_LEG_INSET = 0.06
 """Distance from the tabletop's edges to the legs' centres, m."""
 CHAIR_SEAT_THICKNESS = 0.04
+"""Thickness of the chair's seat, m."""
 CHAIR_SEAT_HEIGHT = 0.45
 """Height of the chair seat's top surface, m (the backrest reaches the chair's size height)."""
 CHAIR_BACKREST_THICKNESS = 0.04
+"""Thickness of the chair's backrest, m."""
 CHAIR_LEG_WIDTH = 0.035
+"""Side of a chair leg's square collision box, m."""
 FURNITURE_FRICTION = 0.5
-"""Lateral friction of furniture feet (with the floor's 1.0: mu = 0.5; a 15 kg table needs ~75 N
-to slide, more than a nudge and less than a determined pull)."""
+"""Lateral friction of furniture feet (with the floor's 1.0: mu = 0.5; a 15 kg table needs about
+75 N to slide, more than a nudge and less than a determined pull)."""
 CHAIR_FRICTION = 0.2
 """Lateral friction of chair feet (glides on a smooth floor: mu = 0.2). Held by the top of its
 backrest, 0.9 m up, a chair whose feet grip harder than its footprint over that height allows
-tips onto two legs: turned, it rolls (sideways limit ~0.23); pulled backwards, it tips onto its
-rear legs (~0.2: the seat's centre lies 0.2 m ahead of them). With 0.5 a held chair rolled
-+-25 deg and sprang 5-12 cm when let go, and next to the placed tables ended 13-25 cm off."""
+tips onto two legs: turned, it rolls over sideways; pulled backwards, it tips onto its rear legs
+(the seat's centre lies 0.2 m ahead of them)."""
 
 _TABLE_LEG_MASS_FRACTION = 0.06  # each of 4 legs
 _CHAIR_BACK_MASS_FRACTION = 0.25
@@ -92,7 +98,7 @@ def asset_dir() -> Path:
     return base
 
 
-def _size_tag(size) -> str:
+def _size_tag(size: Sequence[float]) -> str:
     return "_".join(f"{int(round(v * 1000)):d}" for v in size)
 
 
@@ -104,7 +110,7 @@ def _leg_positions(length: float, width: float, inset: float) -> np.ndarray:
 # ---- meshes ----------------------------------------------------------------------------------
 
 
-def table_link_meshes(size=DEFAULT_SIZES["table"]) -> dict[str, trimesh.Trimesh]:
+def table_link_meshes(size: Sequence[float] = TABLE_SIZE) -> dict[str, trimesh.Trimesh]:
     """Visual meshes per link, each in its own link frame: ``top`` and ``leg`` (one leg)."""
     length, width, height = (float(v) for v in size)
     top = trimesh.creation.box(extents=(length, width, TABLE_TOP_THICKNESS))
@@ -113,7 +119,7 @@ def table_link_meshes(size=DEFAULT_SIZES["table"]) -> dict[str, trimesh.Trimesh]
     return {"top": top, "leg": leg}
 
 
-def table_mesh(size=DEFAULT_SIZES["table"]) -> trimesh.Trimesh:
+def table_mesh(size: Sequence[float] = TABLE_SIZE) -> trimesh.Trimesh:
     """The table (tabletop + 4 legs) as one mesh in the object frame.
 
     The origin is on the floor below the tabletop's centre, x along the table's length, z up: the
@@ -133,10 +139,10 @@ def table_mesh(size=DEFAULT_SIZES["table"]) -> trimesh.Trimesh:
         leg = parts["leg"].copy()
         leg.apply_translation((x, y, 0.5 * leg_len))
         meshes.append(leg)
-    return trimesh.util.concatenate(meshes)
+    return cast(trimesh.Trimesh, trimesh.util.concatenate(meshes))
 
 
-def chair_link_meshes(size=DEFAULT_SIZES["chair"]) -> dict[str, trimesh.Trimesh]:
+def chair_link_meshes(size: Sequence[float] = CHAIR_SIZE) -> dict[str, trimesh.Trimesh]:
     """Visual meshes per link in their link frames: ``seat``, ``leg`` and ``back``."""
     length, width, height = (float(v) for v in size)
     seat = trimesh.creation.box(extents=(length, width, CHAIR_SEAT_THICKNESS))
@@ -154,7 +160,7 @@ def chair_link_meshes(size=DEFAULT_SIZES["chair"]) -> dict[str, trimesh.Trimesh]
     return {"seat": seat, "leg": leg, "back": back}
 
 
-def chair_mesh(size=DEFAULT_SIZES["chair"]) -> trimesh.Trimesh:
+def chair_mesh(size: Sequence[float] = CHAIR_SIZE) -> trimesh.Trimesh:
     """The chair as one mesh in the object frame (origin on the floor below the seat's centre)."""
     length, width, height = (float(v) for v in size)
     parts = chair_link_meshes(size)
@@ -171,7 +177,7 @@ def chair_mesh(size=DEFAULT_SIZES["chair"]) -> trimesh.Trimesh:
     back.apply_translation((-0.5 * length + 0.5 * CHAIR_BACKREST_THICKNESS, 0.0,
                             CHAIR_SEAT_HEIGHT + 0.5 * back_h))
     meshes.append(back)
-    return trimesh.util.concatenate(meshes)
+    return cast(trimesh.Trimesh, trimesh.util.concatenate(meshes))
 
 
 # ---- URDF ------------------------------------------------------------------------------------
@@ -192,7 +198,7 @@ def _export_obj(mesh: trimesh.Trimesh, path: Path) -> None:
                                                             include_texture=False))
 
 
-def _box_inertia(mass: float, ext) -> str:
+def _box_inertia(mass: float, ext: Sequence[float]) -> str:
     x, y, z = ext
     ixx = mass * (y * y + z * z) / 12.0
     iyy = mass * (x * x + z * z) / 12.0
@@ -200,8 +206,8 @@ def _box_inertia(mass: float, ext) -> str:
     return f'<inertia ixx="{ixx:.6g}" ixy="0" ixz="0" iyy="{iyy:.6g}" iyz="0" izz="{izz:.6g}"/>'
 
 
-def _link(name: str, mass: float, box, mesh: str, rgba: str, visual_xyz="0 0 0",
-          collision_xyz="0 0 0") -> str:
+def _link(name: str, mass: float, box: Sequence[float], mesh: str, rgba: str, visual_xyz: str = "0 0 0",
+          collision_xyz: str = "0 0 0") -> str:
     ext = " ".join(f"{v:.5f}" for v in box)
     return f"""  <link name="{name}">
     <inertial><origin xyz="{collision_xyz}"/><mass value="{mass:.5g}"/>{_box_inertia(mass, box)}</inertial>
@@ -212,13 +218,13 @@ def _link(name: str, mass: float, box, mesh: str, rgba: str, visual_xyz="0 0 0",
 """
 
 
-def _fixed(name: str, parent: str, child: str, xyz) -> str:
+def _fixed(name: str, parent: str, child: str, xyz: Sequence[float]) -> str:
     xyz_s = " ".join(f"{v:.5f}" for v in xyz)
     return (f'  <joint name="{name}" type="fixed"><parent link="{parent}"/><child link="{child}"/>'
             f'<origin xyz="{xyz_s}"/></joint>\n')
 
 
-def table_urdf(size=DEFAULT_SIZES["table"], mass: float = FURNITURE_MASS["table"]) -> FurnitureModel:
+def table_urdf(size: Sequence[float] = TABLE_SIZE, mass: float = FURNITURE_MASS["table"]) -> FurnitureModel:
     """Writes (once) and returns the URDF of a table of ``size`` and ``mass``.
 
     Links: ``tabletop`` (base, index -1) and ``leg_0..3`` (indices 0-3).
@@ -249,7 +255,7 @@ def table_urdf(size=DEFAULT_SIZES["table"], mass: float = FURNITURE_MASS["table"
     return FurnitureModel(urdf, height - 0.5 * TABLE_TOP_THICKNESS, names)
 
 
-def chair_urdf(size=DEFAULT_SIZES["chair"], mass: float = FURNITURE_MASS["chair"]) -> FurnitureModel:
+def chair_urdf(size: Sequence[float] = CHAIR_SIZE, mass: float = FURNITURE_MASS["chair"]) -> FurnitureModel:
     """Writes (once) and returns the URDF of a chair. Links: ``seat`` (-1), ``leg_0..3``, ``backrest`` (4)."""
     length, width, height = (float(v) for v in size)
     d = asset_dir()
@@ -284,7 +290,7 @@ def chair_urdf(size=DEFAULT_SIZES["chair"], mass: float = FURNITURE_MASS["chair"
     return FurnitureModel(urdf, CHAIR_SEAT_HEIGHT - 0.5 * CHAIR_SEAT_THICKNESS, names)
 
 
-def furniture_model(cls: str, size, mass: float | None = None) -> FurnitureModel:
+def furniture_model(cls: str, size: Sequence[float], mass: float | None = None) -> FurnitureModel:
     """The model of a ``table`` or ``chair`` of ``size`` (mass defaults per class)."""
     mass = FURNITURE_MASS[cls] if mass is None else mass
     if cls == "table":

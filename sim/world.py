@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 import os
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 import pybullet as p
@@ -31,9 +31,15 @@ from anticipate.config import Config
 from anticipate.errors import UserError
 from anticipate.geometry import fold_pi
 from anticipate.robot.interface import RGBDFrame
-from anticipate.scenario import FurnitureSpec, Scenario
+from anticipate.robot.model import ROBOT_MODELS
+from anticipate.scenario_specs import FurnitureSpec, Scenario, WallSpec
 from anticipate.scene import (
-    ObjectClass, Person, RobotModelState, SceneModel, SceneObject, StaticMap,
+    ObjectClass,
+    Person,
+    RobotModelState,
+    SceneModel,
+    SceneObject,
+    StaticMap,
 )
 from anticipate.sim.assets import CHAIR_FRICTION, FURNITURE_FRICTION, furniture_model
 from anticipate.sim.cameras import ExternalCamera, register_labeler
@@ -44,6 +50,7 @@ __all__ = ["SimWorld", "GRAVITY", "SOLVER_ITERATIONS", "CONSTRAINT_ERP", "CONTAC
            "FRICTION_ERP", "SETTLE_TIME"]
 
 GRAVITY = -9.81
+"""Gravity along the world's z, m/s^2."""
 SOLVER_ITERATIONS = 20
 """Solver iterations per physics step: enough for stacked contacts of furniture legs and the grip
 constraints at 240 and at 120 Hz (the iterations converge each step's impulses; their number
@@ -113,6 +120,7 @@ class SimWorld:
         if gui:
             p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=cid)
         self._hooks: list[Callable[[float], None]] = []
+        # per hook: [fn, period, next due time, time of the previous call] (see add_step_hook)
         self._hook_rates: list[list] = []
         self._labels: dict[tuple[int, int], tuple[str, str]] = {}   # (body, link) or (body, -2)
         self._label_ids: dict[tuple[str, str], int] = {}
@@ -132,19 +140,19 @@ class SimWorld:
         for _ in range(max(1, int(round(SETTLE_TIME / self.dt)))):
             p.stepSimulation(physicsClientId=cid)
         self.people: dict[str, SimPerson] = {}
-        for k, spec in enumerate(scenario.people):
-            person = SimPerson(cid, spec.person_id, spec.start, no_collision_with=[self.floor_id],
+        for k, who in enumerate(scenario.people):
+            person = SimPerson(cid, who.person_id, who.start, no_collision_with=[self.floor_id],
                                color=_PERSON_COLORS[k % len(_PERSON_COLORS)])
-            if spec.role == "scripted":
-                person.follow_waypoints(spec.waypoints, spec.start_time, loop=spec.loop)
-            self.people[spec.person_id] = person
-            self.register_body(person.body_id, "person", spec.person_id)
+            if who.role == "scripted":
+                person.follow_waypoints(who.waypoints, who.start_time, loop=who.loop)
+            self.people[who.person_id] = person
+            self.register_body(person.body_id, "person", who.person_id)
         self._person_track_ids = {pid: k + 1 for k, pid in enumerate(self.people)}
         self.cameras: dict[str, ExternalCamera] = {
             c.name: ExternalCamera(c.name, c.position, c.look_at, c.fov, c.width, c.height)
             for c in scenario.cameras}
         self._robot_body: int | None = None
-        self._robot_radius = 0.27
+        self._robot_radius = ROBOT_MODELS[scenario.robot.model].footprint_radius
         self._robot_pose_fn: Callable[[], np.ndarray] | None = None
         self._robot_velocity_fn: Callable[[], np.ndarray] | None = None
         register_labeler(cid, self.label_link, self.label_id)
@@ -161,7 +169,7 @@ class SimWorld:
         p.changeDynamics(body, -1, lateralFriction=1.0, physicsClientId=self.client)
         return body
 
-    def _make_wall(self, wall) -> int:
+    def _make_wall(self, wall: WallSpec) -> int:
         x, y, th = wall.pose
         half = [0.5 * (wall.length + wall.thickness), 0.5 * wall.thickness, 0.5 * wall.height]
         col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=self.client)
@@ -204,14 +212,14 @@ class SimWorld:
         """Labels every link of ``body_id`` as ``(cls, object_id)`` for segmentation."""
         self._register_label((body_id, -2), (cls, object_id))
 
-    def attach_robot(self, body_id: int, footprint_radius: float = 0.27, object_id: str = "robot",
+    def attach_robot(self, body_id: int, footprint_radius: float | None = None, object_id: str = "robot",
                      pose_fn: Callable[[], np.ndarray] | None = None,
                      velocity_fn: Callable[[], np.ndarray] | None = None) -> None:
         """Declares the robot's body: it is labelled ``robot`` and appears in :meth:`ground_truth`.
 
         Args:
             body_id: The robot's body.
-            footprint_radius: Base radius, m.
+            footprint_radius: Base radius, m (None: the scenario's robot model's).
             object_id: Label of the robot in segmentation.
             pose_fn: Ground-truth ``(x, y, theta)`` of ``base_link`` (needed when the base moves
                 through joints rather than as the body's base); defaults to the body's base pose.
@@ -219,7 +227,8 @@ class SimWorld:
                 base velocity.
         """
         self._robot_body = int(body_id)
-        self._robot_radius = float(footprint_radius)
+        if footprint_radius is not None:
+            self._robot_radius = float(footprint_radius)
         self._robot_pose_fn = pose_fn
         self._robot_velocity_fn = velocity_fn
         self.register_body(body_id, "robot", object_id)
@@ -228,9 +237,12 @@ class SimWorld:
         """GROUND TRUTH pose of the attached robot, or None without one."""
         if self._robot_body is None:
             return None
+        return self._attached_robot_pose(self._robot_body)
+
+    def _attached_robot_pose(self, body: int) -> np.ndarray:
         if self._robot_pose_fn is not None:
             return np.asarray(self._robot_pose_fn(), dtype=float)[:3].copy()
-        pos, orn = p.getBasePositionAndOrientation(self._robot_body, physicsClientId=self.client)
+        pos, orn = p.getBasePositionAndOrientation(body, physicsClientId=self.client)
         return np.array([pos[0], pos[1], p.getEulerFromQuaternion(orn)[2]])
 
     def label_link(self, body_id: int, link_index: int) -> tuple[str, str] | None:
@@ -367,7 +379,7 @@ class SimWorld:
                                        covariance=np.zeros((3, 3)), confidence=1.0, mesh=spec.cls))
         robot = None
         if self._robot_body is not None:
-            pose = self.robot_pose()
+            pose = self._attached_robot_pose(self._robot_body)
             if self._robot_velocity_fn is not None:
                 vel = np.asarray(self._robot_velocity_fn(), dtype=float)[:3].copy()
             else:
@@ -396,10 +408,10 @@ class SimWorld:
             except p.error:
                 pass
 
-    def __enter__(self) -> "SimWorld":
+    def __enter__(self) -> SimWorld:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
     def __del__(self) -> None:  # pragma: no cover - best effort

@@ -1,15 +1,16 @@
 """Tests of the PyBullet backend of the robot interface (anticipate.sim.backend)."""
 
-import math
 
 import numpy as np
 import pytest
 
-from anticipate.config import Config, apply_overrides
+from anticipate.config import Config
+from anticipate.control.direct_navigator import DirectGoalNavigator
+from anticipate.control.navigator_protocol import NavigatorProtocol
 from anticipate.robot.interface import ActionState, RobotInterface
 from anticipate.scenario import load_scenario, scenario_from_dict
 from anticipate.scene import SceneModel
-from anticipate.sim.backend import DirectGoalNavigator, Navigator, PyBulletRobot
+from anticipate.sim.backend import PyBulletRobot
 from anticipate.sim.world import SimWorld
 
 ROOM = {"walls": [[[-3, -3], [8, -3]], [[8, -3], [8, 5]], [[8, 5], [-3, 5]], [[-3, 5], [-3, -3]]]}
@@ -43,7 +44,7 @@ def test_implements_the_interface(backend):
     assert backend.footprint_radius == pytest.approx(0.27)
     assert len(backend.arm_joint_names("left")) == 7
     assert backend.arm_joint_names("middle") == []
-    assert isinstance(backend.navigator, Navigator)
+    assert isinstance(backend.navigator, NavigatorProtocol)
 
 
 def test_clock_and_spin(backend):
@@ -332,7 +333,8 @@ def test_grasps_a_chair_backrest_from_above():
         assert wait(robot, robot.set_grippers(["left", "right"], True), 3.0).state is ActionState.SUCCEEDED
         assert robot.grasp_detected("left") and robot.grasp_detected("right")
         # Held by the backrest link itself: pulling the arms back drags the chair.
-        assert robot.robot._grasp["left"]["link"] == links["backrest"]
+        grasp = robot.robot.grippers.grasp("left")
+        assert grasp is not None and grasp.link == links["backrest"]
         start = world.object_pose("chair_1")
         for _ in range(15):
             robot.set_base_velocity(-0.2, 0.0, 0.0)
@@ -371,9 +373,9 @@ def test_link_poses_in_base_match_one_by_one(backend):
     batch = robot.link_poses_in_base(links)
     import pybullet as pb
 
-    from anticipate.sim.robot import pose_matrix
+    from anticipate.sim.transforms import pose_matrix
 
-    for link, T in zip(links, batch):
+    for link, T in zip(links, batch, strict=True):
         st = pb.getLinkState(robot.body, link, computeForwardKinematics=True, physicsClientId=robot.client)
         expected = np.linalg.inv(robot.base_pose_matrix()) @ pose_matrix(st[4], st[5])
         assert np.allclose(T, expected, atol=1e-9)

@@ -1,16 +1,14 @@
 """Tests of anticipate.control.kinematics on the project's URDFs."""
 
-from pathlib import Path
-
 import numpy as np
 import pinocchio as pin
 import pytest
 
 from anticipate.control.kinematics import ArmKinematics, RobotDynamics
+from anticipate.robot.model import MODELS_DIR
 
-MODELS = Path(__file__).resolve().parents[1] / "sim" / "models"
-TIAGO = MODELS / "tiago.urdf"
-HSR = MODELS / "hsr.urdf"
+TIAGO = MODELS_DIR / "tiago.urdf"
+HSR = MODELS_DIR / "hsr.urdf"
 
 
 @pytest.fixture(scope="module", params=["left", "right"])
@@ -102,7 +100,7 @@ def test_arm_gravity_torques_match_the_whole_robot():
     dyn = RobotDynamics(TIAGO)
     arm = ArmKinematics(TIAGO, "left", torso=0.1)
     q = np.array([0.2, 0.9, -0.3, -1.2, 0.4, 0.5, 0.1])
-    full = dict(zip(arm.joint_names, q), torso_lift_joint=0.1)
+    full = dict(zip(arm.joint_names, q, strict=True), torso_lift_joint=0.1)
     whole = dyn.gravity_torques(full, payload_kg=4.0, payload_arms=("left",), payload_point=(0.0, 0.0, 0.05))
     alone = arm.gravity_torques(q, payload_kg=4.0, payload_point=(0.0, 0.0, 0.05))
     assert np.allclose(alone, [whole[n] for n in arm.joint_names], atol=1e-9)

@@ -1,4 +1,4 @@
-"""Tests of anticipate.sim.robot.SimRobot on a plain PyBullet client (plane + boxes)."""
+"""Tests of anticipate.sim.robot.SimRobot and its parts on a plain PyBullet client (plane + boxes)."""
 
 import math
 
@@ -9,7 +9,8 @@ import pytest
 from anticipate.config import Config, apply_overrides
 from anticipate.control.trajectory import JointTrajectory, MotionLimits
 from anticipate.sim.physics_rate import physics_dt, step_fraction
-from anticipate.sim.robot import ArmMotion, SimRobot
+from anticipate.sim.robot import SimRobot
+from anticipate.sim.robot_arms import ArmMotion
 from anticipate.sim.world import CONSTRAINT_ERP, CONTACT_ERP, FRICTION_ERP, SOLVER_ITERATIONS
 
 DT = physics_dt(Config())
@@ -177,7 +178,7 @@ def _grasp_plate(rig, plate_mass=2.0):
         kin = robot.kinematics[arm]
         sol, ok, _ = kin.ik(target, robot.arm_positions(arm), torso=robot.torso_position())
         assert ok
-        q.update(dict(zip(robot.arm_joints[arm], sol)))
+        q.update(dict(zip(robot.arm_joints[arm], sol, strict=True)))
     robot.reset_joints(q)
     rig.run(0.3)
     plate = rig.box([0.05, 0.4, 0.015], [0.56, 0.0, 0.85], mass=plate_mass)
@@ -316,7 +317,7 @@ def _arm_and_gripper_timeline(dt):
                 if settled_at is None and robot.gripper_settled("right"):
                     settled_at = robot.time
             now = robot.joint_positions()
-            errors.append(float(np.max(np.abs([now[n] - g for n, g in zip(names, goal)]))))
+            errors.append(float(np.max(np.abs([now[n] - g for n, g in zip(names, goal, strict=True)]))))
         return np.array(errors[:3]), settled_at
     finally:
         rig.close()
@@ -337,26 +338,25 @@ def test_compliance_takes_over_the_urdf_joint_damping_and_gives_it_back(rig, mon
     """While compliant, PyBullet's own (explicit) joint damping of the arms is off and the
     compliance's capped damping includes it: on top of the caps it made the shoulder's light
     coupled mode diverge at 120 Hz."""
-    import anticipate.sim.robot as sim_robot
-
     robot = rig.robot
     names = [n for a in robot.arms for n in robot.arm_joints[a]]
     urdf = {n: robot.joint_damping[n] for n in names}
     assert max(urdf.values()) > 0.0
     set_to = {}
-    real = sim_robot.p.changeDynamics
+    real = p.changeDynamics
 
     def spy(body, link, **kw):
         if body == robot.body and "jointDamping" in kw:
             set_to[link] = kw["jointDamping"]
         return real(body, link, **kw)
 
-    monkeypatch.setattr(sim_robot.p, "changeDynamics", spy)
+    monkeypatch.setattr(p, "changeDynamics", spy)
     robot.set_compliance(True)
     rig.run(0.2)
     assert set_to == {robot.joint_index[n]: 0.0 for n in names}
-    shoulder = robot._comp["names"].index(robot.arm_joints["left"][1])  # its cap does not bind
-    assert robot._gain_caps[1][shoulder] == pytest.approx(
+    shoulder = robot.compliance.joint_names.index(robot.arm_joints["left"][1])  # its cap does not bind
+    assert robot.compliance.gains is not None
+    assert robot.compliance.gains[1][shoulder] == pytest.approx(
         Config().robot.compliance_damping + urdf[robot.arm_joints["left"][1]])
     robot.set_compliance(False)
     assert set_to == {robot.joint_index[n]: urdf[n] for n in names}

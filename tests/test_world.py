@@ -5,19 +5,21 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pybullet as p
 import pytest
 
-p = pytest.importorskip("pybullet")
-
-from anticipate.config import Config  # noqa: E402
-from anticipate.geometry import yaw_error_symmetric  # noqa: E402
-from anticipate.robot.interface import CameraIntrinsics, RGBDFrame  # noqa: E402
-from anticipate.scenario import load_scenario, scenario_from_dict  # noqa: E402
-from anticipate.sim.assets import chair_mesh, table_mesh  # noqa: E402
-from anticipate.sim.cameras import (  # noqa: E402
-    ExternalCamera, look_at_pose, project_points, render_rgbd,
+from anticipate.config import Config
+from anticipate.geometry import yaw_error_symmetric
+from anticipate.perception.pointcloud import project_points
+from anticipate.robot.interface import CameraIntrinsics, RGBDFrame
+from anticipate.scenario import load_scenario, scenario_from_dict
+from anticipate.sim.assets import chair_mesh, table_mesh
+from anticipate.sim.cameras import (
+    ExternalCamera,
+    look_at_pose,
+    render_rgbd,
 )
-from anticipate.sim.world import SimWorld  # noqa: E402
+from anticipate.sim.world import SimWorld
 
 pytestmark = pytest.mark.sim
 
@@ -141,7 +143,7 @@ def test_external_camera_sees_the_tables(lab):
     tid = {v: k for k, v in frame.instance_labels.items()}[("table", "table_3")]
     rows, cols = np.nonzero(frame.segmentation == tid)
     centre = np.r_[lab.object_pose("table_3")[:2], 0.75]
-    uv, z = project_points(centre[None], frame.camera_pose, frame.intrinsics)
+    uv, z = project_points(centre[None], frame.intrinsics, frame.camera_pose)
     assert z[0] > 0
     assert cols.min() - 2 <= uv[0, 0] <= cols.max() + 2 and rows.min() - 2 <= uv[0, 1] <= rows.max() + 2
 
@@ -177,8 +179,8 @@ def test_rendered_point_lands_on_its_projected_pixel(cx_shift, cy_shift):
                                    physicsClientId=client)
         wall = p.createMultiBody(0.0, -1, wvis, wall_centre.tolist(), quat, physicsClientId=client)
         labels = {sphere: ("person", "ball"), wall: ("wall", "back")}
-        frame = render_rgbd(client, cam, intr, 0.1, 20.0, lambda b, l: labels.get(b))
-        uv, z = project_points(target[None], cam, intr)
+        frame = render_rgbd(client, cam, intr, 0.1, 20.0, lambda b, _link: labels.get(b))
+        uv, z = project_points(target[None], intr, cam)
         u, v = uv[0]
         ball_id = {lab: k for k, lab in frame.instance_labels.items()}[("person", "ball")]
         rows, cols = np.nonzero(frame.segmentation == ball_id)
@@ -246,7 +248,7 @@ def test_world_without_cameras_or_people():
 
 
 def test_snapshot_command_writes_the_pictures(tmp_path, capsys):
-    from anticipate.cli import main
+    from anticipate.app.cli import main
 
     out = tmp_path / "snap"
     rc = main(["snapshot", "--scenario", "corner", "--seconds", "0.5", "--out", str(out),
@@ -310,7 +312,7 @@ def test_furniture_at_rest_sleeps_and_wakes_when_touched_or_woken():
 
 
 def test_bench_sim_step_reports_the_cost_of_a_simulated_second():
-    from anticipate.bench.perf import bench_sim_step
+    from anticipate.experiments.perf import bench_sim_step
 
     m = bench_sim_step("lab", seconds=0.5)
     split = {f"split_{k}_ms_per_s" for k in ("people", "robot", "persons", "robot_pose", "objects",
@@ -343,7 +345,7 @@ def test_step_hooks_run_at_their_own_rate_with_the_elapsed_time():
         assert all(dt == pytest.approx(k * w.dt) for _, dt in slow[1:])  # the time since the last
         # a rate at or above the physics rate runs every step; removal works for rated hooks
         fast = []
-        hook = lambda dt: fast.append(dt)  # noqa: E731
+        hook = fast.append
         w.add_step_hook(hook, rate=1000.0)
         w.step(3)
         w.remove_step_hook(hook)
