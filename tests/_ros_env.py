@@ -4,8 +4,13 @@ from __future__ import annotations
 
 import os
 import threading
+from collections.abc import Iterator
 from contextlib import contextmanager
-from typing import Iterator
+
+EVENT_TIMEOUT = 30.0
+"""Longest wait for an event over DDS (a message, a service, a state), s. A wait ends at its event;
+this bound only turns a lost event into a failure, so it is generous: a loaded machine delays
+delivery by seconds, never by this much."""
 
 
 @contextmanager

@@ -7,10 +7,27 @@ import time
 
 import numpy as np
 import pytest
+import rclpy
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, TwistStamped
+from nav_msgs.msg import OccupancyGrid, Odometry
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import CameraInfo, Image, JointState, LaserScan, PointCloud2
+from std_msgs.msg import Float64
+from std_srvs.srv import SetBool
+from trajectory_msgs.msg import JointTrajectory
 
-from _ros_env import loopback_domain
+from _ros_env import EVENT_TIMEOUT, loopback_domain
+from anticipate.config import Config, apply_overrides
+from anticipate.robot.interface import ActionState, CameraIntrinsics
+from anticipate.robot.interface import LaserScan as ScanData
+from anticipate.robot.ros2 import messages as m
+from anticipate.robot.ros2 import sensor_messages as sm
+from anticipate.robot.ros2.backend import Ros2Robot, Ros2TimeoutError
+from anticipate.robot.ros2.config import Ros2Config, apply_ros2_overrides
+from anticipate.scene import StaticMap
 
-pytest.importorskip("rclpy")
 pytestmark = pytest.mark.ros2
 
 DOMAIN_ID = 71
@@ -22,25 +39,6 @@ def ros_env():
     with loopback_domain(DOMAIN_ID):
         yield
 
-
-import rclpy  # noqa: E402
-from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, TwistStamped  # noqa: E402
-from nav_msgs.msg import OccupancyGrid, Odometry  # noqa: E402
-from rclpy.context import Context  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
-from sensor_msgs.msg import CameraInfo, Image, JointState, LaserScan, PointCloud2  # noqa: E402
-from std_msgs.msg import Float64  # noqa: E402
-from std_srvs.srv import SetBool  # noqa: E402
-from trajectory_msgs.msg import JointTrajectory  # noqa: E402
-
-from anticipate.config import Config, apply_overrides  # noqa: E402
-from anticipate.robot.interface import ActionState, CameraIntrinsics  # noqa: E402
-from anticipate.robot.interface import LaserScan as ScanData  # noqa: E402
-from anticipate.robot.ros2 import messages as m  # noqa: E402
-from anticipate.robot.ros2.backend import Ros2Robot, Ros2TimeoutError  # noqa: E402
-from anticipate.robot.ros2.config import Ros2Config, apply_ros2_overrides  # noqa: E402
-from anticipate.scene import StaticMap  # noqa: E402
 
 ROS = Ros2Config()
 T = ROS.topics
@@ -105,8 +103,10 @@ class Peer:
 
 
 def pump(robot, peer, seconds, until=None, every=None):
-    """Spins both sides for up to ``seconds``; ``every()`` runs each round (a driver's loop)."""
-    end = time.monotonic() + seconds
+    """Spins both sides for ``seconds``, or until ``until()`` holds (then for at least ``seconds``
+    and at most :data:`EVENT_TIMEOUT`: waiting on an event, not on a margin); ``every()`` runs each
+    round (a driver's loop)."""
+    end = time.monotonic() + (seconds if until is None else max(seconds, EVENT_TIMEOUT))
     while time.monotonic() < end:
         if every is not None:
             every()
@@ -144,7 +144,7 @@ def feed_state(robot, peer, pose=(1.0, 2.0, 0.5), joints=None):
         peer.odom(pose)
         peer.joints(joints)
         peer.amcl(pose)
-    assert pump(robot, peer, 3.0, until=lambda: not robot._missing_state_topics(), every=every)
+    assert pump(robot, peer, 3.0, until=lambda: not robot.subscriptions.missing_topics(), every=every)
 
 
 # ---- tests ----------------------------------------------------------------------------------
@@ -242,7 +242,7 @@ def test_malformed_and_wrong_frame_messages_are_dropped_with_a_warning(pair, cap
     bad_child = m.make_odometry((9.0, 9.0, 0.0), (0, 0, 0), peer.now(), child_frame_id="map")
     bad_joints = JointState(name=["arm_left_1_joint", "arm_left_2_joint"], position=[1.0])
     bad_amcl = m.make_pose_with_covariance((7.0, 7.0, 0.0), None, "odom", peer.now())
-    bad_persons = m.xyz_to_cloud(np.ones((3, 3)), "map", peer.now())  # no track_id field
+    bad_persons = sm.xyz_to_cloud(np.ones((3, 3)), "map", peer.now())  # no track_id field
     for msg in (bad_nan, bad_frame, bad_child):
         peer.pub["odom"].publish(msg)
     peer.pub["joints"].publish(bad_joints)
@@ -268,7 +268,7 @@ def test_virtual_cloud_decodes_to_the_given_points_and_clears(pair):
     cloud = [c for c in peer.got["cloud"] if c.width == 57][-1]
     assert cloud.header.frame_id == "base_link"
     assert [f.name for f in cloud.fields] == ["x", "y", "z"]
-    back = m.cloud_to_xyz(cloud)
+    back = sm.cloud_to_xyz(cloud)
     assert np.allclose(back, pts.astype(np.float32), atol=0) and np.allclose(back, pts, atol=1e-6)
     robot.publish_virtual_obstacles(np.zeros((0, 3)), robot.now())
     peer.got["cloud"].clear()
@@ -355,7 +355,7 @@ def test_arm_head_gripper_trajectories_and_their_handles(pair):
     assert np.allclose(vel[-1], 0.0) and np.allclose(q[0], 0.0, atol=0.05)
     assert h.status().state is ActionState.RUNNING
     joints = dict(ALL_JOINTS)
-    joints.update(dict(zip(names, target)))
+    joints.update(dict(zip(names, target, strict=True)))
     assert pump(robot, peer, 1.0, every=lambda: peer.joints(joints),
                 until=lambda: h.status().state is ActionState.SUCCEEDED)
     # never reached: FAILED after duration + tolerance
@@ -386,7 +386,7 @@ def test_arm_head_gripper_trajectories_and_their_handles(pair):
     shaking = {n: 0.05 for n in ROS.joints.grippers["left"]}
     assert pump(robot, peer, 0.5, every=lambda: peer.joints(held, {**{n: 0.0 for n in joints},
                                                                    **shaking}))
-    assert robot._joint_speed(ROS.joints.grippers["left"][0]) > ROS.behaviour.grasp_stall_velocity
+    assert robot.subscriptions.joint_speed(ROS.joints.grippers["left"][0]) > ROS.behaviour.grasp_stall_velocity
     assert robot.grasp_detected("left")
     empty = dict(held)
     empty.update({n: 0.0 for n in ROS.joints.grippers["left"]})
@@ -432,7 +432,7 @@ def test_cartesian_path_through_kinematics(pair):
 
 def test_compliance_service_round_trip(pair):
     robot, peer = pair
-    assert pump(robot, peer, 2.0, until=robot._compliance_client.service_is_ready)
+    assert pump(robot, peer, 2.0, until=robot.compliance.client.service_is_ready)
     robot.set_compliance(True, payload_kg=7.5)
     req = robot.compliance_request()
     assert pump(robot, peer, 2.0, until=lambda: req.done)
@@ -457,7 +457,7 @@ def test_sensors_rgbd_laser_and_latched_map(pair):
     robot, peer = pair
     occ = np.zeros((20, 30), dtype=bool)
     occ[0, :] = True
-    peer.pub["map"].publish(m.static_map_to_grid(StaticMap(occ, 0.1, (-1.0, -1.0)), "map", 0.0))
+    peer.pub["map"].publish(sm.static_map_to_grid(StaticMap(occ, 0.1, (-1.0, -1.0)), "map", 0.0))
     intr = CameraIntrinsics.from_fov(8, 6, 45.0)
     rgb = np.random.default_rng(7).integers(0, 255, size=(6, 8, 3), dtype=np.uint8)
     depth = np.full((6, 8), 2.0, dtype=np.float32)
@@ -465,17 +465,17 @@ def test_sensors_rgbd_laser_and_latched_map(pair):
                     range_min=0.05, range_max=10.0, stamp=3.0)
 
     def sensors():  # a camera and a laser publish continuously (volatile)
-        peer.pub["rgb"].publish(m.numpy_to_image(rgb, "rgb8", "cam", 3.0))
-        peer.pub["depth"].publish(m.numpy_to_image(depth, "32FC1", "cam", 3.0))
-        peer.pub["info"].publish(m.intrinsics_to_camera_info(intr, "cam", 3.0))
-        peer.pub["scan"].publish(m.laser_scan_to_msg(scan))
+        peer.pub["rgb"].publish(sm.numpy_to_image(rgb, "rgb8", "cam", 3.0))
+        peer.pub["depth"].publish(sm.numpy_to_image(depth, "32FC1", "cam", 3.0))
+        peer.pub["info"].publish(sm.intrinsics_to_camera_info(intr, "cam", 3.0))
+        peer.pub["scan"].publish(sm.laser_scan_to_msg(scan))
     assert pump(robot, peer, 2.0, every=sensors, until=lambda: robot.rgbd() is not None
-                and robot.laser_scan() is not None and robot._static_map is not None)
+                and robot.laser_scan() is not None and robot.subscriptions.static_map is not None)
     frame = robot.rgbd()
     assert np.array_equal(frame.rgb, rgb) and np.allclose(frame.depth, 2.0)
     assert frame.intrinsics == intr and frame.frame_id == "base_link" and frame.stamp == 3.0
     # a depth image of another instant (its colour image lost): no RGB-D frame from the pair
-    peer.pub["depth"].publish(m.numpy_to_image(depth, "32FC1", "cam", 3.5))
+    peer.pub["depth"].publish(sm.numpy_to_image(depth, "32FC1", "cam", 3.5))
     assert pump(robot, peer, 2.0, until=lambda: robot.rgbd() is None)
     assert any("not of the same instant" in w for w in robot.warnings)
     assert pump(robot, peer, 2.0, every=sensors, until=lambda: robot.rgbd() is not None)
@@ -488,7 +488,7 @@ def test_sensors_rgbd_laser_and_latched_map(pair):
     # a late-joining robot still gets the latched map
     late = Ros2Robot(Config(), ROS, "late_robot", domain_id=DOMAIN_ID)
     try:
-        assert pump(late, peer, 3.0, until=lambda: late._static_map is not None)
+        assert pump(late, peer, 3.0, until=lambda: late.subscriptions.static_map is not None)
     finally:
         late.close()
 
@@ -497,8 +497,8 @@ def test_background_spin_thread_and_clean_close():
     peer = Peer()
     robot = Ros2Robot(Config(), ROS, "bg_robot", domain_id=DOMAIN_ID, background=True)
     try:
-        end = time.monotonic() + 3.0
-        while robot._missing_state_topics() and time.monotonic() < end:
+        end = time.monotonic() + EVENT_TIMEOUT
+        while robot.subscriptions.missing_topics() and time.monotonic() < end:
             peer.odom((0.0, 0.0, 0.0))
             peer.joints(ALL_JOINTS)
             peer.amcl((0.0, 0.0, 0.0))
@@ -559,11 +559,11 @@ def test_a_map_fix_before_any_odometry_is_dead_reckoned_afterwards(pair):
     robot, peer = pair
     assert pump(robot, peer, 2.0, every=lambda: (peer.amcl((3.0, 0.0, 0.0)),
                                                  peer.joints(ALL_JOINTS)),
-                until=lambda: robot._map_fix is not None and robot._joint_pos)
+                until=lambda: robot.subscriptions.map_fix is not None and robot.subscriptions.joint_pos)
     assert pump(robot, peer, 1.0, every=lambda: peer.odom((10.0, 10.0, 0.0)),
                 until=lambda: robot.wait_for_state(0.0))
     pump(robot, peer, 0.8, every=lambda: peer.odom((10.5, 10.0, 0.0)))
-    assert not robot._state_is_stale()  # odometry keeps the AMCL fix fresh
+    assert not robot.subscriptions.is_stale()  # odometry keeps the AMCL fix fresh
     assert np.allclose(robot.state().pose, (3.5, 0.0, 0.0), atol=1e-9)
 
 
@@ -572,8 +572,8 @@ def test_touchscreen_entry_comes_from_its_latched_topic(pair):
     entries dropped and counted."""
     from std_msgs.msg import String
 
-    from anticipate.robot.ros2.backend import parse_touchscreen
     from anticipate.robot.ros2.messages import MalformedMessage
+    from anticipate.robot.ros2.state import parse_touchscreen
 
     assert parse_touchscreen("null") is None and parse_touchscreen("{}") is None
     assert parse_touchscreen('{"table": "t1", "side": -1, "end_xy": [1, 2]}')["end_xy"] == [1, 2]

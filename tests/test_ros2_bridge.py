@@ -1,15 +1,15 @@
 """``anticipate sim-bridge`` + the ROS 2 backend over real DDS on loopback (domains 81, 83, 89).
 
 A bridge subprocess serves a small simulated lab (one chair, no people); the test drives it through
-:class:`~anticipate.robot.ros2.Ros2Robot` (simulated time from ``/clock``): navigation through
+:class:`~anticipate.robot.ros2.backend.Ros2Robot` (simulated time from ``/clock``): navigation through
 ``goal_pose`` to the lab's cost-map navigator, arm / gripper / head trajectories and the compliance
 service; ``anticipate run --backend ros2`` runs the one-chair mission through the bridge and must
 place the chair as the same mission does in process, writing the demo's ``report.json`` keys; a
 second bridge (domain 83) serves one table with the simulated co-carrier, and the table mission
 over ROS (grasp, compliant carry with the person, placing) must place it and keep its clearance to
 the person within 10 % of the same mission in process;
-``run`` without a robot exits 2 naming the topic and never commands the base. The pure parts (trajectory playback, ground truth codec, report builder,
-layout files) are tested without DDS.
+``run`` without a robot exits 2 naming the topic and never commands the base. The pure parts
+(trajectory playback, ground truth codec, report builder, layout files) are tested without DDS.
 """
 
 from __future__ import annotations
@@ -25,9 +25,6 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-
-pytest.importorskip("rclpy")
-pytest.importorskip("pybullet")
 
 DOMAIN_ID = 81
 TABLE_DOMAIN_ID = 83
@@ -105,7 +102,7 @@ def _env(domain: int) -> dict:
 
 # ---- pure parts ---------------------------------------------------------------------------
 def test_playback_trajectory_interpolates_from_the_current_position():
-    from anticipate.robot.ros2.bridge import PlaybackTrajectory
+    from anticipate.sim.ros2.playback import PlaybackTrajectory
 
     traj = PlaybackTrajectory(["a", "b"], np.array([0.0, 1.0]), np.array([[1.0, 1.0], [2.0, 0.0]]),
                               np.array([1.0, 2.0]))
@@ -125,7 +122,7 @@ def test_playback_trajectory_interpolates_from_the_current_position():
 
 def test_sim_time_spin_raises_when_the_clock_stops():
     """A simulator that died leaves /clock frozen: the runner's spin names it instead of hanging."""
-    from anticipate.commands.run import sim_time_spin
+    from anticipate.app.commands.run import sim_time_spin
     from anticipate.robot.ros2.backend import Ros2TimeoutError
 
     clock = {"t": 10.0, "advancing": True}
@@ -146,7 +143,7 @@ def test_sim_time_spin_raises_when_the_clock_stops():
 
 
 def test_ground_truth_codec_rejects_bad_messages():
-    from anticipate.robot.ros2.bridge import parse_ground_truth
+    from anticipate.sim.ros2.ground_truth import parse_ground_truth
 
     good = {"stamp": 1.0, "robot": {"pose": [1, 2, 0.5], "radius": 0.27},
             "objects": [{"id": "chair_1", "class": "chair", "pose": [1, 1, 0]}],
@@ -161,8 +158,8 @@ def test_ground_truth_codec_rejects_bad_messages():
 
 
 def test_report_uses_ground_truth_symmetry_and_nulls():
-    from anticipate.report import REPORT_KEYS, GroundTruthRecorder, build_report, write_report
-    from anticipate.runner import RunResult
+    from anticipate.app.report import REPORT_KEYS, GroundTruthRecorder, build_report
+    from anticipate.app.runner import RunResult
     from anticipate.scene import Layout, ObjectClass, Slot
 
     layout = Layout([Slot("T1", ObjectClass.TABLE, 5.0, 5.0, 0.0),
@@ -196,8 +193,8 @@ def test_report_uses_ground_truth_symmetry_and_nulls():
 
 
 def test_write_report_is_strict_json(tmp_path):
+    from anticipate.app.report import write_report
     from anticipate.errors import UserError
-    from anticipate.report import write_report
 
     path = write_report(tmp_path / "a" / "report.json", {"x": float("inf"), "y": np.float32(1.5),
                                                          "z": [np.int64(3)]})
@@ -208,8 +205,8 @@ def test_write_report_is_strict_json(tmp_path):
 
 
 def test_layout_file_errors_name_the_key(tmp_path):
-    from anticipate.commands.run import load_layout_file
     from anticipate.errors import UserError
+    from anticipate.scenario import load_layout_file
 
     good = tmp_path / "layout.yaml"
     good.write_text("slots:\n  - {id: s1, class: table, pose: [1, 2, 0]}\n"
@@ -231,9 +228,10 @@ def test_bridge_commands_in_process(tmp_path):
     from geometry_msgs.msg import TwistStamped
 
     from anticipate.config import Config
-    from anticipate.robot.ros2.bridge import SimBridge, ground_truth_message, parse_ground_truth
     from anticipate.robot.ros2.messages import make_pose_stamped, make_twist
     from anticipate.sim.lab import build_lab
+    from anticipate.sim.ros2.bridge import SimBridge
+    from anticipate.sim.ros2.ground_truth import ground_truth_message, parse_ground_truth
 
     path = tmp_path / "s.yaml"
     path.write_text(SCENARIO)
@@ -244,13 +242,13 @@ def test_bridge_commands_in_process(tmp_path):
             sim = lab.robot.robot
             names = sim.arm_joints["right"]
             q0 = np.array([sim.joint_positions()[n] for n in names])
-            bridge._on_trajectory("/arm_right_controller/joint_trajectory", names,
+            bridge.actuation.on_trajectory("/arm_right_controller/joint_trajectory", names,
                                   (q0 + 0.2)[None], np.array([1.0]))
-            bridge._on_trajectory("/arm_right_controller/joint_trajectory", ["no_such_joint"],
+            bridge.actuation.on_trajectory("/arm_right_controller/joint_trajectory", ["no_such_joint"],
                                   np.zeros((1, 1)), np.array([1.0]))
-            bridge._on_trajectory("/arm_right_controller/joint_trajectory", ["base_x_joint"],
+            bridge.actuation.on_trajectory("/arm_right_controller/joint_trajectory", ["base_x_joint"],
                                   np.zeros((1, 1)), np.array([1.0]))
-            bridge._on_trajectory("/gripper_right_controller/joint_trajectory",
+            bridge.actuation.on_trajectory("/gripper_right_controller/joint_trajectory",
                                   list(bridge.ros.joints.grippers["right"]), np.zeros((1, 2)),
                                   np.array([1.0]))
             assert bridge.stats.rejected == 2
@@ -260,17 +258,17 @@ def test_bridge_commands_in_process(tmp_path):
             assert sim.gripper_opening("right") < 0.01  # closed
 
             goal = make_pose_stamped([lab.robot.state().pose[0] + 1.0, 3.0, math.pi], "map", 5.0)
-            bridge._on_goal(goal)
+            bridge.actuation.on_goal(goal)
             assert bridge.navigation_status() is not None and not bridge.navigation_status().state.done
             stale = make_twist([0.0, 0.0, 0.0], True, "base_link", 4.0)  # older than the goal
             assert isinstance(stale, TwistStamped)
-            bridge._on_cmd_vel(stale)
+            bridge.actuation.on_cmd_vel(stale)
             assert bridge.stats.rejected == 3 and not bridge.navigation_status().state.done
-            bridge._on_cmd_vel(make_twist([0.0, 0.0, 0.0], True, "base_link", 6.0))
+            bridge.actuation.on_cmd_vel(make_twist([0.0, 0.0, 0.0], True, "base_link", 6.0))
             assert bridge.navigation_status() is None  # a newer command takes the base
 
-            assert bridge._on_compliance(True, 3.0) and lab.robot.compliance_enabled()
-            assert bridge._on_compliance(False, 0.0) and not lab.robot.compliance_enabled()
+            assert bridge.actuation.on_compliance(True, 3.0) and lab.robot.compliance_enabled()
+            assert bridge.actuation.on_compliance(False, 0.0) and not lab.robot.compliance_enabled()
             truth = parse_ground_truth(json.dumps(ground_truth_message(lab)))
             assert truth is not None and truth["objects"][0]["id"] == "chair_1"
             assert bridge.stats.sim_time == pytest.approx(2.0, abs=0.05)
@@ -291,7 +289,7 @@ def _start_bridge(scenario: Path, domain: int) -> SimpleNamespace:
     with the ticks published on the snapshot topic (by ``run``, and by this test's polls)."""
     log = scenario.parent / f"bridge_{domain}.log"
     with log.open("w") as out:
-        proc = subprocess.Popen([PYTHON, "-m", "anticipate.cli", "sim-bridge", "--scenario",
+        proc = subprocess.Popen([PYTHON, "-m", "anticipate.app.cli", "sim-bridge", "--scenario",
                                  str(scenario), "--rtf-limit", "0", "--lockstep", "--report-every", "5",
                                  "--duration", "600"],
                                 cwd=ROOT, env=_env(domain), stdout=out, stderr=subprocess.STDOUT)
@@ -322,7 +320,7 @@ def _advance_lockstep(bridge: SimpleNamespace, until: float, timeout: float = 60
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import String
 
-    from anticipate.commands.sim_bridge import LOCKSTEP_TOPIC
+    from anticipate.app.commands.sim_bridge import LOCKSTEP_TOPIC
 
     context = Context()
     rclpy.init(context=context, domain_id=bridge.domain)
@@ -364,7 +362,7 @@ def table_run(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def bridge(scenario_file, table_run):  # noqa: ARG001  (table_run: started first, see there)
+def bridge(scenario_file, table_run):  # table_run: started first, see there
     """The bridge of the one-chair scenario (domain 81)."""
     b = _start_bridge(scenario_file, DOMAIN_ID)
     yield b
@@ -377,7 +375,7 @@ def robot(bridge):
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     from rclpy.parameter import Parameter
 
-    from anticipate.commands.run import _kinematics, resolve_ros_config, wait_for_fresh_state
+    from anticipate.app.commands.run import _kinematics, resolve_ros_config, wait_for_fresh_state
     from anticipate.config import Config
     from anticipate.robot.ros2.backend import Ros2Robot
 
@@ -401,8 +399,8 @@ def _ticking_spin(robot):
     bridge waits for this test's polls instead of racing ahead of them."""
     from std_msgs.msg import String
 
-    from anticipate.commands.run import sim_time_spin
-    from anticipate.commands.sim_bridge import LOCKSTEP_TOPIC
+    from anticipate.app.commands.run import sim_time_spin
+    from anticipate.app.commands.sim_bridge import LOCKSTEP_TOPIC
 
     pub = robot.node.create_publisher(String, LOCKSTEP_TOPIC, 10)
     spin = sim_time_spin(robot)
@@ -428,7 +426,7 @@ def _wait(robot, handle, sim_seconds: float):
 def _ground_truth(robot, timeout: float = 5.0) -> dict:
     from std_msgs.msg import String
 
-    from anticipate.robot.ros2.bridge import GROUND_TRUTH_TOPIC, parse_ground_truth
+    from anticipate.sim.ros2.ground_truth import GROUND_TRUTH_TOPIC, parse_ground_truth
 
     box = {}
     sub = robot.node.create_subscription(String, GROUND_TRUTH_TOPIC,
@@ -449,7 +447,7 @@ def test_navigation_through_goal_pose(robot):
     while static_map is None and time.monotonic() < end:
         try:
             static_map = robot.static_map()
-        except Exception:  # noqa: BLE001  latched map not here yet
+        except Exception:  # latched map not here yet
             robot.spin(0.1)
     assert static_map is not None and static_map.occupancy.any()
     # to a free spot of the room (drive and turn), then back to the start for the mission test
@@ -506,11 +504,11 @@ def test_arm_gripper_head_and_compliance_round_trips(robot):
 def _in_process_mission(scenario_file: Path, start_time: float, max_time: float) -> dict:
     """The same mission in process (PyBulletRobot), started at the same simulated time, with the
     clearance taken as over ROS (the bridge's ground truth at 10 Hz from the mission's start)."""
+    from anticipate.app.report import GroundTruthRecorder, build_report
+    from anticipate.app.runner import MissionRunner
     from anticipate.config import Config
-    from anticipate.report import GroundTruthRecorder, build_report
-    from anticipate.robot.ros2.bridge import ground_truth_message
-    from anticipate.runner import MissionRunner
     from anticipate.sim.lab import build_lab
+    from anticipate.sim.ros2.ground_truth import ground_truth_message
     from anticipate.trees.mission import create_mission, mission_blackboard
 
     config = Config()
@@ -532,7 +530,7 @@ def _start_mission_over_ros(bridge, out: Path, max_time: float) -> SimpleNamespa
     # files, not pipes: nobody reads a pipe while the mission runs in the background
     logs = (out / "run.stdout", out / "run.stderr")
     with logs[0].open("w") as stdout, logs[1].open("w") as stderr:
-        proc = subprocess.Popen([PYTHON, "-m", "anticipate.cli", "run", "--backend", "ros2",
+        proc = subprocess.Popen([PYTHON, "-m", "anticipate.app.cli", "run", "--backend", "ros2",
                                  "--scenario", str(bridge.scenario), "--ros-config", "sim", "--out",
                                  str(out), "--max-time", str(max_time), "--state-timeout", "40"],
                                 cwd=ROOT, env=_env(bridge.domain), stdout=stdout, stderr=stderr)
@@ -541,7 +539,7 @@ def _start_mission_over_ros(bridge, out: Path, max_time: float) -> SimpleNamespa
 
 def _finish_mission(run: SimpleNamespace, timeout: float = 420.0) -> tuple[dict, str]:
     """Waits for a mission over ROS: its report and its stdout, checked."""
-    from anticipate.report import REPORT_KEYS
+    from anticipate.app.report import REPORT_KEYS
 
     try:
         run.proc.wait(timeout=timeout)
@@ -634,13 +632,13 @@ def test_table_mission_over_ros_matches_in_process(table_run):
 
 def test_run_without_a_robot_names_the_topic_and_never_moves(tmp_path):
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    from anticipate.robot.ros2.robot_side_node import RobotSideNode
+    from anticipate.sim.ros2.robot_side_node import RobotSideNode
 
     commands = []
     listener = RobotSideNode(node_name="bridge_test_listener", domain_id=EMPTY_DOMAIN_ID,
                              on_cmd_vel=commands.append, on_goal=commands.append)
     try:
-        proc = subprocess.Popen([PYTHON, "-m", "anticipate.cli", "run", "--backend", "ros2",
+        proc = subprocess.Popen([PYTHON, "-m", "anticipate.app.cli", "run", "--backend", "ros2",
                                  "--scenario", "carry", "--out", str(tmp_path / "o"),
                                  "--state-timeout", "1.5"],
                                 cwd=ROOT, env=_env(EMPTY_DOMAIN_ID), stdout=subprocess.PIPE,

@@ -2,23 +2,20 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
+from geometry_msgs.msg import Quaternion
+from sensor_msgs.msg import JointState, PointField
 
-pytest.importorskip("rclpy")
-
-from geometry_msgs.msg import Quaternion  # noqa: E402
-from sensor_msgs.msg import JointState, PointField  # noqa: E402
-
-from anticipate.config import ConfigError  # noqa: E402
-from anticipate.robot.interface import CameraIntrinsics, LaserScan  # noqa: E402
-from anticipate.robot.ros2 import config as rcfg  # noqa: E402
-from anticipate.robot.ros2 import messages as m  # noqa: E402
-from anticipate.robot.ros2 import scene_codec as sc  # noqa: E402
-from anticipate.scene import (Layout, ObjectClass, Person, RobotModelState, SceneModel,  # noqa: E402
-                              SceneObject, Slot, StaticMap)
+from anticipate.config import ConfigError
+from anticipate.furniture import TABLE_SIZE
+from anticipate.robot.interface import CameraIntrinsics, LaserScan
+from anticipate.robot.ros2 import config as rcfg
+from anticipate.robot.ros2 import markers as mk
+from anticipate.robot.ros2 import messages as m
+from anticipate.robot.ros2 import scene_codec as sc
+from anticipate.robot.ros2 import sensor_messages as sm
+from anticipate.scene import Layout, ObjectClass, Person, RobotModelState, SceneModel, SceneObject, Slot, StaticMap
 
 
 def _person(rng, tid, missing=()):
@@ -87,59 +84,59 @@ def test_joint_trajectory_round_trip():
 
 def test_xyz_cloud_round_trip_float32_precision_and_empty():
     pts = np.random.default_rng(0).uniform(-5, 5, size=(200, 3))
-    msg = m.xyz_to_cloud(pts, "base_link", 1.0)
+    msg = sm.xyz_to_cloud(pts, "base_link", 1.0)
     assert [f.name for f in msg.fields] == ["x", "y", "z"]
     assert all(f.datatype == PointField.FLOAT32 for f in msg.fields)
     assert msg.point_step == 12 and msg.width == 200 and len(msg.data) == 2400
-    assert np.allclose(m.cloud_to_xyz(msg), pts, atol=1e-6 * 5)
-    empty = m.xyz_to_cloud(np.zeros((0, 3)), "base_link", 1.0)
-    assert empty.width == 0 and m.cloud_to_xyz(empty).shape == (0, 3)
-    with_nan = m.xyz_to_cloud(np.array([[1.0, 2.0, 3.0], [np.nan, 0, 0]]), "base_link", 0.0)
+    assert np.allclose(sm.cloud_to_xyz(msg), pts, atol=1e-6 * 5)
+    empty = sm.xyz_to_cloud(np.zeros((0, 3)), "base_link", 1.0)
+    assert empty.width == 0 and sm.cloud_to_xyz(empty).shape == (0, 3)
+    with_nan = sm.xyz_to_cloud(np.array([[1.0, 2.0, 3.0], [np.nan, 0, 0]]), "base_link", 0.0)
     assert with_nan.width == 1
 
 
 def test_unpack_cloud_rejects_inconsistent_sizes():
-    msg = m.xyz_to_cloud(np.ones((4, 3)), "base_link", 0.0)
+    msg = sm.xyz_to_cloud(np.ones((4, 3)), "base_link", 0.0)
     msg.data = bytes(msg.data)[:-5]
     with pytest.raises(m.MalformedMessage, match="bytes"):
-        m.unpack_cloud(msg)
-    msg = m.xyz_to_cloud(np.ones((4, 3)), "base_link", 0.0)
+        sm.unpack_cloud(msg)
+    msg = sm.xyz_to_cloud(np.ones((4, 3)), "base_link", 0.0)
     with pytest.raises(m.MalformedMessage, match="missing"):
-        m.unpack_cloud(msg, ("x", "intensity"))
+        sm.unpack_cloud(msg, ("x", "intensity"))
 
 
 def test_images_and_camera_info():
     rng = np.random.default_rng(1)
     rgb = rng.integers(0, 255, size=(4, 5, 3), dtype=np.uint8)
-    assert np.array_equal(m.image_to_rgb(m.numpy_to_image(rgb, "rgb8", "cam", 0.0)), rgb)
-    bgr = m.numpy_to_image(rgb[:, :, ::-1], "bgr8", "cam", 0.0)
-    assert np.array_equal(m.image_to_rgb(bgr), rgb)
+    assert np.array_equal(sm.image_to_rgb(sm.numpy_to_image(rgb, "rgb8", "cam", 0.0)), rgb)
+    bgr = sm.numpy_to_image(rgb[:, :, ::-1], "bgr8", "cam", 0.0)
+    assert np.array_equal(sm.image_to_rgb(bgr), rgb)
     depth = rng.uniform(0.5, 4, size=(4, 5)).astype(np.float32)
-    assert np.allclose(m.image_to_depth(m.numpy_to_image(depth, "32FC1", "cam", 0.0)), depth)
+    assert np.allclose(sm.image_to_depth(sm.numpy_to_image(depth, "32FC1", "cam", 0.0)), depth)
     mm = (depth * 1000).astype(np.uint16)
-    assert np.allclose(m.image_to_depth(m.numpy_to_image(mm, "16UC1", "cam", 0.0)), mm / 1000.0)
-    bad = m.numpy_to_image(rgb, "rgb8", "cam", 0.0)
+    assert np.allclose(sm.image_to_depth(sm.numpy_to_image(mm, "16UC1", "cam", 0.0)), mm / 1000.0)
+    bad = sm.numpy_to_image(rgb, "rgb8", "cam", 0.0)
     bad.encoding = "yuv422"
     with pytest.raises(m.MalformedMessage, match="encoding"):
-        m.image_to_numpy(bad)
+        sm.image_to_numpy(bad)
     intr = CameraIntrinsics.from_fov(640, 480, 45.0)
-    assert m.camera_info_to_intrinsics(m.intrinsics_to_camera_info(intr, "cam", 0.0)) == intr
+    assert sm.camera_info_to_intrinsics(sm.intrinsics_to_camera_info(intr, "cam", 0.0)) == intr
 
 
 def test_laser_and_map_round_trip():
     scan = LaserScan(ranges=np.array([1.0, np.inf, 2.0]), angle_min=-0.5, angle_increment=0.5,
                      range_min=0.05, range_max=10.0, stamp=2.0)
-    back = m.msg_to_laser_scan(m.laser_scan_to_msg(scan), (0.2, 0.0, 0.1))
+    back = sm.msg_to_laser_scan(sm.laser_scan_to_msg(scan), (0.2, 0.0, 0.1))
     assert np.allclose(back.points(), scan.points())
     occ = np.zeros((6, 8), dtype=bool)
     occ[2, 3] = occ[5, 7] = True
     smap = StaticMap(occupancy=occ, resolution=0.1, origin=(-1.0, 2.0))
-    back_map = m.grid_to_static_map(m.static_map_to_grid(smap, "map", 0.0))
+    back_map = sm.grid_to_static_map(sm.static_map_to_grid(smap, "map", 0.0))
     assert np.array_equal(back_map.occupancy, occ) and back_map.origin == (-1.0, 2.0)
-    grid = m.static_map_to_grid(smap, "map", 0.0)
+    grid = sm.static_map_to_grid(smap, "map", 0.0)
     grid.info.width = 9
     with pytest.raises(m.MalformedMessage, match="cells"):
-        m.grid_to_static_map(grid)
+        sm.grid_to_static_map(grid)
 
 
 def test_persons_codec_round_trip_with_missing_keypoints():
@@ -210,12 +207,14 @@ def test_markers_cover_persons_objects_slots_goal():
                        objects=[SceneObject("t", "table", np.array([0.0, 0.0, 0.0]),
                                             (1.6, 0.8, 0.75))])
     layout = Layout([Slot("s1", ObjectClass.TABLE, 3.0, 3.0, 0.0)])
-    arr = sc.scene_markers(scene, 1.0, layout=layout, goal=(1.0, 1.0, 0.0))
-    ns = [mk.ns for mk in arr.markers]
+    arr = mk.scene_markers(scene, 1.0, layout=layout, goal=(1.0, 1.0, 0.0))
+    ns = [marker.ns for marker in arr.markers]
     assert arr.markers[0].action == 3  # DELETEALL
     assert {"persons", "objects", "object_ids", "slots", "anticipated_goal"} <= set(ns)
     skeleton = arr.markers[ns.index("persons")]
-    assert len(skeleton.points) == 2 * len(sc.COCO_SKELETON)
+    assert len(skeleton.points) == 2 * len(mk.COCO_SKELETON)
+    slot = arr.markers[ns.index("slots")]
+    assert (slot.scale.x, slot.scale.y) == pytest.approx(TABLE_SIZE[:2])  # the nominal table
 
 
 def test_ros2_config_defaults_yaml_matches_and_overrides():
@@ -238,11 +237,3 @@ def test_ros2_config_bad_file(tmp_path):
         rcfg.load_ros2_config(bad)
     with pytest.raises(ConfigError, match="cannot read"):
         rcfg.load_ros2_config(tmp_path / "missing.yaml")
-
-
-def test_clip_base_velocity_keeps_direction():
-    from anticipate.robot.ros2.backend import clip_base_velocity
-    cmd = clip_base_velocity(3.0, 4.0, -5.0, 1.0, 1.0)
-    assert np.allclose(cmd, (0.6, 0.8, -1.0))
-    assert np.allclose(clip_base_velocity(math.nan, 0, 0, 1, 1), 0)
-    assert np.allclose(clip_base_velocity(0.2, -0.1, 0.3, 1, 1), (0.2, -0.1, 0.3))

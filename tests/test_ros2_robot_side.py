@@ -12,9 +12,15 @@ import time
 import numpy as np
 import pytest
 
-from _ros_env import loopback_domain
+from _ros_env import EVENT_TIMEOUT, loopback_domain
+from anticipate.config import Config
+from anticipate.geometry import se2_compose
+from anticipate.robot.interface import ActionState, CameraIntrinsics, LaserScan, RGBDFrame
+from anticipate.robot.ros2.backend import Ros2Robot
+from anticipate.robot.ros2.config import Ros2Config, apply_ros2_overrides
+from anticipate.scene import StaticMap
+from anticipate.sim.ros2.robot_side_node import RobotSideNode
 
-pytest.importorskip("rclpy")
 pytestmark = pytest.mark.ros2
 
 DOMAIN_ID = 73
@@ -26,15 +32,6 @@ def ros_env():
     with loopback_domain(DOMAIN_ID):
         yield
 
-
-from anticipate.config import Config  # noqa: E402
-from anticipate.geometry import se2_compose  # noqa: E402
-from anticipate.robot.interface import (ActionState, CameraIntrinsics, LaserScan,  # noqa: E402
-                                        RGBDFrame)
-from anticipate.robot.ros2.backend import Ros2Robot  # noqa: E402
-from anticipate.robot.ros2.config import Ros2Config, apply_ros2_overrides  # noqa: E402
-from anticipate.robot.ros2.robot_side_node import RobotSideNode  # noqa: E402
-from anticipate.scene import StaticMap  # noqa: E402
 
 ROS = apply_ros2_overrides(Ros2Config(), {"behaviour": {"use_odom_as_map": True}})
 
@@ -65,7 +62,7 @@ class KinematicRobot:
 
     def _on_traj(self, topic, names, q, t) -> None:
         self.trajectories.append((topic, names, q, t))
-        self.joints.update(zip(names, q[-1].tolist()))
+        self.joints.update(zip(names, q[-1].tolist(), strict=True))
 
     def _on_compliance(self, enabled: bool, payload: float) -> bool:
         self.compliance.append((enabled, payload))
@@ -81,8 +78,9 @@ class KinematicRobot:
 
 
 def run(robot: Ros2Robot, sim: KinematicRobot, seconds: float, tick=None, until=None) -> bool:
-    """20 Hz ticks and a 50 Hz robot, interleaved in one thread."""
-    end = time.monotonic() + seconds
+    """20 Hz ticks and a 50 Hz robot, interleaved in one thread, for ``seconds`` or until
+    ``until()`` holds (then at most :data:`EVENT_TIMEOUT`)."""
+    end = time.monotonic() + (seconds if until is None else max(seconds, EVENT_TIMEOUT))
     next_tick = next_step = time.monotonic()
     while time.monotonic() < end:
         now = time.monotonic()
@@ -140,7 +138,7 @@ def test_goal_trajectories_compliance_cloud_and_sensors(loop):
     head = robot.look_at((3.0, 0.0, 1.25), frame="map")
     assert run(robot, sim, 2.0, until=lambda: head.done)
     assert head.status().state is ActionState.SUCCEEDED
-    assert run(robot, sim, 2.0, until=robot._compliance_client.service_is_ready)
+    assert run(robot, sim, 2.0, until=robot.compliance.client.service_is_ready)
     robot.set_compliance(True, 7.5)
     assert run(robot, sim, 2.0, until=robot.compliance_enabled)
     assert [c[0] for c in sim.compliance] == [True]
@@ -162,7 +160,7 @@ def test_goal_trajectories_compliance_cloud_and_sensors(loop):
         sim.side.publish_rgbd(frame)
         sim.side.publish_scan(scan)
     assert run(robot, sim, 2.0, tick=sensors, until=lambda: robot.rgbd() is not None
-               and robot.laser_scan() is not None and robot._static_map is not None)
+               and robot.laser_scan() is not None and robot.subscriptions.static_map is not None)
     got = robot.rgbd()
     assert np.array_equal(got.rgb, frame.rgb) and np.allclose(got.depth, 1.5)
     assert got.intrinsics == intr
@@ -171,12 +169,11 @@ def test_goal_trajectories_compliance_cloud_and_sensors(loop):
 
 
 def test_cartesian_path_with_the_projects_pinocchio_kinematics(loop):
-    from pathlib import Path
-
     from anticipate.control.kinematics import ArmKinematics
-    from anticipate.robot.ros2.backend import PerArmKinematics
+    from anticipate.robot.model import TIAGO
+    from anticipate.robot.ros2.arm_kinematics import PerArmKinematics
     robot, sim = loop
-    urdf = Path(__file__).resolve().parents[1] / "sim" / "models" / "tiago.urdf"
+    urdf = TIAGO.urdf
     solvers = {arm: ArmKinematics(urdf, arm, torso=0.15, seed=1) for arm in ("left", "right")}
     robot.kinematics = PerArmKinematics(solvers)
     assert run(robot, sim, 3.0, until=lambda: robot.wait_for_state(0.0))

@@ -6,10 +6,22 @@ import time
 
 import numpy as np
 import pytest
+import rclpy
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from sensor_msgs.msg import PointCloud2
+from visualization_msgs.msg import MarkerArray
 
-from _ros_env import loopback_domain
+from _ros_env import EVENT_TIMEOUT, loopback_domain
+from anticipate.config import Config
+from anticipate.robot.ros2 import messages as m
+from anticipate.robot.ros2 import sensor_messages as sm
+from anticipate.robot.ros2.backend import Ros2Robot
+from anticipate.robot.ros2.config import Ros2Config
+from anticipate.robot.ros2.sensor_network_node import SensorNetworkNode
+from anticipate.scene import Layout, ObjectClass, Person, RobotModelState, SceneModel, SceneObject, Slot
 
-pytest.importorskip("rclpy")
 pytestmark = pytest.mark.ros2
 
 DOMAIN_ID = 72
@@ -21,21 +33,6 @@ def ros_env():
     with loopback_domain(DOMAIN_ID):
         yield
 
-
-import rclpy  # noqa: E402
-from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped  # noqa: E402
-from rclpy.context import Context  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from sensor_msgs.msg import PointCloud2  # noqa: E402
-from visualization_msgs.msg import MarkerArray  # noqa: E402
-
-from anticipate.config import Config  # noqa: E402
-from anticipate.robot.ros2 import messages as m  # noqa: E402
-from anticipate.robot.ros2.backend import Ros2Robot  # noqa: E402
-from anticipate.robot.ros2.config import Ros2Config  # noqa: E402
-from anticipate.robot.ros2.sensor_network_node import SensorNetworkNode  # noqa: E402
-from anticipate.scene import (Layout, ObjectClass, Person, RobotModelState, SceneModel,  # noqa: E402
-                              SceneObject, Slot)
 
 ROS = Ros2Config()
 
@@ -83,7 +80,7 @@ def test_scene_model_round_trip_and_rviz_topics():
             sc = robot.scene_model()
             return (len(sc.persons) == 2 and len(sc.objects) == 2 and sc.robot is not None
                     and all(got.values()))
-        end = time.monotonic() + 5.0
+        end = time.monotonic() + EVENT_TIMEOUT
         while time.monotonic() < end and not ready():
             sensor.spin(0.005)
             robot.spin(0.005)
@@ -109,7 +106,7 @@ def test_scene_model_round_trip_and_rviz_topics():
         assert {mk.ns for mk in got["markers"][-1].markers} >= {"persons", "objects", "slots",
                                                                  "anticipated_goal"}
         assert got["cloud"][-1].header.frame_id == "base_link"
-        assert np.allclose(m.cloud_to_xyz(got["cloud"][-1]), [[1.0, 0.0, 0.1]], atol=1e-6)
+        assert np.allclose(sm.cloud_to_xyz(got["cloud"][-1]), [[1.0, 0.0, 0.1]], atol=1e-6)
         assert sensor.published[ROS.topics.persons] >= 1
     finally:
         viewer_exec.shutdown(timeout_sec=1.0)

@@ -1,53 +1,27 @@
-"""The ROS 2 Jazzy backend: the only place in the project that imports rclpy.
+"""The ROS 2 Jazzy backend: the only place in the project's robot side that imports rclpy.
 
-Importing this package prepares the process for DDS before rclpy is loaded:
+Importing this package loads nothing: :mod:`.config` (topics, frames, QoS) is pure Python, and
+every module that loads rclpy says so. Before the first ``rclpy.init`` a process calls
+:func:`~anticipate.robot.ros2.environment.prepare_environment` (:func:`.node_base.init_context`
+does), which keeps DDS discovery on this machine unless the environment says otherwise.
 
-- ``ROS_AUTOMATIC_DISCOVERY_RANGE`` defaults to ``LOCALHOST`` (discovery never leaves the machine
-  unless you ask for it: on a real robot set ``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET`` yourself);
-- the native libraries of the PyPI ROS 2 wheels are found by ``ros_wheels_bootstrapper`` (a
-  ``.pth`` hook that sets ``LD_LIBRARY_PATH`` and re-executes the interpreter once at start-up),
-  so nothing has to be sourced by hand. :func:`check_rclpy` reports what is missing otherwise.
+Modules, one per ROS primitive or concept:
 
-Modules: :mod:`.config` (topics, frames, QoS; pure), :mod:`.messages` (numpy <-> messages),
-:mod:`.scene_codec` (scene model <-> messages), :mod:`.backend` (``Ros2Robot``),
-:mod:`.sensor_network_node` (``SensorNetworkNode``), :mod:`.robot_side_node` (``RobotSideNode``,
-the robot's half of the wire for a simulator bridge).
+- :mod:`.environment`: the DDS environment defaults and :func:`check_rclpy`;
+- :mod:`.config`: topics, frames, QoS, joint names (pure);
+- :mod:`.messages`, :mod:`.sensor_messages`: numpy <-> messages (pure);
+- :mod:`.scene_codec`, :mod:`.markers`: the scene model <-> messages, and its RViz markers (pure);
+- :mod:`.node_base`: a node's context and life cycle, throttled warnings;
+- :mod:`.state`: the robot state ``Ros2Robot`` subscribes to;
+- :mod:`.joint_goal`, :mod:`.navigation`, :mod:`.service_call`: the handles of long actions
+  (controller trajectories, Nav2 goals, service calls);
+- :mod:`.arm_motion`: arm motion requests as controller trajectories;
+- :mod:`.arm_kinematics`: the arm kinematics the backend needs;
+- :mod:`.backend`: ``Ros2Robot``, the robot interface over ROS 2;
+- :mod:`.sensor_network_node`: ``SensorNetworkNode``, the scene model's publisher.
+
+The simulator's side of the wire (the robot-side node, the bridge) lives in
+:mod:`anticipate.sim.ros2`.
 """
 
-from __future__ import annotations
-
-import os
-
-os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-
-__all__ = ["check_rclpy", "Ros2Robot", "Ros2TimeoutError", "SensorNetworkNode", "RobotSideNode",
-           "Ros2Config", "load_ros2_config"]
-
-
-def check_rclpy() -> str | None:
-    """None when rclpy and the message packages import, else a one-line reason."""
-    try:
-        import rclpy  # noqa: F401
-        import geometry_msgs.msg, nav_msgs.msg, sensor_msgs.msg, std_srvs.srv  # noqa: E401,F401
-        import trajectory_msgs.msg, visualization_msgs.msg  # noqa: E401,F401
-    except ImportError as exc:  # the wheels' native libraries or a message package are missing
-        return (f"ROS 2 (rclpy) is not usable in this Python: {exc}. Install the ROS 2 Jazzy "
-                f"wheels into the venv or source /opt/ros/jazzy/setup.bash")
-    return None
-
-
-def __getattr__(name: str):
-    # Lazy: `import anticipate.robot.ros2.config` must not load rclpy.
-    if name in ("Ros2Robot", "Ros2TimeoutError"):
-        from anticipate.robot.ros2 import backend
-        return getattr(backend, name)
-    if name == "SensorNetworkNode":
-        from anticipate.robot.ros2.sensor_network_node import SensorNetworkNode
-        return SensorNetworkNode
-    if name == "RobotSideNode":
-        from anticipate.robot.ros2.robot_side_node import RobotSideNode
-        return RobotSideNode
-    if name in ("Ros2Config", "load_ros2_config"):
-        from anticipate.robot.ros2 import config
-        return getattr(config, name)
-    raise AttributeError(name)
+__all__: list[str] = []

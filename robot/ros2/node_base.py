@@ -1,21 +1,62 @@
-"""A ROS 2 node that runs alone (its own context and executor) or inside a host's context.
+"""What every node of the package shares: its rclpy context, its life cycle, throttled warnings.
 
-The robot-side node and the sensor-network node are each useful alone (a test's stand-in robot,
-a sensor network process) and inside the sim bridge, which owns one context and one executor for
-all its nodes. :class:`HostedNode` holds that life cycle once: pass ``context=`` to join a host
-(then add :attr:`HostedNode.node` to the host's executor), or leave it out to own a context on
-``domain_id`` and :meth:`HostedNode.spin` it.
+The sensor-network node and the simulator's robot-side node are each useful alone (a sensor
+network process, a test's stand-in robot) and inside the sim bridge, which owns one context and
+one executor for all its nodes. :class:`HostedNode` holds that life cycle once: pass ``context=``
+to join a host (then add :attr:`HostedNode.node` to the host's executor), or leave it out to own a
+context on ``domain_id`` and :meth:`HostedNode.spin` it. :func:`init_context` is the one place a
+context is created (after :func:`~anticipate.robot.ros2.environment.prepare_environment`).
 """
 
 from __future__ import annotations
 
+import collections
+import math
 import time
 
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
 
-__all__ = ["HostedNode"]
+from anticipate.robot.ros2.environment import prepare_environment
+
+__all__ = ["init_context", "HostedNode", "ThrottledWarnings"]
+
+
+def init_context(domain_id: int | None = None) -> Context:
+    """A new, initialised rclpy context on ``domain_id`` (None: ``ROS_DOMAIN_ID`` or 0), with the
+    project's DDS environment defaults applied first."""
+    prepare_environment()
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    return context
+
+
+class ThrottledWarnings:
+    """Warnings kept in memory and sent to a node's logger at most once per ``throttle`` seconds
+    of wall time for each key.
+
+    Args:
+        node: Whose logger prints them.
+        throttle: Seconds between two printed warnings of one key.
+        keep: How many of the most recent warnings :attr:`recent` keeps.
+    """
+
+    def __init__(self, node: Node, throttle: float, keep: int = 200) -> None:
+        self.node = node
+        self.throttle = throttle
+        self.recent: collections.deque[str] = collections.deque(maxlen=keep)
+        """The most recent warnings, printed or not."""
+        self._last: dict[str, float] = {}
+
+    def __call__(self, key: str, text: str) -> None:
+        """Records ``text`` and prints it unless a warning of ``key`` was printed lately."""
+        self.recent.append(text)
+        now = time.monotonic()
+        if now - self._last.get(key, -math.inf) >= self.throttle:
+            self._last[key] = now
+            self.node.get_logger().warning(text)
 
 
 class HostedNode:
@@ -31,8 +72,7 @@ class HostedNode:
                  domain_id: int | None = None) -> None:
         self._owns_context = context is None
         if context is None:
-            context = Context()
-            rclpy.init(context=context, domain_id=domain_id)
+            context = init_context(domain_id)
         self.context = context
         self.node = rclpy.create_node(node_name, context=context)
         self.executor: SingleThreadedExecutor | None = None
@@ -40,6 +80,10 @@ class HostedNode:
             self.executor = SingleThreadedExecutor(context=context)
             self.executor.add_node(self.node)
         self._closed = False
+
+    def now(self) -> float:
+        """The node clock, s."""
+        return float(self.node.get_clock().now().nanoseconds * 1e-9)
 
     def spin(self, duration: float) -> None:
         """Processes callbacks and timers for ``duration`` s (only when the node owns its context).

@@ -1,6 +1,6 @@
 """The scene model M on ROS 2 topics, with standard messages only.
 
-Encoding (SPEC section 3, paper Eqs. 1-3):
+Encoding (the scene model of paper Eqs. 1-3):
 
 - **Persons**: one ``sensor_msgs/PointCloud2`` in ``map``, one point per observed keypoint, fields
   ``x y z`` (float32), ``track_id`` (uint32), ``keypoint`` (uint16, COCO index), ``vx vy vz``
@@ -14,36 +14,42 @@ Encoding (SPEC section 3, paper Eqs. 1-3):
   "covariance"}]}``. Standard messages have no typed object list (vision_msgs is not available);
   JSON keeps ids and classes explicit and is trivially read from any language.
 - **Robot**: ``geometry_msgs/PoseWithCovarianceStamped`` (the topic ``initialpose`` re-seeds AMCL).
-- **Markers**: ``visualization_msgs/MarkerArray`` of person skeletons, object boxes, layout slots
-  and the anticipated goal.
+- **Goal**: the anticipated goal as ``geometry_msgs/PoseStamped``; **virtual cloud**: Alg. 1's
+  points as a float32 x/y/z ``sensor_msgs/PointCloud2``.
 
 Every function here is pure (message classes, no node); :class:`SceneAssembler` turns the latest
-messages back into a :class:`~anticipate.scene.SceneModel`.
+messages back into a :class:`~anticipate.scene.SceneModel`. RViz markers of the scene model are
+in :mod:`~anticipate.robot.ros2.markers`.
 """
 
 from __future__ import annotations
 
 import json
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
-from geometry_msgs.msg import Point, PoseArray, PoseStamped, PoseWithCovarianceStamped
+from geometry_msgs.msg import PoseArray, PoseStamped, PoseWithCovarianceStamped
 from sensor_msgs.msg import PointCloud2
-from std_msgs.msg import ColorRGBA, String
-from visualization_msgs.msg import Marker, MarkerArray
+from std_msgs.msg import String
 
-from anticipate.scene import (NUM_KEYPOINTS, Layout, ObjectClass, Person, RobotModelState,
-                              SceneModel, SceneObject)
-from anticipate.robot.ros2.messages import (MalformedMessage, check_frame, make_header,
-                                            make_pose_stamped, make_pose_with_covariance,
-                                            pack_cloud, parse_pose_with_covariance,
-                                            pose2d_to_pose, pose_to_pose2d, sec_to_duration,
-                                            stamp_to_sec, unpack_cloud, xyz_to_cloud)
+from anticipate.robot.model import TIAGO
+from anticipate.robot.ros2.messages import (
+    MalformedMessage,
+    check_frame,
+    make_header,
+    make_pose_stamped,
+    make_pose_with_covariance,
+    parse_pose_with_covariance,
+    pose2d_to_pose,
+    pose_to_pose2d,
+    stamp_to_sec,
+)
+from anticipate.robot.ros2.sensor_messages import pack_cloud, unpack_cloud, xyz_to_cloud
+from anticipate.scene import NUM_KEYPOINTS, ObjectClass, Person, RobotModelState, SceneModel, SceneObject
 
 __all__ = [
     "PERSON_CLOUD_DTYPE",
-    "COCO_SKELETON",
     "encode_persons",
     "decode_persons",
     "encode_objects",
@@ -52,7 +58,6 @@ __all__ = [
     "decode_robot_estimate",
     "encode_goal",
     "encode_virtual_cloud",
-    "scene_markers",
     "SceneAssembler",
 ]
 
@@ -64,12 +69,6 @@ PERSON_CLOUD_DTYPE = np.dtype({
     "itemsize": 40,
 })
 """Point layout of the persons cloud: 38 bytes of fields, padded to 40."""
-
-COCO_SKELETON: tuple[tuple[int, int], ...] = (
-    (15, 13), (13, 11), (16, 14), (14, 12), (11, 12), (5, 11), (6, 12), (5, 6), (5, 7), (6, 8),
-    (7, 9), (8, 10), (1, 2), (0, 1), (0, 2), (1, 3), (2, 4), (3, 5), (4, 6),
-)
-"""Limbs of the COCO 17-keypoint skeleton (pairs of keypoint indices)."""
 
 
 def _mean_var(cov: np.ndarray) -> float:
@@ -119,7 +118,8 @@ def decode_persons(msg: PointCloud2, num_keypoints: int = NUM_KEYPOINTS,
         raise MalformedMessage(f"persons cloud: keypoint index out of 0..{num_keypoints - 1}")
     xyz = np.stack([arr["x"], arr["y"], arr["z"]], axis=1).astype(float)
     vel = np.stack([arr["vx"], arr["vy"], arr["vz"]], axis=1).astype(float)
-    has_var = "pos_var" in arr.dtype.names and "vel_var" in arr.dtype.names
+    names = arr.dtype.names or ()
+    has_var = "pos_var" in names and "vel_var" in names
     persons = []
     tids = arr["track_id"].astype(np.int64)
     for tid in np.unique(tids):
@@ -179,7 +179,7 @@ def decode_objects(poses: PoseArray, meta: String, frame_id: str | None = "map"
                                f" entries for {len(poses.poses)} poses")
     stamp = stamp_to_sec(poses.header.stamp)
     objects = []
-    for i, (pose, entry) in enumerate(zip(poses.poses, entries)):
+    for i, (pose, entry) in enumerate(zip(poses.poses, entries, strict=True)):
         try:
             size = tuple(float(v) for v in entry["size"])
             if len(size) != 3 or not all(math.isfinite(v) and v > 0 for v in size):
@@ -206,14 +206,14 @@ def encode_robot_estimate(robot: RobotModelState, frame_id: str = "map") -> Pose
 
 
 def decode_robot_estimate(msg: PoseWithCovarianceStamped, frame_id: str | None = "map",
-                          footprint_radius: float = 0.27) -> RobotModelState:
+                          footprint_radius: float = TIAGO.footprint_radius) -> RobotModelState:
     """The sensor network's robot estimate; velocity is not part of the message (zeros)."""
     pose, cov, stamp = parse_pose_with_covariance(msg, frame_id)
     return RobotModelState(pose=pose, velocity=np.zeros(3), stamp=stamp, covariance=cov,
                            footprint_radius=footprint_radius)
 
 
-def encode_goal(pose2d: Sequence[float], stamp: float, frame_id: str = "map") -> PoseStamped:
+def encode_goal(pose2d: Sequence[float] | np.ndarray, stamp: float, frame_id: str = "map") -> PoseStamped:
     """The anticipated goal (Alg. 2 or 3) as a ``PoseStamped``."""
     return make_pose_stamped(pose2d, frame_id, stamp)
 
@@ -222,71 +222,6 @@ def encode_virtual_cloud(points: np.ndarray, stamp: float, frame_id: str = "base
                          ) -> PointCloud2:
     """Alg. 1's ``(N, 3)`` points as a float32 x/y/z cloud; ``N = 0`` gives an empty cloud."""
     return xyz_to_cloud(points, frame_id, stamp)
-
-
-# ---- markers --------------------------------------------------------------------------------
-_COLOURS = {
-    "person": (1.0, 0.55, 0.0, 1.0), "table": (0.55, 0.35, 0.2, 0.8),
-    "chair": (0.2, 0.45, 0.8, 0.8), "slot": (0.2, 0.8, 0.2, 0.35), "goal": (0.9, 0.1, 0.6, 1.0),
-}
-
-
-def _marker(ns: str, mid: int, mtype: int, frame_id: str, stamp: float, colour: str,
-            lifetime: float) -> Marker:
-    m = Marker(header=make_header(frame_id, stamp), ns=ns, id=mid, type=mtype, action=Marker.ADD)
-    r, g, b, a = _COLOURS[colour]
-    m.color = ColorRGBA(r=r, g=g, b=b, a=a)
-    m.pose.orientation.w = 1.0
-    m.lifetime = sec_to_duration(lifetime)
-    return m
-
-
-def scene_markers(scene: SceneModel, stamp: float, frame_id: str = "map",
-                  layout: Layout | None = None, goal: Sequence[float] | None = None,
-                  lifetime: float = 1.0) -> MarkerArray:
-    """RViz markers: a DELETEALL, then person skeletons (LINE_LIST), object boxes (CUBE) with id
-    labels, layout slots (translucent CUBE + ARROW) and the anticipated goal (ARROW)."""
-    out = MarkerArray()
-    clear = Marker(header=make_header(frame_id, stamp), action=Marker.DELETEALL)
-    out.markers.append(clear)
-    for person in scene.persons:
-        m = _marker("persons", int(person.track_id) % (2 ** 31), Marker.LINE_LIST, frame_id,
-                    stamp, "person", lifetime)
-        m.scale.x = 0.04
-        kp = np.asarray(person.keypoints, dtype=float)
-        for a, b in COCO_SKELETON:
-            if a < len(kp) and b < len(kp) and np.all(np.isfinite(kp[[a, b]])):
-                m.points.append(Point(x=kp[a, 0], y=kp[a, 1], z=kp[a, 2]))
-                m.points.append(Point(x=kp[b, 0], y=kp[b, 1], z=kp[b, 2]))
-        if m.points:
-            out.markers.append(m)
-    for i, obj in enumerate(scene.objects):
-        cls = ObjectClass(obj.cls).value
-        box = _marker("objects", i, Marker.CUBE, frame_id, stamp, cls, lifetime)
-        box.pose = pose2d_to_pose(obj.pose, z=obj.size[2] / 2.0)
-        box.scale.x, box.scale.y, box.scale.z = (float(v) for v in obj.size)
-        out.markers.append(box)
-        label = _marker("object_ids", i, Marker.TEXT_VIEW_FACING, frame_id, stamp, cls, lifetime)
-        label.pose = pose2d_to_pose(obj.pose, z=obj.size[2] + 0.2)
-        label.scale.z = 0.2
-        label.text = obj.object_id
-        out.markers.append(label)
-    for i, slot in enumerate(layout.slots if layout is not None else []):
-        area = _marker("slots", i, Marker.CUBE, frame_id, stamp, "slot", lifetime)
-        area.pose = pose2d_to_pose(slot.pose, z=0.01)
-        length, width = (1.6, 0.8) if slot.cls is ObjectClass.TABLE else (0.5, 0.5)
-        area.scale.x, area.scale.y, area.scale.z = length, width, 0.02
-        out.markers.append(area)
-        arrow = _marker("slot_axes", i, Marker.ARROW, frame_id, stamp, "slot", lifetime)
-        arrow.pose = pose2d_to_pose(slot.pose, z=0.03)
-        arrow.scale.x, arrow.scale.y, arrow.scale.z = 0.5, 0.05, 0.05
-        out.markers.append(arrow)
-    if goal is not None and np.all(np.isfinite(np.asarray(goal, dtype=float)[:3])):
-        arrow = _marker("anticipated_goal", 0, Marker.ARROW, frame_id, stamp, "goal", lifetime)
-        arrow.pose = pose2d_to_pose(goal, z=0.05)
-        arrow.scale.x, arrow.scale.y, arrow.scale.z = 0.6, 0.08, 0.08
-        out.markers.append(arrow)
-    return out
 
 
 # ---- assembling the scene model -------------------------------------------------------------
@@ -299,7 +234,7 @@ class SceneAssembler:
     """
 
     def __init__(self, frame_id: str = "map", num_keypoints: int = NUM_KEYPOINTS,
-                 footprint_radius: float = 0.27) -> None:
+                 footprint_radius: float = TIAGO.footprint_radius) -> None:
         self.frame_id = frame_id
         self.num_keypoints = num_keypoints
         self.footprint_radius = footprint_radius

@@ -1,43 +1,49 @@
 """The sensor network on ROS 2: publishes the scene model M at fixed rates.
 
-``SensorNetworkNode(source)`` calls ``source()`` for the newest :class:`SceneModel` and publishes,
-each on its own timer (rates from ``config.perception`` unless given):
+``SensorNetworkNode(source)`` calls ``source()`` for the newest :class:`~anticipate.scene.SceneModel`
+and publishes, each on its own timer (rates from ``config.perception`` unless given), all outbound
+with reliable QoS (encodings in :mod:`~anticipate.robot.ros2.scene_codec`):
 
-- persons as a ``PointCloud2`` (``topics.persons``, ``perception.person_rate``),
-- objects as a ``PoseArray`` + JSON ``String`` sidecar (``topics.objects`` /
-  ``topics.objects_meta``, ``perception.object_rate``),
-- the robot pose estimate as ``PoseWithCovarianceStamped`` (``topics.robot_estimate``, by default
-  ``/initialpose``, ``perception.robot_rate``),
-- RViz markers (``topics.markers``), the anticipated goal (``topics.anticipated_goal``,
-  when ``goal_source`` gives one) and, when ``virtual_cloud_source`` is given, Alg. 1's cloud.
+- ``topics.persons`` (``sensor_msgs/PointCloud2``, ``perception.person_rate``): the persons;
+- ``topics.objects`` + ``topics.objects_meta`` (``geometry_msgs/PoseArray`` + ``std_msgs/String``
+  JSON sidecar, ``perception.object_rate``): the objects;
+- ``topics.robot_estimate`` (``geometry_msgs/PoseWithCovarianceStamped``, by default
+  ``/initialpose``, ``perception.robot_rate``): the robot pose estimate;
+- ``topics.markers`` (``visualization_msgs/MarkerArray``, ``marker_rate``): RViz markers
+  (:mod:`~anticipate.robot.ros2.markers`), with ``topics.anticipated_goal``
+  (``geometry_msgs/PoseStamped``) when ``goal_source`` gives a goal;
+- ``topics.virtual_cloud`` (``sensor_msgs/PointCloud2`` in ``base_link``,
+  ``alg1.publish_rate``): Alg. 1's cloud, when ``virtual_cloud_source`` is given.
 
-It runs alone (its own context and executor, :meth:`spin`) or inside a bridge's context (pass
-``context=``, then add :attr:`node` to the bridge's executor). Errors in a source are logged and
-the publication skipped; the node never dies of bad data.
+It runs alone (its own context and executor, :meth:`~SensorNetworkNode.spin`) or inside a host's
+context (pass ``context=``, then add :attr:`~SensorNetworkNode.node` to the host's executor).
+Errors in a source are logged and the publication skipped; the node never dies of bad data.
 """
 
 from __future__ import annotations
 
 import math
-import time
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
-
-import anticipate.robot.ros2  # noqa: F401  (DDS environment defaults)
 from geometry_msgs.msg import PoseArray, PoseStamped, PoseWithCovarianceStamped
 from rclpy.context import Context
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from anticipate.config import Config
-from anticipate.robot.ros2.node_base import HostedNode
+from anticipate.robot.ros2 import qos as qos_profiles
 from anticipate.robot.ros2.config import Ros2Config
-from anticipate.robot.ros2.scene_codec import (encode_goal, encode_objects, encode_persons,
-                                               encode_robot_estimate, encode_virtual_cloud,
-                                               scene_markers)
+from anticipate.robot.ros2.markers import scene_markers
+from anticipate.robot.ros2.node_base import HostedNode, ThrottledWarnings
+from anticipate.robot.ros2.scene_codec import (
+    encode_goal,
+    encode_objects,
+    encode_persons,
+    encode_robot_estimate,
+    encode_virtual_cloud,
+)
 from anticipate.scene import Layout, SceneModel
 
 __all__ = ["SensorNetworkNode"]
@@ -79,12 +85,11 @@ class SensorNetworkNode(HostedNode):
         self.use_model_stamps = use_model_stamps
         self.published: dict[str, int] = {}
         """Messages published, by topic."""
-        self._last_warn: dict[str, float] = {}
         super().__init__(node_name, context, domain_id)
+        self._warn = ThrottledWarnings(self.node, 2.0)
 
         t, p = self.ros.topics, self.config.perception
-        qos = QoSProfile(depth=self.ros.qos.depth, history=HistoryPolicy.KEEP_LAST,
-                         reliability=ReliabilityPolicy.RELIABLE)
+        qos = qos_profiles.reliable(self.ros.qos.depth)
         node = self.node
         self._persons_pub = node.create_publisher(PointCloud2, t.persons, qos)
         self._objects_pub = node.create_publisher(PoseArray, t.objects, qos)
@@ -104,15 +109,6 @@ class SensorNetworkNode(HostedNode):
                               self._guard(self.publish_virtual_cloud))
 
     # ---- helpers ------------------------------------------------------------------------
-    def now(self) -> float:
-        return self.node.get_clock().now().nanoseconds * 1e-9
-
-    def _warn(self, key: str, text: str) -> None:
-        now = time.monotonic()
-        if now - self._last_warn.get(key, -math.inf) >= 2.0:
-            self._last_warn[key] = now
-            self.node.get_logger().warning(text)
-
     def _guard(self, fn: Callable[[], None]) -> Callable[[], None]:
         def run() -> None:
             try:

@@ -1,38 +1,69 @@
-"""The robot's half of the wire: what a TIAGo++'s drivers, controllers, AMCL and Nav2 do.
+"""The robot's half of the wire for a simulator: what a TIAGo++'s drivers, controllers, AMCL and
+Nav2 do for :class:`~anticipate.robot.ros2.backend.Ros2Robot`.
 
-``RobotSideNode`` publishes joint states, odometry, the ``map`` pose, the laser, RGB-D and the
-static map, and turns what :class:`~anticipate.robot.ros2.backend.Ros2Robot` sends (base
-velocity, Nav2 goals, joint trajectories, compliance requests, the virtual obstacle cloud) into
-plain numpy callbacks. A simulator bridge (``anticipate sim-bridge``) wires these callbacks to the
-simulated robot; the backend's tests use it as the robot. Topic names, types and QoS come from the
-same :class:`~anticipate.robot.ros2.config.Ros2Config`, so both halves always match.
+``RobotSideNode`` publishes the robot's state and turns what the backend sends into plain numpy
+callbacks; :class:`~anticipate.sim.ros2.bridge.SimBridge` wires those callbacks to the simulated
+robot, and the backend's tests use the node as their robot. A real robot's own drivers do this
+instead. Topic names, types and QoS come from the same
+:class:`~anticipate.robot.ros2.config.Ros2Config` as the backend's, so both halves always match.
+
+Published (reliable QoS unless said otherwise):
+
+- ``topics.joint_states`` (``sensor_msgs/JointState``), ``topics.odom`` (``nav_msgs/Odometry``,
+  ``odom`` -> ``base_link``), ``topics.map_pose`` (``geometry_msgs/PoseWithCovarianceStamped`` in
+  ``map``, as AMCL would);
+- ``topics.scan`` (``sensor_msgs/LaserScan``), ``topics.rgb`` / ``topics.depth``
+  (``sensor_msgs/Image``, ``rgb8`` / ``32FC1`` metres) and ``topics.camera_info``
+  (``sensor_msgs/CameraInfo``);
+- ``topics.map`` (``nav_msgs/OccupancyGrid``, latched when ``qos.map_transient_local``).
+
+Subscribed (reliable), each only when its callback is given: ``topics.cmd_vel``
+(``TwistStamped`` or ``Twist``) -> ``on_cmd_vel``; ``topics.goal_pose`` (``PoseStamped`` in
+``map``) -> ``on_goal``; every controller's ``JointTrajectory`` topic -> ``on_trajectory``;
+``topics.virtual_cloud`` (``PointCloud2``) -> ``on_virtual_cloud``; and always
+``topics.compliance_payload`` (``std_msgs/Float64``) -> :attr:`RobotSideNode.payload_kg`.
+
+Served: ``topics.compliance_service`` (``std_srvs/SetBool``) -> ``on_compliance``; the response
+is ``success`` with ``message`` ``applied`` / ``refused``, or not ``success`` with the exception's
+text when the callback raised (a service always answers).
+
+A malformed command is ignored, counted in :attr:`RobotSideNode.rejected` and warned about.
 """
 
 from __future__ import annotations
 
-from typing import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
-
-import anticipate.robot.ros2  # noqa: F401  (DDS environment defaults)
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, Twist, TwistStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
 from rclpy.context import Context
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import CameraInfo, Image, JointState, LaserScan as LaserScanMsg, PointCloud2
+from sensor_msgs.msg import CameraInfo, Image, JointState, PointCloud2
+from sensor_msgs.msg import LaserScan as LaserScanMsg
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory
 
 from anticipate.robot.interface import LaserScan, RGBDFrame
-from anticipate.robot.ros2.node_base import HostedNode
+from anticipate.robot.ros2 import qos
 from anticipate.robot.ros2.config import Ros2Config
-from anticipate.robot.ros2.messages import (MalformedMessage, cloud_to_xyz,
-                                            intrinsics_to_camera_info, laser_scan_to_msg,
-                                            make_joint_state, make_odometry,
-                                            make_pose_with_covariance, numpy_to_image,
-                                            parse_joint_trajectory, parse_pose_stamped,
-                                            parse_twist, static_map_to_grid)
+from anticipate.robot.ros2.messages import (
+    MalformedMessage,
+    make_joint_state,
+    make_odometry,
+    make_pose_with_covariance,
+    parse_joint_trajectory,
+    parse_pose_stamped,
+    parse_twist,
+)
+from anticipate.robot.ros2.node_base import HostedNode
+from anticipate.robot.ros2.sensor_messages import (
+    cloud_to_xyz,
+    intrinsics_to_camera_info,
+    laser_scan_to_msg,
+    numpy_to_image,
+    static_map_to_grid,
+)
 from anticipate.scene import StaticMap
 
 __all__ = ["RobotSideNode"]
@@ -70,11 +101,8 @@ class RobotSideNode(HostedNode):
         super().__init__(node_name, context, domain_id)
 
         t, depth, node = self.ros.topics, self.ros.qos.depth, self.node
-        reliable = QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
-                              reliability=ReliabilityPolicy.RELIABLE)
-        latched = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
-                             reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        reliable = qos.reliable(depth)
+        latched = qos.latched()
         self._pubs = {
             "joints": node.create_publisher(JointState, t.joint_states, reliable),
             "odom": node.create_publisher(Odometry, t.odom, reliable),
@@ -122,7 +150,7 @@ class RobotSideNode(HostedNode):
             def serve(request, response):
                 try:
                     ok = bool(on_compliance(bool(request.data), self.payload_kg))
-                except Exception as exc:  # noqa: BLE001  a service must always answer
+                except Exception as exc:  # a service must always answer
                     ok, response.message = False, f"{type(exc).__name__}: {exc}"
                 else:
                     response.message = "applied" if ok else "refused"
@@ -135,20 +163,17 @@ class RobotSideNode(HostedNode):
             self.payload_kg = float(msg.data)
 
     # ---- state out ----------------------------------------------------------------------
-    def now(self) -> float:
-        return self.node.get_clock().now().nanoseconds * 1e-9
-
     def publish_joint_states(self, positions: Mapping[str, float], stamp: float | None = None,
                              velocities: Mapping[str, float] | None = None) -> None:
         self._pubs["joints"].publish(make_joint_state(positions, self._t(stamp), velocities))
 
-    def publish_odometry(self, pose: Sequence[float], velocity: Sequence[float],
+    def publish_odometry(self, pose: Sequence[float] | np.ndarray, velocity: Sequence[float] | np.ndarray,
                          stamp: float | None = None) -> None:
         """Odometry pose in ``odom`` and velocity in ``base_link``."""
         self._pubs["odom"].publish(make_odometry(pose, velocity, self._t(stamp),
                                                  self.ros.frames.odom, self.ros.frames.base))
 
-    def publish_map_pose(self, pose: Sequence[float], covariance: np.ndarray | None = None,
+    def publish_map_pose(self, pose: Sequence[float] | np.ndarray, covariance: np.ndarray | None = None,
                          stamp: float | None = None) -> None:
         """The localisation's pose in ``map`` (as AMCL would)."""
         self._pubs["map_pose"].publish(make_pose_with_covariance(

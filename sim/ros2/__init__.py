@@ -1,0 +1,15 @@
+"""The simulator on ROS 2: what a robot and a sensor network would publish and serve, played by
+the simulated lab, so that :class:`~anticipate.robot.ros2.backend.Ros2Robot` can be tried and
+tested without a robot (``anticipate sim-bridge``).
+
+Modules: :mod:`.bridge` (``SimBridge``, the lab on ROS 2), :mod:`.robot_side_node`
+(``RobotSideNode``, the robot's half of the wire), :mod:`.lockstep` (the bridge waiting for the
+robot's ticks), :mod:`.camera_schedule` (when the bridge renders a head frame),
+:mod:`.joint_report` (the simulated joints as a real driver reports them), :mod:`.playback`
+(received trajectories played on the simulated joints), :mod:`.ground_truth` (the evaluation-only
+ground truth topic), :mod:`.stats` (what the bridge measured), :mod:`.camera_feed` (the
+backend's side of the simulated head camera); ``sim_robot.yaml``, the backend's ROS 2 config for
+the simulated robot (``anticipate run --ros-config sim``).
+"""
+
+__all__: list[str] = []
