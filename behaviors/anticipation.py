@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from py_trees.common import Access, Status
 
-from anticipate.config import Config
-from anticipate.scene import ObjectClass
-
 from anticipate.behaviors.common import Keys, RobotBehaviour
+from anticipate.behaviors.layout import placed_object_ids
+from anticipate.config import Config
+from anticipate.control.anticipation import anticipatory_cost_points
+from anticipate.control.pickup import anticipate_pickup_pose, baseline_pickup_pose
+from anticipate.scene import ObjectClass
 
 __all__ = ["ProjectPredictedPersons", "AnticipatePickupPose", "TouchscreenInput"]
 
@@ -17,11 +21,16 @@ class ProjectPredictedPersons(RobotBehaviour):
     """Algorithm 1 on every tick: predicted person keypoints -> the robot's local cost map.
 
     Calls :func:`anticipate.control.anticipation.anticipatory_cost_points` on the scene model's
-    persons and hands the ``base_link`` cloud to ``robot.publish_virtual_obstacles`` at most at
-    ``alg1.publish_rate``. Always RUNNING: it belongs in a Parallel beside the mission.
+    persons and hands the ``base_link`` cloud to the robot at most at ``alg1.publish_rate``
+    (line 11, publishing). Stopped (INVALID), it clears the cloud.
+
+    Robot: ``scene_model().persons``, ``state().pose``, ``publish_virtual_obstacles``.
+
+    Status:
+        * RUNNING: always; it belongs in a Parallel beside the mission.
     """
 
-    def __init__(self, name: str = "Project predicted persons", config: Config | None = None):
+    def __init__(self, name: str = "Project predicted persons", config: Config | None = None) -> None:
         super().__init__(name, config)
         self._last_publish = -np.inf
 
@@ -30,8 +39,6 @@ class ProjectPredictedPersons(RobotBehaviour):
         self._last_publish = -np.inf
 
     def update(self) -> Status:
-        from anticipate.control.anticipation import anticipatory_cost_points
-
         now = self.now()
         period = 1.0 / self.config.alg1.publish_rate if self.config.alg1.publish_rate > 0 else 0.0
         if now - self._last_publish + 1e-9 < period:
@@ -45,20 +52,31 @@ class ProjectPredictedPersons(RobotBehaviour):
         return Status.RUNNING
 
     def terminate(self, new_status: Status) -> None:
-        if self.robot is not None and new_status is Status.INVALID:
+        if self.has_robot and new_status is Status.INVALID:
             self.robot.publish_virtual_obstacles(np.zeros((0, 3)), self.robot.now())
 
 
 class AnticipatePickupPose(RobotBehaviour):
     """Algorithm 2 on every tick: which table the person lifts, from which side; the robot's goal.
 
-    Writes ``/task/pickup_goal``, ``/task/object_id``, ``/task/side`` and ``/task/person_id`` on
-    every tick (the goal follows the person who switches side or table); SUCCESS when the decision
-    says done (the robot is at the goal and still). While no person is near the area it keeps the
-    last goal; after ``tree.person_wait_timeout`` without one it fails with ``person_lost``.
+    Calls :func:`anticipate.control.pickup.anticipate_pickup_pose` on the scene model's persons
+    and the tables in the area that the mission has not placed yet. The goal is rewritten on every
+    tick, so it follows the person who switches side or table; while no person is near the area
+    the last goal stays.
+
+    Blackboard: reads ``/mission/table_pickup_area``, ``/mission/placements``; writes
+    ``/task/pickup_goal``, ``/task/object_id``, ``/task/side``, ``/task/person_id``.
+
+    Robot: ``scene_model()``, ``state().pose`` and ``.velocity``.
+
+    Status:
+        * RUNNING: while the robot is not yet at the goal, or no person is near the area.
+        * SUCCESS: the decision says done (the robot is at the goal and still; lines 12-13).
+        * FAILURE: ``no_pickup_area`` (the area unset), ``person_lost`` after
+          ``tree.person_wait_timeout`` without a person near the area.
     """
 
-    def __init__(self, name: str = "Anticipate pickup pose", config: Config | None = None):
+    def __init__(self, name: str = "Anticipate pickup pose", config: Config | None = None) -> None:
         super().__init__(name, config)
         self._bb = self.bb((Keys.TABLE_AREA, Access.READ), (Keys.PICKUP_GOAL, Access.WRITE),
                            (Keys.OBJECT_ID, Access.WRITE), (Keys.SIDE, Access.WRITE),
@@ -70,9 +88,6 @@ class AnticipatePickupPose(RobotBehaviour):
         self._lost_since = None
 
     def update(self) -> Status:
-        from anticipate.behaviors.layout import placed_object_ids
-        from anticipate.control.pickup import anticipate_pickup_pose
-
         area = self.get(self._bb, Keys.TABLE_AREA)
         if area is None:
             return self.fail("no_pickup_area", f"{Keys.TABLE_AREA} is not set")
@@ -109,12 +124,23 @@ class AnticipatePickupPose(RobotBehaviour):
 class TouchscreenInput(RobotBehaviour):
     """Baseline (no anticipation): waits for the person's touchscreen entry of table and side.
 
-    On an entry whose table is in the table pickup area, writes the same keys as
-    :class:`AnticipatePickupPose` (goal from :func:`anticipate.control.pickup.baseline_pickup_pose`)
-    and succeeds. Fails with ``no_touchscreen_input`` after ``tree.person_wait_timeout``.
+    An entry names a table and either a side or the point of the end the robot takes
+    (``end_xy``, turned into a side in the perceived table's frame). Usable when the table is a
+    table of the scene model inside the table pickup area (or there is no area); its goal is
+    :func:`anticipate.control.pickup.baseline_pickup_pose`.
+
+    Blackboard: reads ``/mission/table_pickup_area``; writes ``/task/pickup_goal``,
+    ``/task/object_id``, ``/task/side`` and ``/task/person_id`` (None).
+
+    Robot: ``touchscreen_input``, ``scene_model().object``.
+
+    Status:
+        * RUNNING: while no usable entry came.
+        * SUCCESS: a usable entry came.
+        * FAILURE: ``no_touchscreen_input`` after ``tree.person_wait_timeout``.
     """
 
-    def __init__(self, name: str = "Touchscreen input", config: Config | None = None):
+    def __init__(self, name: str = "Touchscreen input", config: Config | None = None) -> None:
         super().__init__(name, config)
         self._bb = self.bb((Keys.TABLE_AREA, Access.READ), (Keys.PICKUP_GOAL, Access.WRITE),
                            (Keys.OBJECT_ID, Access.WRITE), (Keys.SIDE, Access.WRITE),
@@ -126,15 +152,13 @@ class TouchscreenInput(RobotBehaviour):
         self._start = self.now()
 
     def update(self) -> Status:
-        from anticipate.control.pickup import baseline_pickup_pose
-
         waited = self.now() - self._start
         entry = self.robot.touchscreen_input()
         area = self.get(self._bb, Keys.TABLE_AREA)
         if entry is not None:
             scene = self.robot.scene_model()
             table = scene.object(str(entry.get("table")))
-            side = entry.get("side")
+            side: Any = entry.get("side")
             end = entry.get("end_xy")
             if table is not None and end is not None and np.all(np.isfinite(np.asarray(end, float))):
                 # The entry's end as a point: the side in the perceived table's own frame.
@@ -142,7 +166,7 @@ class TouchscreenInput(RobotBehaviour):
                 side = 1 if float(n_t @ (np.asarray(end, float)[:2] - table.pose[:2])) >= 0.0 else -1
             usable = (table is not None and table.cls is ObjectClass.TABLE and side in (1, -1)
                       and (area is None or area.contains(table.pose[:2])))
-            if usable:
+            if usable and table is not None:
                 self._bb.set(Keys.PICKUP_GOAL, baseline_pickup_pose(table, int(side), self.config.pickup))
                 self._bb.set(Keys.OBJECT_ID, table.object_id)
                 self._bb.set(Keys.SIDE, int(side))

@@ -3,18 +3,23 @@
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import NDArray
 from py_trees.common import Access, Status
 
-from anticipate.config import Config
-from anticipate.geometry import se2_compose
-from anticipate.scene import ObjectClass
-
 from anticipate.behaviors.common import Keys, RobotBehaviour
+from anticipate.behaviors.perception import PerceivedObject
+from anticipate.config import Config
+from anticipate.control.carried_object import held_object_offset, partner_holds_table, table_offset_from_grasps
+from anticipate.control.carry import CarryController
+from anticipate.control.placement import object_in_base, robot_goal_for_slot, update_goal
+from anticipate.geometry import fold_pi, se2_compose
+from anticipate.robot.interface import RobotInterface, RobotState
+from anticipate.scene import Layout, ObjectClass, Slot
 
 __all__ = ["CarryCompliant", "ReportCarryFailure", "ee_positions"]
 
 
-def ee_positions(robot, state=None) -> dict[str, np.ndarray]:
+def ee_positions(robot: RobotInterface, state: RobotState | None = None) -> dict[str, NDArray[np.float64]]:
     """End-effector positions ``(3,)`` in ``base_link`` by arm (from ``state``, a
     :class:`~anticipate.robot.interface.RobotState` of this instant, when given: saves a copy)."""
     state = robot.state() if state is None else state
@@ -22,26 +27,49 @@ def ee_positions(robot, state=None) -> dict[str, np.ndarray]:
 
 
 class CarryCompliant(RobotBehaviour):
-    """Carries the table with the person (Algorithm 3 through ``CarryController``).
+    """Carries the object with the person: Algorithm 3 through
+    :class:`~anticipate.control.carry.CarryController`.
 
-    Each tick: the goal = the robot pose that puts the table on the layout slot nearest to the
+    Each tick: the goal is the robot pose that puts the object on the layout slot nearest to the
     robot among those that block no other free slot's way from the pickup area (``update_goal``,
-    line 2, with ``placement.fillable_slots``; written to ``/task/slot`` and ``/task/place_goal``); the head
-    looks at it (line 3); the controller turns the hands' displacement from where they were at
-    the start (``x_ee,init``) plus the pull toward the goal into a base velocity. SUCCESS when the
-    controller says ``reached``; FAILURE ``co_carrier_released`` when the person let go (the
-    grasp was lost for ``carry.release_timeout``); FAILURE ``no_slot`` without a slot of the
-    class. The base is stopped on every exit.
+    line 2, with :func:`~anticipate.control.placement.fillable_slots`); the head looks at it
+    (line 3); the controller turns the hands' displacement from where they were at the start
+    (``x_ee,init``) plus the pull toward the goal into a base velocity. Where the object sits in
+    the hands is the perceived pose (for a table: from the near edge it is held by), moved with
+    the compliant hands. The base is stopped on every exit.
 
     Baseline (``anticipation=False``): no goal term and no direct approach; the slot is the one
     nearest to the carried object, and the carry ends when the person's hands have been at rest
     for ``tree.baseline_rest_time`` with the object within ``tree.baseline_slot_radius`` of it.
+
+    Blackboard: reads ``/mission/layout``, ``/task/perceived``, ``/task/object_id`` and the
+    class's pickup area; writes ``/task/slot`` and ``/task/place_goal`` on every tick.
+
+    Robot: ``state()``, ``scene_model()``, ``grasp_detected``, ``set_base_velocity``,
+    ``stop_base``, ``look_at`` (at most every ``tree.look_at_period`` unless the goal moved).
+
+    Status:
+        * RUNNING: while carrying (or holding still while the load is off the hands for less than
+          ``carry.release_timeout``).
+        * SUCCESS: the controller says ``reached``, or the partner set its end down at the slot
+          (``set_down``), or (baseline) the hands rested at the slot.
+        * FAILURE: ``co_carrier_released`` (the partner let go: the grasp, the partner's hands or
+          the load lost for ``carry.release_timeout``), ``no_slot`` (no slot of the class left),
+          ``object_unknown`` (no perception and no scene-model pose of the object).
+          :attr:`last_failure` keeps it for :class:`ReportCarryFailure`.
+
+    Args:
+        name: Node name.
+        config: Config.
+        anticipation: The paper's goal anticipation (True) or the baseline (False).
+        cls: Class of the carried object.
     """
 
     LOOK_MOVE = 0.2
+    """A goal that moved this far is looked at again at once, m."""
 
     def __init__(self, name: str = "Carry compliant", config: Config | None = None,
-                 anticipation: bool = True, cls: ObjectClass | str = ObjectClass.TABLE):
+                 anticipation: bool = True, cls: ObjectClass | str = ObjectClass.TABLE) -> None:
         super().__init__(name, config)
         self.anticipation = anticipation
         self.cls = ObjectClass(cls)
@@ -49,9 +77,9 @@ class CarryCompliant(RobotBehaviour):
         self._bb = self.bb((Keys.LAYOUT, Access.READ), (Keys.PERCEIVED, Access.READ),
                            (Keys.OBJECT_ID, Access.READ), (Keys.SLOT, Access.WRITE),
                            (Keys.PLACE_GOAL, Access.WRITE), (self._area_key, Access.READ))
-        self.controller = None
-        self._offset: np.ndarray | None = None
-        self._look: tuple[float, np.ndarray] | None = None
+        self.controller: CarryController | None = None
+        self._offset: NDArray[np.float64] | None = None
+        self._look: tuple[float, NDArray[np.float64]] | None = None
         self._rest_since: float | None = None
         self.last_failure: tuple[str, str] | None = None
         self._partner_seen = False
@@ -60,9 +88,6 @@ class CarryCompliant(RobotBehaviour):
 
     def initialise(self) -> None:
         super().initialise()
-        from anticipate.control.carry import CarryController
-        from anticipate.control.placement import object_in_base
-
         self.controller = CarryController(self.config.carry, use_goal=self.anticipation)
         self.controller.start(ee_positions(self.robot), self.now())
         perceived = self.get(self._bb, Keys.PERCEIVED)
@@ -84,13 +109,12 @@ class CarryCompliant(RobotBehaviour):
         if perceived is not None and self.cls is ObjectClass.TABLE and self._offset is not None:
             self._offset = self._table_offset(perceived, self._offset)
 
-    def _table_offset(self, perceived, offset: np.ndarray) -> np.ndarray:
+    def _table_offset(self, perceived: PerceivedObject, offset: NDArray[np.float64]) -> NDArray[np.float64]:
         """The table's pose in ``base_link`` from the near edge it is held by (see
-        :func:`~anticipate.control.carry.table_offset_from_grasps`); the perceived centre when
-        the two disagree by more than ``carry.edge_offset_max_jump``."""
-        from anticipate.control.carry import table_offset_from_grasps
-        from anticipate.geometry import fold_pi
-
+        :func:`~anticipate.control.carried_object.table_offset_from_grasps`); the perceived centre
+        when the two disagree by more than ``carry.edge_offset_max_jump``."""
+        if self._length is None:
+            return offset
         edge = table_offset_from_grasps(perceived.grasp_poses, self._length,
                                         self.config.perception.grasp_inset)
         if edge is None:
@@ -104,7 +128,7 @@ class CarryCompliant(RobotBehaviour):
             return offset
         return edge
 
-    def _partner_holding(self, object_pose, robot_pose) -> bool:
+    def _partner_holding(self, object_pose: NDArray[np.float64], robot_pose: NDArray[np.float64]) -> bool:
         """Whether the scene model shows a person's hand at the far end of the carried object.
 
         Unknown (no person tracked, the object's size unknown, or the partner's wrists hidden
@@ -113,8 +137,6 @@ class CarryCompliant(RobotBehaviour):
         partner has been seen holding, losing the hands for ``carry.release_timeout`` is a
         release.
         """
-        from anticipate.control.carry import partner_holds_table
-
         model = self.robot.scene_model()
         persons = list(getattr(model, "persons", None) or [])
         if not persons or self._length is None:
@@ -125,7 +147,7 @@ class CarryCompliant(RobotBehaviour):
         self._partner_seen = self._partner_seen or holding
         return holding or not self._partner_seen
 
-    def _look_at(self, point) -> None:
+    def _look_at(self, point: NDArray[np.float64] | None) -> None:
         if point is None:
             return
         point = np.asarray(point, dtype=float)
@@ -135,10 +157,9 @@ class CarryCompliant(RobotBehaviour):
             self.robot.look_at(point, "map")
             self._look = (now, point)
 
-    def _slot_nearest_to_object(self, layout, robot_pose, offset):
+    def _slot_nearest_to_object(self, layout: Layout | None, robot_pose: NDArray[np.float64],
+                                offset: NDArray[np.float64]) -> tuple[Slot, NDArray[np.float64]] | None:
         """Baseline: the slot nearest to where the person has brought the object, and its goal."""
-        from anticipate.control.placement import robot_goal_for_slot
-
         if layout is None or not np.all(np.isfinite(robot_pose)):
             return None
         slots = layout.of_class(self.cls)
@@ -149,9 +170,8 @@ class CarryCompliant(RobotBehaviour):
         return slot, robot_goal_for_slot(slot, offset, robot_pose)
 
     def update(self) -> Status:
-        from anticipate.control.carry import held_object_offset
-        from anticipate.control.placement import update_goal
-
+        controller = self.controller
+        assert controller is not None and controller.ee_init is not None  # initialise started it
         if self._offset is None:
             self.robot.stop_base()
             return self.fail("object_unknown", "no perception of the carried object")
@@ -159,7 +179,7 @@ class CarryCompliant(RobotBehaviour):
         state = self.robot.state()
         hands = ee_positions(self.robot, state)
         # Where the compliant hands hold the object now (it moves with them in the grippers).
-        offset = held_object_offset(self._offset, self.controller.ee_init, hands)
+        offset = held_object_offset(self._offset, controller.ee_init, hands)
         if offset is None:
             offset = self._offset
         if self.anticipation:
@@ -188,7 +208,7 @@ class CarryCompliant(RobotBehaviour):
                     and self.now() - self._unheld_since >= self.config.carry.partner_done_time)
         # A partner who lets go at the slot has set its end down (the baseline's end, or a person
         # who gives the table up there); anywhere else it released the table mid-carry.
-        step = self.controller.step(self.now(), hands, state.pose,
+        step = controller.step(self.now(), hands, state.pose,
                                     goal if self.anticipation else None, grasp_ok,
                                     partner_holding=holding or near, partner_done=set_down)
         self.robot.set_base_velocity(*(float(v) for v in step.velocity))
@@ -228,18 +248,29 @@ class CarryCompliant(RobotBehaviour):
         return super().fail(failure, message)
 
     def terminate(self, new_status: Status) -> None:
-        if self.robot is not None and new_status is Status.INVALID:
+        if self.has_robot and new_status is Status.INVALID:
             self.robot.stop_base()
 
 
 class ReportCarryFailure(RobotBehaviour):
-    """FAILURE with the failure of ``carry`` (a :class:`CarryCompliant`), once the arms have let go.
+    """Fails with the failure of ``carry`` (a :class:`CarryCompliant`), once the arms have let go.
 
     The release after a failed carry may itself fail (the partner's let-go left the arms where
     a retract cannot plan): the run still ends with the carry's reason (``co_carrier_released``).
+
+    Blackboard: writes ``/mission/failure`` and ``/mission/failure_message`` (the carry's).
+
+    Status:
+        * FAILURE: always; with the carry's failure when it had one, else passing the pending
+          one on.
+
+    Args:
+        name: Node name.
+        carry: The carry leaf whose :attr:`CarryCompliant.last_failure` to report.
+        config: Config.
     """
 
-    def __init__(self, name: str, carry: CarryCompliant, config: Config | None = None):
+    def __init__(self, name: str, carry: CarryCompliant, config: Config | None = None) -> None:
         super().__init__(name, config)
         self.carry = carry
 

@@ -17,52 +17,76 @@ stores the reason's stable name in ``/mission/failure`` (and a sentence in
 
 from __future__ import annotations
 
-import typing
+from typing import Any
 
 import py_trees
 from py_trees.common import Access, Status
 
 from anticipate.config import Config
-
-if typing.TYPE_CHECKING:  # pragma: no cover
-    from anticipate.robot.interface import RobotInterface
+from anticipate.robot.interface import RobotInterface
 
 __all__ = ["Keys", "TASK_KEYS", "RobotBehaviour", "Wait", "Fail", "ClearTask", "Status"]
 
 
 class Keys:
-    """Blackboard keys shared by leaves, trees and the runner (absolute names)."""
+    """Blackboard keys shared by leaves, trees and the runner (absolute names).
+
+    ``/mission/*`` keys live for the whole mission; ``/task/*`` keys belong to the object being
+    handled and are cleared by :class:`ClearTask` at the start of every task. Each key's
+    docstring gives its type and who writes it (the runner's ``blackboard_init`` is
+    :func:`anticipate.trees.mission.mission_blackboard`).
+    """
 
     FAILURE = "/mission/failure"
-    """Stable name of the last named failure (str), e.g. ``no_progress``, ``co_carrier_released``."""
+    """``str | None``: stable name of the last named failure, e.g. ``no_progress``,
+    ``co_carrier_released``. Written by :meth:`RobotBehaviour.fail` (every leaf),
+    :class:`~anticipate.behaviors.safety.SafetyGuard` (``stale_state``); cleared by
+    :class:`ClearTask` and :class:`~anticipate.behaviors.layout.UpdateLayout`."""
     FAILURE_MESSAGE = "/mission/failure_message"
-    """A sentence for the user about that failure (str)."""
+    """``str | None``: a sentence for the user about that failure; written with :attr:`FAILURE`."""
     EVENTS = "/mission/events"
-    """Progress lines the runner drains after every tick and hands to ``on_event`` (list[str])."""
+    """``list[str]``: progress lines, appended by :meth:`RobotBehaviour.emit`; the runner drains
+    them after every tick and hands them to ``on_event``."""
     LAYOUT = "/mission/layout"
-    """The target layout L still to fill (:class:`anticipate.scene.Layout`)."""
+    """:class:`anticipate.scene.Layout`: the target layout L still to fill. Set by the mission's
+    blackboard init; :class:`~anticipate.behaviors.layout.UpdateLayout` removes filled slots."""
     TABLE_AREA = "/mission/table_pickup_area"
-    """A_pick^table (:class:`anticipate.scene.Area`)."""
+    """:class:`anticipate.scene.Area` ``A_pick^table`` (or None). Set by the blackboard init."""
     CHAIR_AREA = "/mission/chair_pickup_area"
-    """A_pick^chair (:class:`anticipate.scene.Area`)."""
+    """:class:`anticipate.scene.Area` ``A_pick^chair`` (or None). Set by the blackboard init."""
     PLACEMENTS = "/mission/placements"
-    """Placements so far: list of dicts (slot, object, class, trans_error_m, yaw_error_deg, time)."""
+    """``list[dict]``: placements so far, each ``{id, object, class, trans_error_m,
+    yaw_error_deg, time}``; appended by :class:`~anticipate.behaviors.layout.UpdateLayout`."""
     OBJECT_ID = "/task/object_id"
-    """Id of the object the current task handles (str)."""
+    """``str``: id of the object the current task handles. Written by
+    :class:`~anticipate.behaviors.anticipation.AnticipatePickupPose`,
+    :class:`~anticipate.behaviors.anticipation.TouchscreenInput` (tables) and
+    :class:`~anticipate.behaviors.chair.SelectChair` (chairs)."""
     SIDE = "/task/side"
-    """Side of the table the robot grasps: +1 along the table's x-axis, -1 opposite (int)."""
+    """``int``: side of the table the robot grasps, +1 along the table's x-axis, -1 opposite.
+    Written by ``AnticipatePickupPose`` and ``TouchscreenInput``."""
     PERSON_ID = "/task/person_id"
-    """Track id of the person the current task works with (int or None)."""
+    """``int | None``: track id of the person the current task works with. Written by
+    :class:`~anticipate.behaviors.person.WaitForPerson`, ``AnticipatePickupPose`` and
+    ``TouchscreenInput`` (None: the baseline follows no track)."""
     PICKUP_GOAL = "/task/pickup_goal"
-    """Robot pose ``(x, y, theta)`` in ``map`` to pick the object up from (ndarray)."""
+    """``ndarray (3,)``: robot pose ``(x, y, theta)`` in ``map`` to pick the object up from.
+    Written by ``AnticipatePickupPose``, ``TouchscreenInput``, ``SelectChair`` and
+    :class:`~anticipate.behaviors.chair_release.VerifyChairOnSlot` (the re-grasp pose)."""
     PERCEIVED = "/task/perceived"
-    """The onboard perception of the object (:class:`behaviors.perception.PerceivedObject`)."""
+    """:class:`anticipate.behaviors.perception.PerceivedObject`: the onboard perception of the
+    object. Written by :class:`~anticipate.behaviors.perception.AlignAndPerceive`; cleared by
+    ``SelectChair`` and ``VerifyChairOnSlot``."""
     SLOT = "/task/slot"
-    """The layout slot the current object goes to (:class:`anticipate.scene.Slot`)."""
+    """:class:`anticipate.scene.Slot`: the layout slot the current object goes to. Written by
+    ``SelectChair`` and :class:`~anticipate.behaviors.carry.CarryCompliant`; cleared by
+    ``UpdateLayout``."""
     PLACE_GOAL = "/task/place_goal"
-    """Robot pose in ``map`` that puts the object on the slot (ndarray)."""
+    """``ndarray (3,)``: robot pose in ``map`` that puts the object on the slot. Written by
+    ``CarryCompliant`` and :class:`~anticipate.behaviors.chair.PushChairToSlot`."""
     NAV_GOAL = "/task/nav_goal"
-    """Goal of a generic navigation subtree (ndarray)."""
+    """``ndarray (3,)``: goal of a generic navigation subtree; set by the blackboard init of
+    whoever runs that tree (the navigation experiment)."""
 
 
 TASK_KEYS: tuple[str, ...] = (Keys.OBJECT_ID, Keys.SIDE, Keys.PERSON_ID, Keys.PICKUP_GOAL,
@@ -73,26 +97,44 @@ TASK_KEYS: tuple[str, ...] = (Keys.OBJECT_ID, Keys.SIDE, Keys.PERSON_ID, Keys.PI
 class RobotBehaviour(py_trees.behaviour.Behaviour):
     """A leaf that talks to the robot.
 
+    Every leaf writes ``/mission/failure``, ``/mission/failure_message`` (through :meth:`fail`)
+    and appends to ``/mission/events`` (through :meth:`emit`).
+
     Args:
         name: Node name shown in the tree.
         config: The typed config (defaults when None).
     """
 
-    def __init__(self, name: str, config: Config | None = None):
+    def __init__(self, name: str, config: Config | None = None) -> None:
         super().__init__(name)
         self.config = config or Config()
-        self.robot: "RobotInterface | None" = None
+        self._robot: RobotInterface | None = None
         self._mission = self.attach_blackboard_client(name=f"{name}/mission")
         self._mission.register_key(Keys.FAILURE, access=Access.WRITE)
         self._mission.register_key(Keys.FAILURE_MESSAGE, access=Access.WRITE)
         self._mission.register_key(Keys.EVENTS, access=Access.WRITE)
 
+    # ---- the robot -------------------------------------------------------------------------
+    @property
+    def robot(self) -> RobotInterface:
+        """The robot the tree's setup handed over (RuntimeError before: see :meth:`require_robot`)."""
+        return self.require_robot()
+
+    @robot.setter
+    def robot(self, robot: RobotInterface) -> None:
+        self._robot = robot
+
+    @property
+    def has_robot(self) -> bool:
+        """Whether the tree's setup handed a robot over (``terminate`` may run before it did)."""
+        return self._robot is not None
+
     # ---- lifecycle -----------------------------------------------------------------------
-    def setup(self, **kwargs: typing.Any) -> None:
+    def setup(self, **kwargs: Any) -> None:
         """Takes ``robot`` (required to tick) and optionally ``config`` from the tree's setup."""
         robot = kwargs.get("robot")
         if robot is not None:
-            self.robot = robot
+            self._robot = robot
         config = kwargs.get("config")
         if config is not None:
             self.config = config
@@ -106,7 +148,7 @@ class RobotBehaviour(py_trees.behaviour.Behaviour):
         return client
 
     @staticmethod
-    def get(client: py_trees.blackboard.Client, key: str, default: typing.Any = None) -> typing.Any:
+    def get(client: py_trees.blackboard.Client, key: str, default: Any = None) -> Any:
         """``client``'s value of ``key``, or ``default`` when the key was never written."""
         try:
             return client.get(key)
@@ -134,20 +176,36 @@ class RobotBehaviour(py_trees.behaviour.Behaviour):
         events.append(text)
         self._mission.set(Keys.EVENTS, events)
 
-    def require_robot(self) -> None:
-        if self.robot is None:
+    def require_robot(self) -> RobotInterface:
+        """The robot; RuntimeError when the tree's setup handed none over."""
+        if self._robot is None:
             raise RuntimeError(
                 f"behaviour {self.name!r} has no robot: call py_trees.trees.setup(root, robot=...) "
                 "(MissionRunner does) before ticking")
+        return self._robot
 
     def initialise(self) -> None:
         self.require_robot()
 
 
 class Wait(RobotBehaviour):
-    """RUNNING for ``duration`` seconds of the robot's clock, then SUCCESS (stops the base)."""
+    """Waits ``duration`` seconds of the robot's clock.
 
-    def __init__(self, name: str, duration: float, config: Config | None = None, stop_base: bool = True):
+    Robot: ``stop_base`` in ``initialise`` (with ``stop_base``).
+
+    Status:
+        * RUNNING: until ``duration`` has passed since ``initialise``.
+        * SUCCESS: then.
+
+    Args:
+        name: Node name.
+        duration: How long to wait, s.
+        config: Config.
+        stop_base: Stop the base when the wait starts.
+    """
+
+    def __init__(self, name: str, duration: float, config: Config | None = None,
+                 stop_base: bool = True) -> None:
         super().__init__(name, config)
         self.duration = float(duration)
         self.stop_base = stop_base
@@ -169,15 +227,28 @@ class Wait(RobotBehaviour):
 
 
 class Fail(RobotBehaviour):
-    """FAILURE at once with a named failure (ends a branch that has exhausted its options).
+    """Fails at once with a named failure (ends a branch that has exhausted its options).
 
     With ``failure=None`` it fails without overwriting an earlier named failure (a recovery that
     gives the original reason back). With ``defer_to_earlier`` it names ``failure`` only when no
     failure is pending: a fallback after a failed task keeps the task's reason.
+
+    Blackboard: reads ``/mission/failure`` (the pending failure); writes it and
+    ``/mission/failure_message`` unless it passes the pending one on.
+
+    Status:
+        * FAILURE: always, with ``failure`` (or the pending failure passed on).
+
+    Args:
+        name: Node name.
+        failure: The failure's stable name, or None to pass the pending one on.
+        message: The sentence for the user.
+        config: Config.
+        defer_to_earlier: Keep a pending failure instead of naming ``failure``.
     """
 
     def __init__(self, name: str, failure: str | None = None, message: str = "",
-                 config: Config | None = None, defer_to_earlier: bool = False):
+                 config: Config | None = None, defer_to_earlier: bool = False) -> None:
         super().__init__(name, config)
         self.failure = failure
         self.message = message
@@ -195,9 +266,16 @@ class Fail(RobotBehaviour):
 
 
 class ClearTask(RobotBehaviour):
-    """Sets every key of :data:`TASK_KEYS` to None; SUCCESS (the first step of every task)."""
+    """The first step of every task: nothing of the previous object carries over.
 
-    def __init__(self, name: str = "Start task", config: Config | None = None):
+    Blackboard: writes None to every key of :data:`TASK_KEYS`, ``/mission/failure`` and
+    ``/mission/failure_message`` (only the new task's own failure can end the mission).
+
+    Status:
+        * SUCCESS: at once.
+    """
+
+    def __init__(self, name: str = "Start task", config: Config | None = None) -> None:
         super().__init__(name, config)
         self._task = self.bb(*((key, Access.WRITE) for key in TASK_KEYS))
 

@@ -3,21 +3,23 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Mapping
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 from py_trees.common import Access, Status
 
+from anticipate.behaviors.common import Keys, RobotBehaviour
 from anticipate.config import Config
 from anticipate.geometry import yaw_error_symmetric
-from anticipate.scene import Area, ObjectClass
-
-from anticipate.behaviors.common import Keys, RobotBehaviour
+from anticipate.scene import Area, ObjectClass, Slot
 
 __all__ = ["LayoutEmpty", "SlotAndObjectAvailable", "UpdateLayout", "placement_errors",
            "placed_object_ids"]
 
 
-def placed_object_ids(placements) -> set[str]:
+def placed_object_ids(placements: Iterable[Mapping[str, Any]] | None) -> set[str]:
     """Ids of the objects the mission has placed (``/mission/placements`` records).
 
     They are on their slots, whatever a lagging scene model still shows in a pickup area: the
@@ -26,9 +28,16 @@ def placed_object_ids(placements) -> set[str]:
 
 
 class LayoutEmpty(RobotBehaviour):
-    """SUCCESS when no slot is left in ``/mission/layout`` (or there is no layout), else FAILURE."""
+    """Condition: is the layout filled?
 
-    def __init__(self, name: str = "Layout empty?", config: Config | None = None):
+    Blackboard: reads ``/mission/layout``.
+
+    Status:
+        * SUCCESS: no slot is left (or there is no layout).
+        * FAILURE: slots are left (no named failure).
+    """
+
+    def __init__(self, name: str = "Layout empty?", config: Config | None = None) -> None:
         super().__init__(name, config)
         self._bb = self.bb((Keys.LAYOUT, Access.READ))
 
@@ -43,10 +52,28 @@ class LayoutEmpty(RobotBehaviour):
 
 
 class SlotAndObjectAvailable(RobotBehaviour):
-    """SUCCESS when a slot of ``cls`` is left and an object of ``cls`` is in the pickup area
-    (objects the mission already placed do not count, see :func:`placed_object_ids`)."""
+    """Condition: is there work of class ``cls``, a free slot and an object in the pickup area?
 
-    def __init__(self, name: str, cls: ObjectClass | str, area_key: str, config: Config | None = None):
+    Objects the mission already placed do not count (:func:`placed_object_ids`).
+
+    Blackboard: reads ``/mission/layout``, ``area_key``, ``/mission/placements``.
+
+    Robot: ``scene_model().objects_of_class``.
+
+    Status:
+        * SUCCESS: a slot of ``cls`` is left and an object of ``cls`` with a finite pose is in
+          the area (anywhere when the area is None).
+        * FAILURE: otherwise (no named failure).
+
+    Args:
+        name: Node name.
+        cls: The object class.
+        area_key: Blackboard key of the class's pickup :class:`~anticipate.scene.Area`.
+        config: Config.
+    """
+
+    def __init__(self, name: str, cls: ObjectClass | str, area_key: str,
+                 config: Config | None = None) -> None:
         super().__init__(name, config)
         self.cls = ObjectClass(cls)
         self.area_key = area_key
@@ -70,7 +97,7 @@ class SlotAndObjectAvailable(RobotBehaviour):
         return Status.SUCCESS
 
 
-def placement_errors(object_pose, slot, cls: ObjectClass) -> tuple[float, float]:
+def placement_errors(object_pose: ArrayLike, slot: Slot, cls: ObjectClass | str) -> tuple[float, float]:
     """Translation error (m) and yaw error (deg, honouring the class's symmetry) of a placement."""
     pose = np.asarray(object_pose, dtype=float)
     trans = float(np.hypot(pose[0] - slot.x, pose[1] - slot.y))
@@ -81,12 +108,23 @@ def placement_errors(object_pose, slot, cls: ObjectClass) -> tuple[float, float]
 class UpdateLayout(RobotBehaviour):
     """Removes the filled slot ``/task/slot`` from the layout and records the placement.
 
-    Appends to ``/mission/placements`` a dict ``{id, object, class, trans_error_m,
-    yaw_error_deg, time}`` (errors of the object's pose, from the scene model, against the slot)
-    and emits a progress event. Fails with ``no_slot`` when there is no slot to remove.
+    The record ``{id, object, class, trans_error_m, yaw_error_deg, time}`` holds the errors of
+    the object's pose in the scene model against the slot (NaN without a finite pose); the
+    leaf emits it as a progress event. The task succeeded, so the failures it recovered from are
+    no longer pending.
+
+    Blackboard: reads ``/task/object_id``; writes ``/mission/layout`` (the slot removed),
+    ``/mission/placements`` (the record appended), ``/task/slot`` (None), and None to
+    ``/mission/failure`` and ``/mission/failure_message``.
+
+    Robot: ``scene_model().object``.
+
+    Status:
+        * SUCCESS: the slot was removed.
+        * FAILURE: ``no_slot`` without a layout or slot, or when the slot is not in the layout.
     """
 
-    def __init__(self, name: str = "Update layout", config: Config | None = None):
+    def __init__(self, name: str = "Update layout", config: Config | None = None) -> None:
         super().__init__(name, config)
         self._bb = self.bb((Keys.LAYOUT, Access.WRITE), (Keys.SLOT, Access.WRITE),
                            (Keys.OBJECT_ID, Access.READ), (Keys.PLACEMENTS, Access.WRITE))

@@ -1,56 +1,32 @@
 """Manipulation leaves: arm motions, grippers, grasp check, compliance, placing.
 
 Arm joint configurations are predefined (paper Sec. III-E: "predefined joint space commands"):
-:data:`HOME_JOINTS` and :data:`PREGRASP_JOINTS` for the right arm of the TIAGo++-class robot of
-``sim/models/tiago.urdf`` (``arm_right_1`` .. ``arm_right_7``: yaw, pitch, roll, pitch, roll,
-pitch, roll); the left arm mirrors them (:func:`mirror_for_left`: the yaw and roll joints change
-sign). The pre-grasp configurations were solved once by IK on that model for a grasp frame that
-approaches along ``base_link`` x (z = approach, y = up): tables (0.38, -0.25, 0.85) m, chairs
-(0.40, -0.20, 0.90) m; from there the perceived grasps 0.45-0.65 m ahead are reachable. Arms with
-another number of joints get a named failure (``no_pregrasp_configuration``).
+the home and pre-grasp configurations of :mod:`anticipate.robot.model`, given for the right arm
+and mirrored for the left. Arms with another number of joints get a named failure
+(``no_pregrasp_configuration``).
 """
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import NDArray
 from py_trees.common import Access, Status
 
+from anticipate.behaviors.common import Keys, RobotBehaviour
 from anticipate.config import Config
-from anticipate.robot.interface import ActionHandle, ActionState
+from anticipate.furniture import FURNITURE_MASS
+from anticipate.robot.interface import ActionHandle, ActionState, RobotInterface
+from anticipate.robot.model import HOME_JOINTS, PREGRASP_JOINTS, arm_targets
 from anticipate.scene import ObjectClass
 
-from anticipate.behaviors.common import Keys, RobotBehaviour
-
-__all__ = ["HOME_JOINTS", "PREGRASP_JOINTS", "mirror_for_left", "arm_targets", "ActionLeaf",
-           "MoveArmsToPregrasp", "MoveArmsHome", "ReachGrasp", "SetGrippers", "GraspDetected",
-           "EnableCompliance", "DisableCompliance", "RetractFromGrasp", "offset_along_approach",
-           "ArmsStowed"]
-
-HOME_JOINTS: tuple[float, ...] = (-0.1, 1.3, 0.0, -2.2, 0.0, 0.9, 0.0)
-"""Right arm folded beside the torso, gripper at about (0.41, -0.19, 0.79) m in ``base_link``."""
-
-PREGRASP_JOINTS: dict[str, tuple[float, ...]] = {
-    "table": (-0.036, 1.106, 0.382, -2.273, 0.399, 1.231, 1.251),
-    "chair": (0.116, 0.906, 0.325, -2.241, 0.148, 1.339, 1.337),
-}
-"""Right arm forward, gripper level and pointing ahead, by class (rad)."""
-
-_MIRRORED = (True, False, True, False, True, False, True)
+__all__ = ["ActionLeaf", "MoveArmsToPregrasp", "MoveArmsHome", "ReachGrasp", "SetGrippers",
+           "GraspDetected", "EnableCompliance", "DisableCompliance", "RetractFromGrasp",
+           "offset_along_approach", "ArmsStowed"]
 
 
-def mirror_for_left(q: Sequence[float]) -> tuple[float, ...]:
-    """The left arm's configuration that mirrors the right arm's ``q`` about the sagittal plane."""
-    return tuple(-v if flip else v for v, flip in zip(q, _MIRRORED))
-
-
-def arm_targets(arms: Sequence[str], q_right: Sequence[float]) -> dict[str, list[float]]:
-    """``{arm: 7 joints}`` for ``arms`` from the right arm's configuration."""
-    return {arm: list(mirror_for_left(q_right) if arm == "left" else q_right) for arm in arms}
-
-
-def _joint_targets(robot, q_right: Sequence[float]) -> dict[str, list[float]] | str:
+def _joint_targets(robot: RobotInterface, q_right: Sequence[float]) -> dict[str, list[float]] | str:
     """Targets for every arm of ``robot``, or the reason there are none (another arm model)."""
     for arm in robot.arms:
         n = len(robot.arm_joint_names(arm))
@@ -60,7 +36,7 @@ def _joint_targets(robot, q_right: Sequence[float]) -> dict[str, list[float]] | 
     return arm_targets(robot.arms, q_right)
 
 
-def offset_along_approach(T: np.ndarray, distance: float) -> np.ndarray:
+def offset_along_approach(T: NDArray[np.float64], distance: float) -> NDArray[np.float64]:
     """``T`` moved ``distance`` backwards along its approach axis (the grasp frame's z-axis, the
     convention of :mod:`anticipate.perception.grasp`)."""
     out = np.asarray(T, dtype=float).copy()
@@ -69,15 +45,22 @@ def offset_along_approach(T: np.ndarray, distance: float) -> np.ndarray:
 
 
 class ActionLeaf(RobotBehaviour):
-    """A leaf around one long robot action: ``start`` in initialise, poll, cancel in terminate.
+    """A leaf around one long robot action: started in ``initialise``, polled, cancelled in
+    ``terminate``.
 
-    Subclasses implement :meth:`start` (returning the handle, or a str reason to fail with
-    ``failure``). The action's own failure name is passed on (``ik_unreachable``...).
+    Subclasses implement :meth:`start`, returning the action's handle, or a str reason to fail
+    with :attr:`failure` without starting anything.
+
+    Status:
+        * RUNNING: while the action runs.
+        * SUCCESS: the action succeeded.
+        * FAILURE: :attr:`failure` when :meth:`start` gave a reason or the robot cancelled the
+          action; the action's own failure name when it failed (``ik_unreachable``...).
     """
 
     failure = "action_failed"
 
-    def __init__(self, name: str, config: Config | None = None):
+    def __init__(self, name: str, config: Config | None = None) -> None:
         super().__init__(name, config)
         self.handle: ActionHandle | None = None
         self._reason: str | None = None
@@ -98,7 +81,9 @@ class ActionLeaf(RobotBehaviour):
     def update(self) -> Status:
         if self._reason is not None:
             return self.fail(self.failure, self._reason)
-        status = self.handle.status()
+        handle = self.handle
+        assert handle is not None  # initialise started one (no reason)
+        status = handle.status()
         if status.state is ActionState.SUCCEEDED:
             self.feedback_message = "done"
             return Status.SUCCESS
@@ -116,12 +101,23 @@ class ActionLeaf(RobotBehaviour):
 
 
 class MoveArmsToPregrasp(ActionLeaf):
-    """Both arms from wherever they are to the pre-grasp configuration of ``cls`` (jerk-limited)."""
+    """Every arm from wherever it is to the pre-grasp configuration of ``cls`` (jerk-limited).
+
+    Robot: ``arm_joint_names``, ``move_arm_joints`` with :data:`anticipate.robot.model.PREGRASP_JOINTS`.
+
+    Status: as :class:`ActionLeaf`; FAILURE ``no_pregrasp_configuration`` for an arm whose number
+    of joints has no predefined configuration, ``arm_motion_failed`` when the robot cancels.
+
+    Args:
+        name: Node name.
+        cls: The object class whose pre-grasp configuration to take.
+        config: Config.
+    """
 
     failure = "arm_motion_failed"
 
     def __init__(self, name: str = "Arms to pre-grasp", cls: ObjectClass | str = "table",
-                 config: Config | None = None):
+                 config: Config | None = None) -> None:
         super().__init__(name, config)
         self.cls = ObjectClass(cls)
 
@@ -134,7 +130,13 @@ class MoveArmsToPregrasp(ActionLeaf):
 
 
 class MoveArmsHome(ActionLeaf):
-    """Both arms to the home configuration."""
+    """Every arm to the home configuration (:data:`anticipate.robot.model.HOME_JOINTS`).
+
+    Robot: ``arm_joint_names``, ``move_arm_joints``.
+
+    Status: as :class:`ActionLeaf`; FAILURE ``no_pregrasp_configuration`` for an arm without a
+    predefined configuration, ``arm_motion_failed`` when the robot cancels.
+    """
 
     failure = "arm_motion_failed"
 
@@ -147,16 +149,26 @@ class MoveArmsHome(ActionLeaf):
 
 
 class ArmsStowed(RobotBehaviour):
-    """SUCCESS when both arms are within ``tolerance`` rad of home and no gripper holds anything
-    (the base may drive), else FAILURE. A task that failed half way (a release that timed out)
-    can leave the arms out over furniture; driving off would sweep it along.
+    """Condition: may the base drive? The arms are home and no gripper holds anything.
+
+    A task that failed half way (a release that timed out) can leave the arms out over
+    furniture; driving off would sweep it along.
+
+    Robot: ``arm_joint_names``, ``grasp_detected``, ``state().joint_positions``.
+
+    Status:
+        * SUCCESS: every arm joint within ``tolerance`` of home and every gripper empty.
+        * FAILURE: otherwise (no named failure: the caller stows the arms), also for an arm
+          without a predefined configuration or a joint the state does not report.
 
     Args:
-        tolerance: Largest joint difference from :data:`HOME_JOINTS`, rad.
+        name: Node name.
+        tolerance: Largest joint difference from the home configuration, rad.
+        config: Config.
     """
 
     def __init__(self, name: str = "Arms stowed?", tolerance: float = 0.1,
-                 config: Config | None = None):
+                 config: Config | None = None) -> None:
         super().__init__(name, config)
         self.tolerance = float(tolerance)
 
@@ -175,7 +187,7 @@ class ArmsStowed(RobotBehaviour):
         joints = self.robot.state().joint_positions
         worst = 0.0
         for arm, q in targets.items():
-            for name, value in zip(self.robot.arm_joint_names(arm), q):
+            for name, value in zip(self.robot.arm_joint_names(arm), q, strict=False):
                 worst = max(worst, abs(float(joints.get(name, np.nan)) - value))
         if not worst <= self.tolerance:  # NaN (a joint not reported) counts as not stowed
             self.feedback_message = f"arms {worst:.2f} rad from home"
@@ -188,13 +200,20 @@ class ReachGrasp(ActionLeaf):
     """Two-step Cartesian path to the perceived grasp poses (paper Sec. III-E).
 
     Per arm: first to the pre-grasp pose ``grasp.pregrasp_offset`` before the grasp along the
-    approach axis, then along that axis only to the grasp pose. Fails with ``no_grasp_poses``
-    without a perception, or with the robot's failure (``ik_unreachable``).
+    approach axis, then along that axis only to the grasp pose.
+
+    Blackboard: reads ``/task/perceived``.
+
+    Robot: ``move_arm_cartesian`` at ``grasp.cartesian_speed``.
+
+    Status: as :class:`ActionLeaf`; FAILURE ``no_grasp_poses`` without a perception or without a
+    grasp pose for an arm of this robot, the robot's failure (``ik_unreachable``) when the path
+    has no IK solution, ``reach_failed`` when the robot cancels.
     """
 
     failure = "reach_failed"
 
-    def __init__(self, name: str = "Reach grasp", config: Config | None = None):
+    def __init__(self, name: str = "Reach grasp", config: Config | None = None) -> None:
         super().__init__(name, config)
         self._bb = self.bb((Keys.PERCEIVED, Access.READ))
 
@@ -216,11 +235,22 @@ class RetractFromGrasp(ActionLeaf):
     """Placing is the grasp in reverse: from the grasp pose back along the approach axis.
 
     With ``lower`` (tables) the opened hands first move ``grasp.release_lower`` down.
+
+    Robot: ``state().ee_poses``, ``move_arm_cartesian`` at ``grasp.cartesian_speed``.
+
+    Status: as :class:`ActionLeaf`; FAILURE with the robot's failure (``ik_unreachable``), or
+    ``retract_failed`` when the robot cancels.
+
+    Args:
+        name: Node name.
+        config: Config.
+        lower: Move the opened hands down before retracting.
     """
 
     failure = "retract_failed"
 
-    def __init__(self, name: str = "Retract", config: Config | None = None, lower: bool = False):
+    def __init__(self, name: str = "Retract", config: Config | None = None,
+                 lower: bool = False) -> None:
         super().__init__(name, config)
         self.lower = lower
 
@@ -242,11 +272,21 @@ class RetractFromGrasp(ActionLeaf):
 
 
 class SetGrippers(ActionLeaf):
-    """Opens or closes both grippers."""
+    """Opens or closes every gripper.
+
+    Robot: ``set_grippers``.
+
+    Status: as :class:`ActionLeaf`; FAILURE with the robot's failure or ``gripper_failed``.
+
+    Args:
+        name: Node name.
+        closed: Close (True) or open (False).
+        config: Config.
+    """
 
     failure = "gripper_failed"
 
-    def __init__(self, name: str, closed: bool, config: Config | None = None):
+    def __init__(self, name: str, closed: bool, config: Config | None = None) -> None:
         super().__init__(name, config)
         self.closed = closed
 
@@ -255,7 +295,14 @@ class SetGrippers(ActionLeaf):
 
 
 class GraspDetected(RobotBehaviour):
-    """SUCCESS when every gripper holds the object, else FAILURE ``grasp_slipped``."""
+    """Condition: does every gripper hold the object?
+
+    Robot: ``grasp_detected``.
+
+    Status:
+        * SUCCESS: every gripper holds something (emits ``grasped``).
+        * FAILURE: ``grasp_slipped`` when a gripper is empty.
+    """
 
     def update(self) -> Status:
         empty = [arm for arm in self.robot.arms if not self.robot.grasp_detected(arm)]
@@ -267,22 +314,39 @@ class GraspDetected(RobotBehaviour):
 
 
 class EnableCompliance(RobotBehaviour):
-    """Arms to gravity compensation holding ``payload_kg`` (the robot's share of the table)."""
+    """Arms to gravity compensation holding ``payload_kg`` (the robot's share of the table).
+
+    Robot: ``set_compliance(True, payload)``.
+
+    Status:
+        * SUCCESS: at once.
+
+    Args:
+        name: Node name.
+        payload_kg: The payload, kg (None: half the table's mass).
+        config: Config.
+    """
 
     def __init__(self, name: str = "Compliance on", payload_kg: float | None = None,
-                 config: Config | None = None):
+                 config: Config | None = None) -> None:
         super().__init__(name, config)
         self.payload_kg = payload_kg
 
     def update(self) -> Status:
-        payload = 0.5 * self.config.carry.table_mass if self.payload_kg is None else self.payload_kg
+        payload = 0.5 * FURNITURE_MASS["table"] if self.payload_kg is None else self.payload_kg
         self.robot.set_compliance(True, payload)
         self.feedback_message = f"compliant, holding {payload:.1f} kg"
         return Status.SUCCESS
 
 
 class DisableCompliance(RobotBehaviour):
-    """Arms back to position control, holding the current configuration."""
+    """Arms back to position control, holding the current configuration.
+
+    Robot: ``set_compliance(False)``.
+
+    Status:
+        * SUCCESS: at once.
+    """
 
     def update(self) -> Status:
         self.robot.set_compliance(False)

@@ -5,7 +5,7 @@ What the leaf needs from perception is a :class:`PerceivedObject`: the object's 
 ``(robot, target, config) -> PerceivedObject | str``, returning a reason (str) when it sees nothing:
 
 - :func:`onboard_perception` (the default, the paper's): the head RGB-D frame through
-  :mod:`anticipate.perception.grasp`;
+  :func:`anticipate.perception.grasp.perceive_grasp`;
 - :func:`scene_model_perception`: the sensor network's estimate of the object (the scene model)
   with grasp poses from the object's box; used by the scripted test world, which renders nothing,
   and usable as a fallback on a robot without a head camera.
@@ -14,17 +14,20 @@ What the leaf needs from perception is a :class:`PerceivedObject`: the object's 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Callable, Union
+from typing import Protocol
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 from py_trees.common import Access, Status
 
+from anticipate.behaviors.common import Keys, RobotBehaviour
 from anticipate.config import Config
 from anticipate.geometry import angle_diff, se2_compose, se2_inverse, wrap_angle
+from anticipate.perception.grasp import perceive_grasp
+from anticipate.robot.interface import RobotInterface
 from anticipate.scene import ObjectClass, SceneObject
-
-from anticipate.behaviors.common import Keys, RobotBehaviour
 
 __all__ = ["PerceivedObject", "Perceiver", "grasp_frame", "box_grasp_poses", "scene_model_perception",
            "onboard_perception", "aligned_base_pose", "AlignAndPerceive"]
@@ -45,17 +48,21 @@ class PerceivedObject:
 
     object_id: str
     cls: ObjectClass
-    pose_in_base: np.ndarray
-    grasp_poses: dict[str, np.ndarray]
+    pose_in_base: NDArray[np.float64]
+    grasp_poses: dict[str, NDArray[np.float64]]
     stamp: float = 0.0
 
 
-Perceiver = Callable[..., Union[PerceivedObject, str]]
-"""``(robot, target, config, not_before=None) -> PerceivedObject | str`` (a reason when not
-perceived); ``not_before``: the earliest acceptable sensor stamp."""
+class Perceiver(Protocol):
+    """Where a :class:`PerceivedObject` comes from: ``(robot, target, config, not_before=None)``
+    gives the perception of ``target``, or the reason (str) it saw nothing; ``not_before`` is the
+    earliest acceptable sensor stamp."""
+
+    def __call__(self, robot: RobotInterface, target: SceneObject, config: Config,
+                 not_before: float | None = None) -> PerceivedObject | str: ...
 
 
-def grasp_frame(position, approach_yaw: float) -> np.ndarray:
+def grasp_frame(position: ArrayLike, approach_yaw: float) -> NDArray[np.float64]:
     """A ``(4, 4)`` grasp frame at ``position`` approaching horizontally along ``approach_yaw``.
 
     The convention of :mod:`anticipate.perception.grasp`: z = approach direction, y = finger
@@ -69,8 +76,10 @@ def grasp_frame(position, approach_yaw: float) -> np.ndarray:
     return T
 
 
-def box_grasp_poses(pose_in_base, size, cls: ObjectClass | str, arms=("left", "right"),
-                    table_spacing: float = 0.5, chair_spacing: float = 0.3) -> dict[str, np.ndarray]:
+def box_grasp_poses(pose_in_base: Sequence[float] | NDArray[np.float64], size: Sequence[float],
+                    cls: ObjectClass | str,
+                    arms: Sequence[str] = ("left", "right"), table_spacing: float = 0.5,
+                    chair_spacing: float = 0.3) -> dict[str, NDArray[np.float64]]:
     """Grasp poses on the object edge facing the robot, symmetric about the edge's centre.
 
     Tables: the end (short edge, along the table's x-axis) facing the robot, at tabletop height,
@@ -102,7 +111,7 @@ def box_grasp_poses(pose_in_base, size, cls: ObjectClass | str, arms=("left", "r
     return poses
 
 
-def scene_model_perception(robot, target: SceneObject, config: Config,
+def scene_model_perception(robot: RobotInterface, target: SceneObject, config: Config,
                            not_before: float | None = None) -> PerceivedObject | str:
     """The object as the sensor network's scene model has it, with :func:`box_grasp_poses`.
 
@@ -120,7 +129,7 @@ def scene_model_perception(robot, target: SceneObject, config: Config,
                            robot.now())
 
 
-def onboard_perception(robot, target: SceneObject, config: Config,
+def onboard_perception(robot: RobotInterface, target: SceneObject, config: Config,
                        not_before: float | None = None) -> PerceivedObject | str:
     """The paper's onboard perception: the head camera's RGB-D frame through
     :mod:`anticipate.perception.grasp` (object pose in ``base_link`` and two grasp poses).
@@ -140,12 +149,8 @@ def onboard_perception(robot, target: SceneObject, config: Config,
     if not_before is not None and frame.stamp < not_before - 1e-6:
         return f"waiting for a head camera frame taken after t = {not_before:.2f} s " \
                f"(newest at {frame.stamp:.2f} s)"
-    try:
-        from anticipate.perception import grasp as grasp_perception
-    except ImportError:
-        return "onboard grasp perception (anticipate.perception.grasp) is not available"
-    result = grasp_perception.perceive_grasp(frame, config.perception, cls=target.cls.value,
-                                             sizes={target.object_id: tuple(target.size)})
+    result = perceive_grasp(frame, config.perception, cls=target.cls.value,
+                            sizes={target.object_id: (target.size[0], target.size[1], target.size[2])})
     if result is None:
         return f"no {target.cls.value} in the head camera image"
     if result.object_hint and result.object_hint != target.object_id:
@@ -155,7 +160,7 @@ def onboard_perception(robot, target: SceneObject, config: Config,
                            robot.now())
 
 
-def aligned_base_pose(perceived: PerceivedObject, size, config: Config) -> np.ndarray:
+def aligned_base_pose(perceived: PerceivedObject, size: Sequence[float], config: Config) -> NDArray[np.float64]:
     """The ``base_link`` pose the base should move to so it faces the object squarely.
 
     Tables: ``grasp.align_distance`` before the end facing the robot, on the table's axis.
@@ -176,13 +181,22 @@ def aligned_base_pose(perceived: PerceivedObject, size, config: Config) -> np.nd
 class AlignAndPerceive(RobotBehaviour):
     """Perceive the task's object, re-align the base to it, perceive again (paper Sec. III-E).
 
-    Phases: perceive -> drive the base (a proportional controller on ``set_base_velocity``, at most
-    0.2 m/s) until within ``grasp.align_tolerance`` / ``grasp.align_yaw_tolerance`` of
-    :func:`aligned_base_pose` -> perceive again -> write ``/task/perceived``; SUCCESS.
+    Phases: perceive -> drive the base (a proportional controller, at most :attr:`MAX_SPEED`
+    and :attr:`MAX_TURN`) until within ``grasp.align_tolerance`` / ``grasp.align_yaw_tolerance``
+    of :func:`aligned_base_pose` (fixed in ``map`` from the first perception) -> perceive again,
+    from a frame taken after the base stopped -> write ``/task/perceived``.
 
-    Failures: ``object_unknown`` (``/task/object_id`` not in the scene model),
-    ``object_not_perceived`` (nothing seen for ``tree.perception_timeout``), ``align_failed``
-    (not aligned within ``tree.align_max_time``).
+    Blackboard: reads ``/task/object_id``; writes ``/task/perceived``.
+
+    Robot: ``scene_model().object``, ``state().pose``, ``set_base_velocity``, ``stop_base``, and
+    what the perceiver uses (:func:`onboard_perception`: ``rgbd``).
+
+    Status:
+        * RUNNING: while perceiving or aligning.
+        * SUCCESS: the second perception is on the blackboard.
+        * FAILURE: ``object_not_perceived`` (nothing seen for ``tree.perception_timeout``, also
+          when ``/task/object_id`` is not in the scene model), ``align_failed`` (not aligned
+          within ``tree.align_max_time``).
 
     Args:
         name: Node name.
@@ -191,18 +205,21 @@ class AlignAndPerceive(RobotBehaviour):
     """
 
     MAX_SPEED = 0.2
+    """Alignment speed limit, m/s."""
     MAX_TURN = 0.4
+    """Alignment turn rate limit, rad/s."""
     GAIN = 1.5
+    """Proportional gain of the alignment, 1/s."""
 
     def __init__(self, name: str = "Align and perceive", config: Config | None = None,
-                 perceive: Perceiver | None = None):
+                 perceive: Perceiver | None = None) -> None:
         super().__init__(name, config)
         self.perceive = perceive or onboard_perception
         self._bb = self.bb((Keys.OBJECT_ID, Access.READ), (Keys.PERCEIVED, Access.WRITE))
         self._phase = "perceive"
         self._start = 0.0
         self._phase_start = 0.0
-        self._target_pose_map: np.ndarray | None = None
+        self._target_pose_map: NDArray[np.float64] | None = None
 
     def initialise(self) -> None:
         super().initialise()
@@ -235,16 +252,19 @@ class AlignAndPerceive(RobotBehaviour):
                 x, y, th = result.pose_in_base
                 self.feedback_message = f"{result.object_id} at ({x:.2f}, {y:.2f}) m in base_link"
                 return Status.SUCCESS
-            size = self.robot.scene_model().object(result.object_id).size
+            seen = self.robot.scene_model().object(result.object_id)
+            assert seen is not None  # the perceiver was given it from the scene model
             self._target_pose_map = se2_compose(self.robot.state().pose,
-                                                aligned_base_pose(result, size, self.config))
+                                                aligned_base_pose(result, seen.size, self.config))
             self._phase = "align"
             self._phase_start = now
         # align: drive toward the aligned pose (fixed in map from the first perception)
+        target = self._target_pose_map
+        assert target is not None  # set with the "align" phase
         pose = self.robot.state().pose
-        err = se2_compose(se2_inverse(pose), self._target_pose_map)
+        err = se2_compose(se2_inverse(pose), target)
         dist = float(np.hypot(err[0], err[1]))
-        dyaw = float(angle_diff(self._target_pose_map[2], pose[2]))
+        dyaw = float(angle_diff(target[2], pose[2]))
         g = self.config.grasp
         if dist < g.align_tolerance and abs(dyaw) < g.align_yaw_tolerance:
             self.robot.stop_base()
@@ -265,5 +285,5 @@ class AlignAndPerceive(RobotBehaviour):
         return Status.RUNNING
 
     def terminate(self, new_status: Status) -> None:
-        if self.robot is not None and self._phase == "align":
+        if self.has_robot and self._phase == "align":
             self.robot.stop_base()

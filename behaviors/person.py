@@ -5,29 +5,38 @@ from __future__ import annotations
 import numpy as np
 from py_trees.common import Access, Status
 
-from anticipate.config import Config
-
 from anticipate.behaviors.common import Keys, RobotBehaviour
+from anticipate.config import Config
+from anticipate.control.pickup import select_person
 
 __all__ = ["WaitForPerson"]
 
 
 class WaitForPerson(RobotBehaviour):
-    """RUNNING until a tracked person stands within ``pickup.tau_p`` of the area's centre.
+    """Waits until a tracked person stands within ``pickup.tau_p`` of the area's centre.
 
-    The same selection as Algorithm 2, line 3 (the person closest to the area's centre). Writes
-    ``/task/person_id``. Fails with ``person_never_came`` after ``timeout`` seconds
-    (default ``tree.person_wait_timeout``).
+    The same selection as Algorithm 2, line 3 (the person closest to the area's centre,
+    :func:`anticipate.control.pickup.select_person`).
+
+    Blackboard: reads ``area_key``; writes ``/task/person_id``.
+
+    Robot: ``scene_model().persons``.
+
+    Status:
+        * RUNNING: while nobody is near the area.
+        * SUCCESS: a person is within ``pickup.tau_p`` of its centre.
+        * FAILURE: ``no_pickup_area`` (``area_key`` unset), ``person_never_came`` after
+          ``timeout`` seconds.
 
     Args:
         name: Node name.
         area_key: Blackboard key of the pickup :class:`~anticipate.scene.Area`.
         config: Config.
-        timeout: Seconds to wait.
+        timeout: Seconds to wait (default ``tree.person_wait_timeout``).
     """
 
     def __init__(self, name: str = "Wait for person", area_key: str = Keys.TABLE_AREA,
-                 config: Config | None = None, timeout: float | None = None):
+                 config: Config | None = None, timeout: float | None = None) -> None:
         super().__init__(name, config)
         self.area_key = area_key
         self.timeout = timeout
@@ -39,8 +48,6 @@ class WaitForPerson(RobotBehaviour):
         self._start = self.now()
 
     def update(self) -> Status:
-        from anticipate.control.pickup import select_person
-
         area = self.get(self._bb, self.area_key)
         if area is None:
             return self.fail("no_pickup_area", f"{self.area_key} is not set")

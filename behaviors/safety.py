@@ -1,15 +1,16 @@
-"""The safety guard: the robot never moves on stale state (SPEC section 12)."""
+"""The safety guard: the robot never moves on a stale pose."""
 
 from __future__ import annotations
 
-import typing
+from collections.abc import Iterator
+from typing import Any
 
 import py_trees
 from py_trees.common import Access, Status
 
-from anticipate.config import Config
-
 from anticipate.behaviors.common import Keys
+from anticipate.config import Config
+from anticipate.robot.interface import RobotInterface
 
 __all__ = ["SafetyGuard"]
 
@@ -21,21 +22,45 @@ class SafetyGuard(py_trees.decorators.Decorator):
     passed on. Stale (older than ``safety.stale_state_timeout``): the base is stopped, the child is
     NOT ticked (it keeps its state and resumes when the pose is fresh again) and the guard returns
     RUNNING; stale for longer than ``tree.stale_state_abort``: the child is stopped (its actions
-    cancelled) and the guard FAILS with ``stale_state``.
+    cancelled) and the guard fails.
+
+    Blackboard: writes ``/mission/failure`` and ``/mission/failure_message`` on the abort.
+
+    Robot: ``now``, ``state().pose_stamp``, ``stop_base`` while stale.
+
+    Status:
+        * the child's status while the pose is fresh;
+        * RUNNING: stale, for up to ``tree.stale_state_abort``;
+        * FAILURE: ``stale_state`` after that.
+
+    Args:
+        name: Node name.
+        child: The guarded subtree.
+        config: Config (a ``config=`` given to the tree's setup replaces it).
     """
 
-    def __init__(self, name: str, child: py_trees.behaviour.Behaviour, config: Config | None = None):
+    def __init__(self, name: str, child: py_trees.behaviour.Behaviour,
+                 config: Config | None = None) -> None:
         super().__init__(name=name, child=child)
         self.config = config or Config()
-        self.robot = None
+        self._robot: RobotInterface | None = None
         self._stale_since: float | None = None
         self._bb = self.attach_blackboard_client(name=f"{name}/mission")
         self._bb.register_key(Keys.FAILURE, access=Access.WRITE)
         self._bb.register_key(Keys.FAILURE_MESSAGE, access=Access.WRITE)
 
-    def setup(self, **kwargs: typing.Any) -> None:
+    @property
+    def robot(self) -> RobotInterface:
+        """The robot the tree's setup handed over (RuntimeError before)."""
+        if self._robot is None:
+            raise RuntimeError(f"{self.name!r} has no robot: call py_trees.trees.setup(root, robot=...) "
+                               "before ticking")
+        return self._robot
+
+    def setup(self, **kwargs: Any) -> None:
+        """Takes ``robot`` (required to tick) and optionally ``config`` from the tree's setup."""
         if kwargs.get("robot") is not None:
-            self.robot = kwargs["robot"]
+            self._robot = kwargs["robot"]
         if kwargs.get("config") is not None:
             self.config = kwargs["config"]
 
@@ -52,7 +77,7 @@ class SafetyGuard(py_trees.decorators.Decorator):
             self._stale_since = now
         return max(age, now - self._stale_since)
 
-    def tick(self) -> typing.Iterator[py_trees.behaviour.Behaviour]:
+    def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:
         if self.status != Status.RUNNING:
             self.initialise()
         stale_for = self._stale_for()

@@ -8,9 +8,10 @@ point cloud to its local cost map as one more obstacle source beside the laser s
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from anticipate.config import Alg1Config
 from anticipate.scene import ROOT_KEYPOINTS, Person
@@ -117,9 +118,9 @@ class _Tracks:
             self._vel_var = np.array([_xy_variance(p.velocity_cov) for p in self.persons])
         return self._vel_var
 
-    def subset(self, keep: np.ndarray) -> "_Tracks":
+    def subset(self, keep: np.ndarray) -> _Tracks:
         out = object.__new__(_Tracks)
-        out.persons = [p for p, k in zip(self.persons, keep) if k]
+        out.persons = [p for p, k in zip(self.persons, keep, strict=True) if k]
         out.keypoints = self.keypoints[keep]
         out.velocity = self.velocity[keep]
         out.stamp = self.stamp[keep]
@@ -154,14 +155,14 @@ def _reference_time(persons: Sequence[Person], now: float | None) -> float:
     return max(stamps) if stamps else 0.0
 
 
-def _finite_pose(robot_pose) -> np.ndarray | None:
+def _finite_pose(robot_pose: ArrayLike) -> NDArray[np.float64] | None:
     pose = np.asarray(robot_pose, dtype=float).reshape(-1)
     if pose.shape != (3,) or not np.all(np.isfinite(pose)):
         return None
     return pose
 
 
-def filter_outlier(persons: Sequence[Person], robot_pose, cfg: Alg1Config,
+def filter_outlier(persons: Sequence[Person], robot_pose: ArrayLike, cfg: Alg1Config,
                    now: float | None = None) -> list[Person]:
     """Algorithm 1, line 2: the tracks worth predicting.
 
@@ -182,7 +183,7 @@ def filter_outlier(persons: Sequence[Person], robot_pose, cfg: Alg1Config,
     if pose is None or len(persons) == 0:
         return []
     keep = _usable_mask(_Tracks(persons), pose[:2], cfg, _reference_time(persons, now))
-    return [p for p, k in zip(persons, keep) if k]
+    return [p for p, k in zip(persons, keep, strict=True) if k]
 
 
 def _sanitised_velocity(person: Person) -> np.ndarray | None:
@@ -192,7 +193,7 @@ def _sanitised_velocity(person: Person) -> np.ndarray | None:
     return v[:2]
 
 
-def _xy_variance(cov) -> float:
+def _xy_variance(cov: ArrayLike) -> float:
     c = np.asarray(cov, dtype=float)
     if c.shape != (3, 3) or not np.all(np.isfinite(c[:2, :2])):
         return 0.0
@@ -200,13 +201,18 @@ def _xy_variance(cov) -> float:
 
 
 def inflation_radii(persons: Sequence[Person], steps: np.ndarray, cfg: Alg1Config) -> np.ndarray:
-    """Safety margin ``(P, S)`` per person and prediction step.
+    r"""Safety margin ``(P, S)`` per person and prediction step.
 
-    Without ``cfg.covariance_inflation`` this is ``cfg.safety_margin`` everywhere. With it (beyond
-    the paper), the margin grows with the track's predicted position uncertainty under the
-    constant-velocity model: sigma(dt)^2 = tr_xy(P_pos + dt^2 P_vel) / 2, r(dt) = r0 + z sigma(dt),
-    capped at ``cfg.max_inflation`` (and never below r0). Unknown or invalid covariances count
-    as zero. The trace is rotation invariant, so the ``map`` covariance serves in ``base_link``.
+    Without ``cfg.covariance_inflation`` this is ``cfg.safety_margin`` :math:`r_0` everywhere.
+    With it (beyond the paper), the margin grows with the track's predicted position uncertainty
+    under the constant-velocity model:
+
+    .. math:: \sigma(\Delta t)^2 = \tfrac{1}{2}\operatorname{tr}_{xy}\big(P_{pos} + \Delta t^2 P_{vel}\big),
+              \qquad r(\Delta t) = \operatorname{clip}\big(r_0 + z\,\sigma(\Delta t),\; r_0,\; \max(r_0, r_{max})\big)
+
+    with :math:`z` = ``cfg.covariance_z`` and :math:`r_{max}` = ``cfg.max_inflation``. Unknown or
+    invalid covariances count as zero. The trace is rotation invariant, so the ``map``
+    covariance serves in ``base_link``.
     """
     if len(persons) == 0:
         return np.zeros((0, len(steps)))
@@ -225,9 +231,9 @@ def _radii(pos_var: np.ndarray, vel_var: np.ndarray, steps: np.ndarray,
     return np.clip(grown, r0, max(r0, float(cfg.max_inflation)))
 
 
-def anticipatory_cost_points(persons: Sequence[Person], robot_pose, cfg: Alg1Config,
-                             now: float | None = None) -> np.ndarray:
-    """Algorithm 1 (paper Sec. III-C), lines 1-11: the virtual point cloud in ``base_link``.
+def anticipatory_cost_points(persons: Sequence[Person], robot_pose: ArrayLike, cfg: Alg1Config,
+                             now: float | None = None) -> NDArray[np.float64]:
+    r"""Algorithm 1 (paper Sec. III-C), lines 1-11: the virtual point cloud in ``base_link``.
 
     - line 1: start from an empty set of predicted keypoints;
     - line 2: ``filter_outlier`` removes far-away, incomplete and stale tracks;
@@ -238,6 +244,16 @@ def anticipatory_cost_points(persons: Sequence[Person], robot_pose, cfg: Alg1Con
     - line 10: ``inflate_and_proj_to_ground``: each predicted keypoint becomes its centre plus a
       ring of ``inflation_samples`` points at the safety margin r, all at height ``ground_z``;
     - line 11 (publishing) is the caller's: hand the result to the robot's local cost map.
+
+    For keypoint :math:`k` of a track with root velocity :math:`v` (both in ``map``), robot pose
+    :math:`(x_r, \theta_r)`, step :math:`\Delta t` and ring point :math:`j` of :math:`n`:
+
+    .. math:: p = R(-\theta_r)\,(k_{xy} - x_r) + \Delta t\, R(-\theta_r)\, v_{xy}
+              + r(\Delta t) \begin{pmatrix} \cos(2\pi j / n) \\ \sin(2\pi j / n) \end{pmatrix},
+              \qquad p_z = z_{ground}
+
+    (the ring's centre point is :math:`p` without the last term; :math:`r` from
+    :func:`inflation_radii`).
 
     Vectorised over persons x keypoints x steps x ring (no Python loop over points). NaN keypoints
     are dropped; a track whose velocity is not finite contributes its current keypoints only.
@@ -294,12 +310,13 @@ def anticipatory_cost_points(persons: Sequence[Person], robot_pose, cfg: Alg1Con
     return out[keep].reshape(-1, 3)
 
 
-def naive_anticipatory_cost_points(persons: Sequence[Person], robot_pose, cfg: Alg1Config,
-                                   now: float | None = None) -> np.ndarray:
-    """Algorithm 1 written as the paper's loops, one point at a time (reference and benchmark).
+def naive_anticipatory_cost_points(persons: Sequence[Person], robot_pose: ArrayLike, cfg: Alg1Config,
+                                   now: float | None = None) -> NDArray[np.float64]:
+    """A reference for :func:`anticipatory_cost_points`, not a second home of Algorithm 1: the
+    paper's loops, one point at a time.
 
-    Gives the same points in the same order as :func:`anticipatory_cost_points`; only the
-    benchmark's speed-up ratio and the equality test use it.
+    Gives the same points in the same order; only the benchmark's speed-up ratio and the
+    equality test use it, the robot never does.
     """
     valid_persons = filter_outlier(persons, robot_pose, cfg, now)
     x, y, th = (float(v) for v in np.asarray(robot_pose, dtype=float).reshape(-1)) \

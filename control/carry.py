@@ -1,4 +1,4 @@
-"""Compliant collaborative carrying with goal anticipation (paper Sec. III-D, Algorithm 3).
+r"""Compliant collaborative carrying with goal anticipation (paper Sec. III-D, Algorithm 3).
 
 While robot and person carry a table, the robot's arms are compliant (gravity compensation holding
 the table's weight); the person moves the robot's end-effectors through the table. The base follows
@@ -7,37 +7,34 @@ table on the anticipated layout slot (see :mod:`anticipate.control.placement` fo
 
 :func:`compliant_carry_velocity` is one pass of the loop body (lines 4-23), a pure function.
 :class:`CarryController` wraps it with the state a behavior needs: the look-at target (line 3),
-detection of a partner who lets go, latching of the reached state, and acceleration-limited
-smoothing of the command. Pure: numpy and :mod:`anticipate` core types.
+the partner who lets go, latching of the reached state, and acceleration-limited smoothing of the
+command. Where the held object sits and whether the partner holds it:
+:mod:`anticipate.control.carried_object`. Pure: numpy and :mod:`anticipate` core types.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Mapping, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from anticipate.config import CarryConfig
-from anticipate.geometry import angle_diff, rotate_vectors, wrap_angle
-from anticipate.scene import Person
-
-WRIST_KEYPOINTS = (9, 10)
-"""COCO indices of the left and right wrists."""
+from anticipate.geometry import angle_diff, clip_planar_velocity, rotate_vectors
 
 __all__ = [
+    "ArmPositions",
     "CarryCommand",
     "CarryStep",
     "CarryController",
     "ee_displacement",
-    "clip_velocity",
     "compliant_carry_velocity",
-    "partner_holds_table",
-    "held_object_offset",
-    "table_offset_from_grasps",
 ]
 
-ArmPositions = Mapping[str, Sequence[float]] | Sequence[Sequence[float]] | np.ndarray
+ArmPositions = (Mapping[str, NDArray[np.float64] | Sequence[float]] | Sequence[Sequence[float]]
+                | NDArray[np.float64])
+"""End-effector positions in ``base_link``: by arm (``arm -> (3,)``) or an ``(n_arms, 2|3)`` array."""
 
 
 @dataclass(frozen=True)
@@ -55,16 +52,17 @@ class CarryCommand:
         reached: True on the ``reached`` branch.
     """
 
-    velocity: np.ndarray
+    velocity: NDArray[np.float64]
     branch: str
-    dx_ee: np.ndarray
-    dx_goal: np.ndarray
+    dx_ee: NDArray[np.float64]
+    dx_goal: NDArray[np.float64]
     dth: float
     reached: bool = False
 
 
-def _as_arm_array(positions: ArmPositions, keys: Sequence[str] | None) -> np.ndarray:
+def _as_arm_array(positions: ArmPositions, keys: Sequence[str] | None) -> NDArray[np.float64]:
     if isinstance(positions, Mapping):
+        assert keys is not None  # ee_displacement passes the arms of both mappings
         return np.array([np.asarray(positions[k], dtype=float)[:3] for k in keys], dtype=float)
     arr = np.asarray(positions, dtype=float)
     if arr.ndim == 1:
@@ -72,7 +70,7 @@ def _as_arm_array(positions: ArmPositions, keys: Sequence[str] | None) -> np.nda
     return arr
 
 
-def ee_displacement(ee_init: ArmPositions, ee_now: ArmPositions) -> np.ndarray | None:
+def ee_displacement(ee_init: ArmPositions, ee_now: ArmPositions) -> NDArray[np.float64] | None:
     """Mean over the arms of ``x_ee - x_ee,init`` in ``base_link`` (Algorithm 3, line 4).
 
     Accepts mappings ``arm -> (3,)`` (arms present in both are used) or arrays ``(n_arms, 2|3)``.
@@ -100,19 +98,8 @@ def ee_displacement(ee_init: ArmPositions, ee_now: ArmPositions) -> np.ndarray |
     return d if d.shape[0] == 3 else np.array([d[0], d[1], 0.0])
 
 
-def clip_velocity(v: np.ndarray, max_lin: float, max_rot: float) -> np.ndarray:
-    """Scales ``(v_x, v_y)`` to at most ``max_lin`` (keeping its direction), clips ``omega``."""
-    out = np.asarray(v, dtype=float).copy()
-    speed = float(np.hypot(out[0], out[1]))
-    if speed > max_lin > 0.0:
-        out[:2] *= max_lin / speed
-    elif max_lin <= 0.0:
-        out[:2] = 0.0
-    out[2] = float(np.clip(out[2], -max_rot, max_rot))
-    return out
-
-
-def _zero_command(branch: str, dx_ee=None, dx_goal=None, dth: float = 0.0,
+def _zero_command(branch: str, dx_ee: NDArray[np.float64] | None = None,
+                  dx_goal: NDArray[np.float64] | None = None, dth: float = 0.0,
                   reached: bool = False) -> CarryCommand:
     return CarryCommand(np.zeros(3), branch,
                         np.zeros(2) if dx_ee is None else np.asarray(dx_ee, float)[:2].copy(),
@@ -120,10 +107,33 @@ def _zero_command(branch: str, dx_ee=None, dx_goal=None, dth: float = 0.0,
                         float(dth), reached)
 
 
-def compliant_carry_velocity(ee_init: ArmPositions, ee_now: ArmPositions, robot_pose,
-                             goal_pose, cfg: CarryConfig, *,
-                             use_goal: bool = True) -> CarryCommand:
-    """Collaborative carrying and goal anticipation: Algorithm 3, lines 4-23.
+def compliant_carry_velocity(ee_init: ArmPositions, ee_now: ArmPositions,
+                             robot_pose: ArrayLike | None, goal_pose: ArrayLike | None,
+                             cfg: CarryConfig, *, use_goal: bool = True) -> CarryCommand:
+    r"""Collaborative carrying and goal anticipation: Algorithm 3, lines 4-23.
+
+    With the mean hand displacement :math:`(\Delta x, \Delta y)` in ``base_link`` (line 4),
+    the goal :math:`\Delta x_g = R(-\theta_r)(x_{goal} - x_r)`, :math:`\Delta\theta =
+    \operatorname{wrap}(\theta_{goal} - \theta_r)` (lines 5-6) and :math:`[\cdot]` the indicator:
+
+    .. math::
+
+        f = [|\Delta x| > \tau_{ee}], \qquad s = [|\Delta y| > \tau_{ee}]
+
+        v_{ee} = \big(k_{e,lin}\,\Delta x\,f,\;\; k_{e,lin}\,\Delta y\,s\,(1 - f),\;\;
+                 k_{e,rot}\,\Delta y\,s\,f\big) \qquad \text{(lines 11-17)}
+
+        v_a = \big(k_{a,lin}\,\Delta x_g,\;\; k_{a,rot}\,\Delta\theta\big)
+              \qquad \text{(lines 18-19)}
+
+        v_r = \begin{cases} v_{ee} + v_a & \lVert \Delta x_g \rVert > \tau_{direct}
+              \ \text{or}\ f \quad \text{(line 21)} \\
+              k_{direct}\, v_a & \text{otherwise} \quad \text{(line 23)} \end{cases}
+
+    :math:`v_r` is zero when :math:`\lVert \Delta x_g \rVert < \tau_{goal}` and (beyond the
+    paper) :math:`|\Delta\theta| < \tau_{goal,yaw}` (lines 8-10), and is clipped to the carry
+    limits (:func:`anticipate.geometry.clip_planar_velocity`). Without the goal the command is
+    :math:`v_{ee}` alone.
 
     Args:
         ee_init: End-effector positions in ``base_link`` when the compliant carry started.
@@ -132,8 +142,8 @@ def compliant_carry_velocity(ee_init: ArmPositions, ee_now: ArmPositions, robot_
         goal_pose: Robot goal pose in ``map`` from ``update_goal`` (line 2); ignored (may be None)
             with ``use_goal=False``.
         cfg: Thresholds, gains and limits.
-        use_goal: False gives the baseline of SPEC section 5: no goal term, no direct approach,
-            no goal-reached stop (the person decides where the table goes).
+        use_goal: False gives the baseline: no goal term, no direct approach, no goal-reached
+            stop (the person decides where the table goes).
 
     Returns:
         The command; see :class:`CarryCommand` for the branches.
@@ -176,7 +186,7 @@ def compliant_carry_velocity(ee_init: ArmPositions, ee_now: ArmPositions, robot_
 
     if not use_goal:
         branch = "guided" if np.any(v_ee != 0.0) else "idle"
-        return CarryCommand(clip_velocity(v_ee, cfg.max_lin, cfg.max_rot), branch,
+        return CarryCommand(clip_planar_velocity(v_ee, cfg.max_lin, cfg.max_rot), branch,
                             d_ee[:2].copy(), dx_goal, dth)
 
     # Lines 18-19: velocity toward the anticipated goal.
@@ -187,125 +197,8 @@ def compliant_carry_velocity(ee_init: ArmPositions, ee_now: ArmPositions, robot_
         v_r, branch = v_ee + v_a, "guided"  # line 21
     else:
         v_r, branch = cfg.k_direct * v_a, "direct"  # line 23
-    return CarryCommand(clip_velocity(v_r, cfg.max_lin, cfg.max_rot), branch,
+    return CarryCommand(clip_planar_velocity(v_r, cfg.max_lin, cfg.max_rot), branch,
                         d_ee[:2].copy(), dx_goal, dth)
-
-
-def held_object_offset(offset, ee_init: ArmPositions, ee_now: ArmPositions) -> np.ndarray | None:
-    """The held object's pose in ``base_link`` now, from where the compliant hands moved it.
-
-    The object is rigid in the grippers: the planar rigid motion that takes the hands from their
-    positions at the start of the carry (``x_ee,init``) to where they are now moves the object's
-    pose ``offset`` (measured at the grasp) the same way. Two hands give the rotation (the line
-    between them); one hand gives a translation only.
-
-    Args:
-        offset: ``(x, y, theta)`` of the object in ``base_link`` at the start of the carry.
-        ee_init: Hand positions then (mapping ``arm -> (3,)``).
-        ee_now: Hand positions now.
-
-    Returns:
-        ``(x, y, theta)``, or None for malformed or NaN input.
-    """
-    off = np.asarray(offset, dtype=float)
-    if off.shape != (3,) or not np.all(np.isfinite(off)):
-        return None
-    try:
-        if isinstance(ee_init, Mapping) and isinstance(ee_now, Mapping):
-            keys = sorted(set(ee_init) & set(ee_now))
-            a = np.array([np.asarray(ee_init[k], dtype=float)[:2] for k in keys])
-            b = np.array([np.asarray(ee_now[k], dtype=float)[:2] for k in keys])
-        else:
-            a = np.asarray(ee_init, dtype=float)[:, :2]
-            b = np.asarray(ee_now, dtype=float)[:, :2]
-    except (TypeError, ValueError, KeyError, IndexError):
-        return None
-    if a.shape != b.shape or a.shape[0] == 0 or not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
-        return None
-    ca, cb = a.mean(axis=0), b.mean(axis=0)
-    rot = 0.0
-    if a.shape[0] >= 2:
-        da, db = a[-1] - a[0], b[-1] - b[0]
-        if np.hypot(*da) > 1e-3 and np.hypot(*db) > 1e-3:
-            rot = float(angle_diff(np.arctan2(db[1], db[0]), np.arctan2(da[1], da[0])))
-    c, s = np.cos(rot), np.sin(rot)
-    r = off[:2] - ca
-    xy = cb + np.array([c * r[0] - s * r[1], s * r[0] + c * r[1]])
-    return np.array([xy[0], xy[1], float(wrap_angle(off[2] + rot))])
-
-
-def table_offset_from_grasps(grasp_poses: Mapping[str, np.ndarray], table_length: float,
-                             inset: float) -> np.ndarray | None:
-    """The table's pose in ``base_link`` from its perceived grasp poses on the near end edge.
-
-    Onboard perception fits the near edge well, but the table's centre from the visible top
-    is biased when the far end is out of view or hidden (by the person holding it): the centre
-    is ``table_length / 2`` beyond the near edge along the grasps' approach, the grasp points
-    sitting ``inset`` inside the edge.
-
-    Args:
-        grasp_poses: By arm, ``(4, 4)`` grasp frames (z = approach direction).
-        table_length: Known length of the table, m.
-        inset: Grasp points' distance inside the near edge, m.
-
-    Returns:
-        ``(x, y, theta)`` (theta: the approach direction), or None without two finite grasps.
-    """
-    try:
-        frames = [np.asarray(T, dtype=float) for T in grasp_poses.values()]
-    except (AttributeError, TypeError, ValueError):
-        return None
-    frames = [T for T in frames if T.shape == (4, 4) and np.all(np.isfinite(T))]
-    if len(frames) < 2 or not (np.isfinite(table_length) and table_length > 0):
-        return None
-    mid = np.mean([T[:2, 3] for T in frames], axis=0)
-    approach = np.mean([T[:2, 2] for T in frames], axis=0)
-    norm = float(np.hypot(*approach))
-    if norm < 1e-6:
-        return None
-    approach /= norm
-    centre = mid + (0.5 * table_length - inset) * approach
-    return np.array([centre[0], centre[1], float(np.arctan2(approach[1], approach[0]))])
-
-
-def partner_holds_table(persons: Sequence[Person], table_pose, table_length: float, robot_xy,
-                        max_dist: float = 0.35, occluded_within: float | None = None) -> bool:
-    """Whether some person holds the table's far end (the end away from the robot).
-
-    From the scene model alone: a person's wrist keypoint within ``max_dist`` (in the ground
-    plane) of the midpoint of the far end edge. This is how the robot notices, beyond its own
-    hands, that the co-carrier let go and walked off.
-
-    Args:
-        persons: Tracked persons (map frame keypoints).
-        table_pose: ``(x, y, theta)`` of the carried table.
-        table_length: Its length along x, m.
-        robot_xy: The robot's position.
-        max_dist: Wrist to edge tolerance, m.
-        occluded_within: With a distance, a person whose root stands within it of the far end
-            but whose wrists the cameras do not see (occluded by the table or the robot: NaN
-            keypoints) counts as holding: a hidden hand is not a hand that let go.
-    """
-    pose = np.asarray(table_pose, dtype=float)
-    rxy = np.asarray(robot_xy, dtype=float)[:2]
-    if pose.shape != (3,) or not (np.all(np.isfinite(pose)) and np.all(np.isfinite(rxy))):
-        return False
-    axis = np.array([np.cos(pose[2]), np.sin(pose[2])])
-    ends = [pose[:2] + 0.5 * table_length * axis, pose[:2] - 0.5 * table_length * axis]
-    far = max(ends, key=lambda e: float(np.hypot(*(e - rxy))))
-    for person in persons:
-        kp = np.asarray(person.keypoints, dtype=float)
-        if kp.ndim != 2 or kp.shape[0] <= max(WRIST_KEYPOINTS):
-            continue
-        wrists = kp[list(WRIST_KEYPOINTS), :2]
-        wrists = wrists[np.all(np.isfinite(wrists), axis=1)]
-        if len(wrists) and float(np.min(np.hypot(*(wrists - far).T))) <= max_dist:
-            return True
-        if occluded_within is not None and not len(wrists):
-            root = np.asarray(person.root, dtype=float)[:2]
-            if np.all(np.isfinite(root)) and float(np.hypot(*(root - far))) <= occluded_within:
-                return True
-    return False
 
 
 @dataclass
@@ -324,10 +217,10 @@ class CarryStep:
         unloaded_for: How long the hands have been without their load, s.
     """
 
-    velocity: np.ndarray
+    velocity: NDArray[np.float64]
     state: str
     command: CarryCommand | None
-    look_at: np.ndarray | None
+    look_at: NDArray[np.float64] | None
     unloaded_for: float = 0.0
 
 
@@ -349,7 +242,7 @@ class CarryController:
     ee_init: ArmPositions | None = field(default=None, init=False)
     state: str = field(default="idle", init=False)
     _last_t: float | None = field(default=None, init=False)
-    _last_v: np.ndarray = field(default_factory=lambda: np.zeros(3), init=False)
+    _last_v: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3), init=False)
     _unloaded_since: float | None = field(default=None, init=False)
 
     def start(self, ee_init: ArmPositions, t: float) -> None:
@@ -361,7 +254,14 @@ class CarryController:
         self._last_v = np.zeros(3)
         self._unloaded_since = None
 
-    def _smooth(self, target: np.ndarray, t: float) -> np.ndarray:
+    def _smooth(self, target: NDArray[np.float64], t: float) -> NDArray[np.float64]:
+        r"""The command moved from the last one toward ``target`` by at most the acceleration
+        limits over the time since, then clipped to the carry limits:
+
+        .. math:: \Delta v_{xy} \leftarrow \Delta v_{xy}
+                  \min\!\Big(1, \frac{a_{lin}\,\Delta t}{\lVert \Delta v_{xy} \rVert}\Big),
+                  \qquad |\Delta\omega| \le a_{rot}\,\Delta t
+        """
         dt = 0.0 if self._last_t is None else max(0.0, t - self._last_t)
         dv = target - self._last_v
         max_dv_lin = self.cfg.max_lin_acc * dt
@@ -369,16 +269,16 @@ class CarryController:
         if lin > max_dv_lin:
             dv[:2] *= (max_dv_lin / lin) if lin > 0 else 0.0
         dv[2] = float(np.clip(dv[2], -self.cfg.max_rot_acc * dt, self.cfg.max_rot_acc * dt))
-        return clip_velocity(self._last_v + dv, self.cfg.max_lin, self.cfg.max_rot)
+        return clip_planar_velocity(self._last_v + dv, self.cfg.max_lin, self.cfg.max_rot)
 
-    def _stop(self, t: float) -> np.ndarray:
+    def _stop(self, t: float) -> NDArray[np.float64]:
         self._last_t = t
         self._last_v = np.zeros(3)
         return np.zeros(3)
 
-    def step(self, t: float, ee_now: ArmPositions, robot_pose, goal_pose=None,
-             grasp_ok: bool = True, partner_holding: bool = True,
-             partner_done: bool = False) -> CarryStep:
+    def step(self, t: float, ee_now: ArmPositions, robot_pose: ArrayLike | None,
+             goal_pose: ArrayLike | None = None, grasp_ok: bool = True,
+             partner_holding: bool = True, partner_done: bool = False) -> CarryStep:
         """One tick.
 
         Args:
@@ -387,7 +287,8 @@ class CarryController:
             robot_pose: Robot pose in ``map``.
             goal_pose: Robot goal pose in ``map`` (from ``update_goal``); None for the baseline.
             grasp_ok: Both grippers still hold the object.
-            partner_holding: The co-carrier holds its end (e.g. :func:`partner_holds_table`).
+            partner_holding: The co-carrier holds its end (e.g.
+                :func:`anticipate.control.carried_object.partner_holds_table`).
             partner_done: The partner signalled that it set its end down (baseline touchscreen).
         """
         t = float(t)

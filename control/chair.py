@@ -7,15 +7,17 @@ facing the chair, so the chair moves rigidly with the base while grasped::
         robot ->|backrest| seat  ->  +x of the chair
         x_r = x_c - standoff * (cos th_c, sin th_c),  theta_r = th_c
 
-No compliance (SPEC section 5): a proportional omnidirectional controller with limits drives the
-robot pose that puts the chair on its slot, with a slower final approach. Pure: numpy only.
+No compliance: a proportional omnidirectional controller with limits drives the robot pose that
+puts the chair on its slot, with a slower final approach. Pure: numpy only.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from anticipate.config import ChairConfig
 from anticipate.geometry import angle_diff, rotate_vectors, wrap_angle
@@ -36,30 +38,41 @@ class ChairCommand:
         phase: ``"reached"``, ``"fine"`` (final approach), ``"coarse"``, or ``"invalid"``.
     """
 
-    velocity: np.ndarray
+    velocity: NDArray[np.float64]
     reached: bool
     pos_error: float
     yaw_error: float
     phase: str
 
 
-def chair_approach_pose(chair_pose, standoff: float) -> np.ndarray:
+def chair_approach_pose(chair_pose: Sequence[float] | NDArray[np.float64],
+                        standoff: float) -> NDArray[np.float64]:
     """The robot pose behind the chair's backrest, facing the chair, ``standoff`` from its centre."""
     x, y, th = (float(v) for v in chair_pose)
     return np.array([x - standoff * np.cos(th), y - standoff * np.sin(th), wrap_angle(th)])
 
 
-def chair_robot_goal(slot: Slot, standoff: float) -> np.ndarray:
+def chair_robot_goal(slot: Slot, standoff: float) -> NDArray[np.float64]:
     """The robot pose that puts a chair held by its backrest on ``slot`` (chairs: no symmetry)."""
     return chair_approach_pose(slot.pose, standoff)
 
 
-def chair_push_velocity(robot_pose, goal_pose, cfg: ChairConfig) -> ChairCommand:
-    """Proportional omnidirectional controller toward ``goal_pose``, with limits.
+def chair_push_velocity(robot_pose: ArrayLike, goal_pose: ArrayLike, cfg: ChairConfig) -> ChairCommand:
+    r"""Proportional omnidirectional controller toward ``goal_pose``, with limits.
 
-    Outside ``fine_radius`` the speed is at most ``max_lin``; inside it at most ``fine_max_lin`` (a
-    precise final approach that does not overshoot with a 5 kg chair in the grippers), and never
-    less than ``min_lin`` until ``tau_goal``, so friction cannot stall the last millimetres.
+    With the goal offset :math:`d = R(-\theta_r)(x_{goal} - x_r)` in ``base_link`` and the yaw
+    error :math:`\Delta\theta = \operatorname{wrap}(\theta_{goal} - \theta_r)`:
+
+    .. math::
+
+        v_{xy} = \frac{d}{\lVert d \rVert}\,
+                 \operatorname{clip}\big(k_{lin} \lVert d \rVert,\; \min(v_{min}, v_{lim}),\; v_{lim}\big),
+        \qquad \omega = \operatorname{clip}(k_{rot}\,\Delta\theta,\; -\omega_{max},\; \omega_{max})
+
+    where :math:`v_{lim}` is ``fine_max_lin`` inside ``fine_radius`` (a precise final approach
+    that does not overshoot with a chair in the grippers) and ``max_lin`` outside; the floor
+    ``min_lin`` keeps friction from stalling the last millimetres. Each part is zero once within
+    its tolerance (``tau_goal``, ``tau_goal_yaw``); within both the goal is reached.
 
     Args:
         robot_pose: ``(x, y, theta)`` in ``map``.

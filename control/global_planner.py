@@ -2,17 +2,20 @@
 
 The static map is coarsened to ``NavConfig.global_resolution``; a coarse cell's clearance is a
 lower bound of the distance from its centre to the walls, derived from the fine cells it covers,
-so coarsening never makes the map look freer than it is. Cells where the footprint (plus a small margin) would touch a wall are
-blocked; near walls an extra cost keeps the path in the middle of free space. The raw A* path is
-shortcut only where the shortcut keeps at least the clearance the raw path had.
+so coarsening never makes the map look freer than it is. Cells where the footprint (plus a small
+margin) would touch a wall are blocked; near walls an extra cost keeps the path in the middle of
+free space. The raw A* path is shortcut only where the shortcut keeps at least the clearance the
+raw path had.
 """
 
 from __future__ import annotations
 
 import heapq
 import math
+from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 from scipy.ndimage import distance_transform_edt
 
 from anticipate.config import NavConfig
@@ -102,20 +105,20 @@ class GlobalPlanner:
         self.last_expanded = 0
 
     # ---- cells -------------------------------------------------------------------------
-    def _cell(self, xy) -> tuple[int, int]:
+    def _cell(self, xy: Sequence[float] | NDArray[np.float64]) -> tuple[int, int]:
         col = int(math.floor((float(xy[0]) - self.origin[0]) / self.resolution))
         row = int(math.floor((float(xy[1]) - self.origin[1]) / self.resolution))
         return row, col
 
-    def _centre(self, rc) -> np.ndarray:
+    def _centre(self, rc: ArrayLike) -> NDArray[np.float64]:
         rc = np.asarray(rc, dtype=float)
         return np.stack([self.origin[0] + (rc[..., 1] + 0.5) * self.resolution,
                          self.origin[1] + (rc[..., 0] + 0.5) * self.resolution], axis=-1)
 
-    def _inside(self, rc) -> bool:
+    def _inside(self, rc: tuple[int, int]) -> bool:
         return 0 <= rc[0] < self.blocked.shape[0] and 0 <= rc[1] < self.blocked.shape[1]
 
-    def clearance_at(self, xy) -> np.ndarray | float:
+    def clearance_at(self, xy: ArrayLike) -> NDArray[np.float64] | float:
         """Distance from world points to the nearest wall, m (fine map; negative off the map)."""
         p = np.asarray(xy, dtype=float)
         rc = self.static_map.world_to_cell(p)
@@ -126,14 +129,14 @@ class GlobalPlanner:
         out = np.where(inside, self._fine_clearance[r, c], -1.0)
         return float(out) if out.ndim == 0 else out
 
-    def goal_in_collision(self, goal_xy) -> bool:
+    def goal_in_collision(self, goal_xy: ArrayLike) -> bool:
         """True when the footprint at ``goal_xy`` overlaps a wall or leaves the map."""
         xy = np.asarray(goal_xy, dtype=float)[:2]
         if not np.all(np.isfinite(xy)):
             return True
         return self.exact_clearance(xy, self.footprint_radius + 0.1) < self.footprint_radius
 
-    def exact_clearance(self, xy, search: float) -> float:
+    def exact_clearance(self, xy: Sequence[float] | NDArray[np.float64], search: float) -> float:
         """Distance from ``xy`` to the nearest occupied cell (as a square) or the map's edge,
         looked for within ``search`` metres (``search`` if there is none nearer)."""
         sm = self.static_map
@@ -167,7 +170,7 @@ class GlobalPlanner:
         return int(best[0]), int(best[1])
 
     # ---- planning ----------------------------------------------------------------------
-    def plan(self, start, goal, spacing: float | None = None) -> np.ndarray:
+    def plan(self, start: ArrayLike, goal: ArrayLike, spacing: float | None = None) -> NDArray[np.float64]:
         """A path ``(N, 2)`` in ``map`` from ``start`` to ``goal`` (x, y[, theta]).
 
         The first point is the start, the last the goal. A start inside the inflated walls first
@@ -261,7 +264,7 @@ class GlobalPlanner:
         path = np.asarray(path, dtype=float)
         if len(path) <= 2:
             return path.copy()
-        clear = self.clearance_at(path)
+        clear = np.asarray(self.clearance_at(path))
         desired = self.footprint_radius + self.margin + 0.3
         out = [path[0]]
         i = 0

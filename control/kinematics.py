@@ -16,12 +16,14 @@ it).
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 __all__ = [
     "GRAVITY",
@@ -63,7 +65,7 @@ class IKResult:
     """Rotation error of the solution, rad (0 for a position-only solve)."""
     iterations: int = 0
 
-    def __iter__(self):
+    def __iter__(self) -> Iterator[Any]:
         return iter((self.q, self.ok, self.error))
 
 
@@ -71,7 +73,7 @@ class ArmKinematics:
     """Torso + one arm of a robot URDF, the base fixed, everything in ``base_link``.
 
     Args:
-        urdf_path: Path to the robot URDF (``sim/models/tiago.urdf`` or ``hsr.urdf``).
+        urdf_path: Path to the robot URDF (:attr:`anticipate.robot.model.RobotModel.urdf`).
         arm: ``left`` or ``right``.
         torso: Default torso lift (m) used when a call does not give one.
         ik_tolerance: Position tolerance of :meth:`ik`, m.
@@ -124,20 +126,20 @@ class ArmKinematics:
         """``(lower, upper)`` of the arm joints, rad."""
         return self._lower.copy(), self._upper.copy()
 
-    def clamp(self, q: Sequence[float]) -> np.ndarray:
+    def clamp(self, q: ArrayLike) -> np.ndarray:
         """``q`` clipped into the joint limits."""
         return np.clip(np.asarray(q, dtype=float), self._lower, self._upper)
 
-    def within_limits(self, q: Sequence[float], tol: float = 1e-9) -> bool:
-        q = np.asarray(q, dtype=float)
-        return bool(np.all(q >= self._lower - tol) and np.all(q <= self._upper + tol))
+    def within_limits(self, q: ArrayLike, tol: float = 1e-9) -> bool:
+        qa = np.asarray(q, dtype=float)
+        return bool(np.all(qa >= self._lower - tol) and np.all(qa <= self._upper + tol))
 
     def random_configuration(self, rng: np.random.Generator | None = None) -> np.ndarray:
         """A configuration drawn uniformly inside the limits."""
         rng = rng or self._rng
         return rng.uniform(self._lower, self._upper)
 
-    def _full(self, q: Sequence[float], torso: float | None) -> np.ndarray:
+    def _full(self, q: ArrayLike, torso: float | None) -> np.ndarray:
         qf = pin.neutral(self.model)
         qf[self._arm_idx] = np.asarray(q, dtype=float)
         if self._has_torso:
@@ -149,11 +151,11 @@ class ArmKinematics:
         return self.data.oMf[self._base_frame].actInv(self.data.oMf[self._grasp_frame])
 
     # ---- kinematics -------------------------------------------------------------------------
-    def fk(self, q: Sequence[float], torso: float | None = None) -> np.ndarray:
+    def fk(self, q: ArrayLike, torso: float | None = None) -> np.ndarray:
         """``(4, 4)`` pose of the grasping frame in ``base_link``."""
         return self._placement(self._full(q, torso)).homogeneous.copy()
 
-    def jacobian(self, q: Sequence[float], torso: float | None = None) -> np.ndarray:
+    def jacobian(self, q: ArrayLike, torso: float | None = None) -> np.ndarray:
         """``(6, dof)`` Jacobian of the grasping frame, linear rows first, in ``base_link`` axes."""
         qf = self._full(q, torso)
         pin.computeJointJacobians(self.model, self.data, qf)
@@ -163,7 +165,7 @@ class ArmKinematics:
         j = np.vstack([r @ j[:3], r @ j[3:]])
         return j[:, self._arm_idx]
 
-    def gravity_torques(self, q: Sequence[float], payload_kg: float = 0.0,
+    def gravity_torques(self, q: ArrayLike, payload_kg: float = 0.0,
                         payload_point: Sequence[float] = (0.0, 0.0, 0.0),
                         torso: float | None = None) -> np.ndarray:
         """``(dof,)`` arm torques holding ``q`` against gravity with ``payload_kg`` at this arm's
@@ -180,7 +182,7 @@ class ArmKinematics:
             tau += (j[:3] - pin.skew(r) @ j[3:]).T @ np.array([0.0, 0.0, payload_kg * GRAVITY])
         return tau[self._arm_idx]
 
-    def ik(self, target: np.ndarray, q_seed: Sequence[float], position_only: bool = False,
+    def ik(self, target: np.ndarray, q_seed: ArrayLike, position_only: bool = False,
            torso: float | None = None) -> IKResult:
         """Joint positions putting the grasping frame at ``target`` (``(4, 4)`` in ``base_link``).
 

@@ -1,4 +1,4 @@
-"""Local planner for an omnidirectional base: sampling controller and jerk-limited smoother.
+"""Local planner for an omnidirectional base: a sampling controller with a jerk-limited output.
 
 :class:`LocalPlanner` follows the global path against the local cost map. At ``replan_rate`` it
 samples body twists ``(v_x, v_y, omega)`` inside the dynamic window that the acceleration limits
@@ -9,119 +9,43 @@ braking approach that converges within the goal tolerances. When every rollout i
 waits (zero target); when the robot already stands in a lethal cell it picks the rollout that
 leaves it fastest.
 
-The chosen twist goes through :class:`VelocitySmoother` (ruckig's velocity interface), so the
-command the base receives respects the velocity, acceleration and jerk limits.
+The chosen twist goes through :class:`~anticipate.control.velocity_smoother.VelocitySmoother`
+(ruckig's velocity interface), so the command the base receives respects the velocity,
+acceleration and jerk limits.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
+from typing import Literal
 
 import numpy as np
-import ruckig
+from numpy.typing import ArrayLike, NDArray
 
 from anticipate.config import NavConfig, RobotLimits
-from anticipate.control.costmap import LETHAL_COST, CostToGo, LocalCostmap
+from anticipate.control.cost_to_go import CostToGo
+from anticipate.control.costmap import LETHAL_COST, LocalCostmap
+from anticipate.control.velocity_smoother import VelocitySmoother
 from anticipate.geometry import wrap_angle
 
-__all__ = ["VelocitySmoother", "LocalPlanner", "rollout"]
+__all__ = ["LocalPlanner", "rollout"]
 
 
-class VelocitySmoother:
-    """Jerk-limited velocity filter for ``(v_x, v_y, omega)`` in ``base_link``.
+def rollout(pose: Sequence[float] | NDArray[np.float64], twists: NDArray[np.float64],
+            times: ArrayLike) -> NDArray[np.float64]:
+    r"""Poses ``(N, M, 3)`` reached from ``pose`` by each constant body twist ``(N, 3)`` at
+    ``times`` ``(M,)``: the exact integration of a constant twist :math:`(v_x, v_y, \omega)`,
 
-    The linear axes are one 2-DoF ruckig problem with phase synchronisation (the velocity moves
-    on a straight line between the current and target velocity, so the speed stays below the
-    limit), the angular axis another. Each :meth:`step` re-solves from the current velocity and
-    acceleration and samples the trajectory ``dt`` later, so a varying control period is fine.
+    .. math:: \theta(t) = \theta_0 + \omega t, \qquad
+              \begin{pmatrix} x(t) \\ y(t) \end{pmatrix} = \begin{pmatrix} x_0 \\ y_0 \end{pmatrix}
+              + \frac{1}{\omega} \begin{pmatrix} v_x (\sin\theta - \sin\theta_0)
+              + v_y (\cos\theta - \cos\theta_0) \\ -v_x (\cos\theta - \cos\theta_0)
+              + v_y (\sin\theta - \sin\theta_0) \end{pmatrix}
 
-    Args:
-        limits: Velocity, acceleration and jerk limits of the base.
+    and the straight line :math:`x_0 + t\,R(\theta_0) v_{xy}` for :math:`|\omega| < 10^{-6}`.
     """
-
-    def __init__(self, limits: RobotLimits) -> None:
-        self.limits = limits
-        self.velocity = np.zeros(3)
-        self.acceleration = np.zeros(3)
-        self._lin = self._make(2, limits.max_lin, limits.max_lin_acc, limits.max_lin_jerk,
-                               ruckig.Synchronization.Phase)
-        self._rot = self._make(1, limits.max_rot, limits.max_rot_acc, limits.max_rot_jerk,
-                               ruckig.Synchronization.Time)
-
-    @staticmethod
-    def _make(dofs: int, vmax: float, amax: float, jmax: float, sync) -> tuple:
-        otg = ruckig.Ruckig(dofs)
-        inp = ruckig.InputParameter(dofs)
-        inp.control_interface = ruckig.ControlInterface.Velocity
-        inp.synchronization = sync
-        inp.current_position = [0.0] * dofs
-        inp.max_velocity = [vmax] * dofs
-        inp.max_acceleration = [amax] * dofs
-        inp.max_jerk = [jmax] * dofs
-        inp.target_acceleration = [0.0] * dofs
-        # The acceleration limit as an array, for clipping the state every step (ruckig hands
-        # its list out as a new Python list on every read).
-        return otg, inp, ruckig.Trajectory(dofs), np.asarray(inp.max_acceleration, dtype=float)
-
-    def reset(self, velocity=None) -> None:
-        """Sets the filter state (default: at rest)."""
-        self.velocity = np.zeros(3) if velocity is None else np.asarray(velocity, float).copy()
-        self.acceleration = np.zeros(3)
-
-    def clip_target(self, target) -> np.ndarray:
-        """The target within the limits, with room for the overshoot a running acceleration
-        cannot avoid (a^2 / 2j), so the smoothed velocity never exceeds the limits."""
-        t = np.array(target, dtype=float)
-        if not (math.isfinite(t[0]) and math.isfinite(t[1]) and math.isfinite(t[2])):
-            t = np.nan_to_num(t, nan=0.0, posinf=0.0, neginf=0.0)
-        lim = self.limits
-        a_lin = float(np.hypot(*self.acceleration[:2]))
-        vcap = max(lim.max_lin - a_lin ** 2 / (2.0 * lim.max_lin_jerk), 0.0)
-        speed = float(np.hypot(t[0], t[1]))
-        if speed > vcap:
-            t[:2] *= vcap / speed
-        wcap = max(lim.max_rot - self.acceleration[2] ** 2 / (2.0 * lim.max_rot_jerk), 0.0)
-        t[2] = float(np.clip(t[2], -wcap, wcap))
-        return t
-
-    def _advance(self, block: tuple, sl: slice, target: np.ndarray, dt: float) -> None:
-        otg, inp, traj, amax = block
-        inp.current_velocity = self.velocity[sl].tolist()
-        inp.current_acceleration = np.clip(self.acceleration[sl], -amax, amax).tolist()
-        inp.target_velocity = target[sl].tolist()
-        try:
-            result = otg.calculate(inp, traj)
-        except RuntimeError:
-            result = ruckig.Result.Error
-        if result not in (ruckig.Result.Working, ruckig.Result.Finished):
-            return  # keep the state: a numerically odd input is retried next step
-        if dt >= traj.duration:
-            self.velocity[sl] = target[sl]
-            self.acceleration[sl] = 0.0
-        else:
-            _, vel, acc = traj.at_time(dt)
-            self.velocity[sl] = vel
-            self.acceleration[sl] = acc
-
-    def step(self, target, dt: float) -> np.ndarray:
-        """Advances the filter by ``dt`` seconds toward ``target``; returns the new velocity."""
-        if not (dt > 0.0) or not math.isfinite(dt):
-            return self.velocity.copy()
-        t = self.clip_target(target)
-        self._advance(self._lin, slice(0, 2), t, dt)
-        self._advance(self._rot, slice(2, 3), t, dt)
-        lim = self.limits
-        speed = float(np.hypot(*self.velocity[:2]))
-        if speed > lim.max_lin:  # numerical guard only; clip_target leaves room
-            self.velocity[:2] *= lim.max_lin / speed
-        self.velocity[2] = float(np.clip(self.velocity[2], -lim.max_rot, lim.max_rot))
-        return self.velocity.copy()
-
-
-def rollout(pose, twists: np.ndarray, times: np.ndarray) -> np.ndarray:
-    """Poses ``(N, M, 3)`` reached from ``pose`` by each constant body twist ``(N, 3)`` at
-    ``times`` ``(M,)`` (exact integration of a constant twist)."""
     x0, y0, th0 = (float(v) for v in pose)
     vx, vy, w = (twists[:, i:i + 1] for i in range(3))
     t = np.asarray(times, dtype=float)[None, :]
@@ -158,8 +82,8 @@ class LocalPlanner:
         self.cfg = cfg
         self.limits = limits
         self.smoother = VelocitySmoother(limits)
-        self.path: np.ndarray | None = None
-        self.goal: np.ndarray | None = None
+        self.path: NDArray[np.float64] | None = None
+        self.goal: NDArray[np.float64] | None = None
         self.tolerance = cfg.goal_tolerance
         self.yaw_tolerance = cfg.goal_yaw_tolerance
         self.plan_count = 0
@@ -167,7 +91,7 @@ class LocalPlanner:
         self.blocked = False
         self.detouring = False
         self.reached = False
-        self.target = np.zeros(3)
+        self.target: NDArray[np.float64] = np.zeros(3)
         self._last_plan_time: float | None = None
         self._last_update_time: float | None = None
         self._arc: np.ndarray = np.zeros(0)
@@ -177,7 +101,7 @@ class LocalPlanner:
         self._times = np.arange(1, n + 1) * (cfg.sim_time / n)
 
     # ---- goal and path -----------------------------------------------------------------
-    def set_path(self, path: np.ndarray, goal, tolerance: float | None = None,
+    def set_path(self, path: ArrayLike, goal: ArrayLike, tolerance: float | None = None,
                  yaw_tolerance: float | None = None) -> None:
         """Follows ``path`` ``(N, 2)`` in ``map`` to ``goal`` ``(x, y, theta)``."""
         self.path = np.asarray(path, dtype=float)[:, :2].copy()
@@ -186,7 +110,7 @@ class LocalPlanner:
         self._s_robot = 0.0
         self.set_goal(goal, tolerance, yaw_tolerance)
 
-    def set_goal(self, goal, tolerance: float | None = None,
+    def set_goal(self, goal: ArrayLike, tolerance: float | None = None,
                  yaw_tolerance: float | None = None) -> None:
         """Moves the goal without changing the path (the final approach uses the goal itself)."""
         self.goal = np.asarray(goal, dtype=float)[:3].copy()
@@ -215,7 +139,7 @@ class LocalPlanner:
             return 0.0
         return float(max(self._arc[-1] - self._s_robot, 0.0))
 
-    def distance_to_go(self, pose) -> float:
+    def distance_to_go(self, pose: ArrayLike) -> float:
         """Remaining path length plus the robot's offset from the path, m."""
         if self.goal is None:
             return 0.0
@@ -226,19 +150,19 @@ class LocalPlanner:
         i = min(i, len(self.path) - 1)
         return self.path_length_remaining + float(np.hypot(*(self.path[i] - pose[:2])))
 
-    def _project(self, xy: np.ndarray) -> float:
-        """Arc length of the robot's nearest path point, searched near the previous one so a
-        path that passes close to itself cannot make the robot skip ahead."""
+    def _project(self, path: NDArray[np.float64], xy: NDArray[np.float64]) -> float:
+        """Arc length of the robot's nearest point of ``path``, searched near the previous one so
+        a path that passes close to itself cannot make the robot skip ahead."""
         lo = np.searchsorted(self._arc, self._s_robot - 0.5)
         hi = np.searchsorted(self._arc, self._s_robot + 2.0, side="right")
-        seg = self.path[lo:hi]
+        seg = path[lo:hi]
         if len(seg) == 0:
             return self._s_robot
         d = np.hypot(seg[:, 0] - xy[0], seg[:, 1] - xy[1])
         return float(self._arc[lo + int(np.argmin(d))])
 
     # ---- control loop ------------------------------------------------------------------
-    def update(self, now: float, pose, costmap: LocalCostmap) -> np.ndarray:
+    def update(self, now: float, pose: ArrayLike, costmap: LocalCostmap) -> NDArray[np.float64]:
         """One control step: re-plans if ``1 / replan_rate`` passed since the last plan, then
         advances the smoother by the time since the last update.
 
@@ -251,7 +175,7 @@ class LocalPlanner:
             self._last_plan_time = now
         return self.smooth(now, self.target)
 
-    def smooth(self, now: float, target) -> np.ndarray:
+    def smooth(self, now: float, target: ArrayLike) -> NDArray[np.float64]:
         """Advances the smoother to ``now`` toward ``target``."""
         dt = 0.0 if self._last_update_time is None else now - self._last_update_time
         self._last_update_time = now
@@ -261,7 +185,7 @@ class LocalPlanner:
         """Makes the next :meth:`update` plan at once (after a new goal or a recovery)."""
         self._last_plan_time = None
 
-    def plan(self, pose, costmap: LocalCostmap) -> np.ndarray:
+    def plan(self, pose: ArrayLike, costmap: LocalCostmap) -> NDArray[np.float64]:
         """Chooses the target twist for this control period (see the module docstring)."""
         t0 = time.perf_counter()
         try:
@@ -272,13 +196,14 @@ class LocalPlanner:
 
     def _plan(self, pose: np.ndarray, costmap: LocalCostmap) -> np.ndarray:
         self.blocked = False
-        if self.goal is None or not np.all(np.isfinite(pose)):
+        goal = self.goal
+        if goal is None or not np.all(np.isfinite(pose)):
             return np.zeros(3)
         if self.path is not None and len(self.path) > 1:
-            self._s_robot = self._project(pose[:2])
-        to_goal = self.goal[:2] - pose[:2]
+            self._s_robot = self._project(self.path, pose[:2])
+        to_goal = goal[:2] - pose[:2]
         dist_goal = float(np.hypot(*to_goal))
-        yaw_err = float(wrap_angle(self.goal[2] - pose[2]))
+        yaw_err = float(wrap_angle(goal[2] - pose[2]))
         v = self.smoother.velocity
         settled = float(np.hypot(v[0], v[1])) < 0.025 and abs(float(v[2])) < 0.05
         if dist_goal < self.tolerance and abs(yaw_err) < self.yaw_tolerance and settled:
@@ -290,14 +215,15 @@ class LocalPlanner:
         else:
             self._approach = remaining < self.cfg.approach_distance or self.path is None
         if self._approach:
-            return self._final_approach(pose, costmap, dist_goal, yaw_err)
-        return self._sample(pose, costmap, remaining)
+            return self._final_approach(pose, goal, costmap, dist_goal, yaw_err)
+        assert self.path is not None  # without a path the approach is direct
+        return self._sample(pose, self.path, goal, costmap, remaining)
 
-    def _final_approach(self, pose: np.ndarray, costmap: LocalCostmap, dist: float,
-                        yaw_err: float) -> np.ndarray:
+    def _final_approach(self, pose: NDArray[np.float64], goal: NDArray[np.float64],
+                        costmap: LocalCostmap, dist: float, yaw_err: float) -> NDArray[np.float64]:
         lim = self.limits
         c, s = math.cos(pose[2]), math.sin(pose[2])
-        ex, ey = self.goal[0] - pose[0], self.goal[1] - pose[1]
+        ex, ey = goal[0] - pose[0], goal[1] - pose[1]
         e_body = np.array([c * ex + s * ey, -s * ex + c * ey])
         brake = math.sqrt(2.0 * 0.5 * lim.max_lin_acc * max(dist, 0.0))
         speed = min(self.cfg.cruise_speed, lim.max_lin, 1.2 * dist, brake)
@@ -343,7 +269,8 @@ class LocalPlanner:
         twists[too_fast, :2] *= (vcap / speed[too_fast])[:, None]
         return twists
 
-    def _sample(self, pose: np.ndarray, costmap: LocalCostmap, remaining: float) -> np.ndarray:
+    def _sample(self, pose: NDArray[np.float64], path: NDArray[np.float64], goal: NDArray[np.float64],
+                costmap: LocalCostmap, remaining: float) -> NDArray[np.float64]:
         cfg, lim = self.cfg, self.limits
         brake = math.sqrt(2.0 * 0.5 * lim.max_lin_acc * max(remaining, 0.0))
         vcap = max(min(cfg.cruise_speed, lim.max_lin, brake), 0.05)
@@ -360,22 +287,22 @@ class LocalPlanner:
             return np.zeros(3)
         ends = poses[:, -1, :]
         carrot_s = min(self._s_robot + cfg.lookahead, self._arc[-1])
-        carrot = np.array([np.interp(carrot_s, self._arc, self.path[:, 0]),
-                           np.interp(carrot_s, self._arc, self.path[:, 1])])
+        carrot = np.array([np.interp(carrot_s, self._arc, path[:, 0]),
+                           np.interp(carrot_s, self._arc, path[:, 1])])
         if remaining < 3.0 * cfg.approach_distance:
-            desired_yaw = float(self.goal[2])
+            desired_yaw = float(goal[2])
         else:
             desired_yaw = math.atan2(carrot[1] - pose[1], carrot[0] - pose[0])
         heading = np.abs(wrap_angle(ends[:, 2] - desired_yaw))
         obstacle = np.max(cost, axis=1)
-        detour = self._detour_target(costmap)
+        detour = self._detour_target(path, costmap)
         self.detouring = isinstance(detour, np.ndarray)
         if detour is None:
             # Path ahead is free: follow it (progress along it, stay near it).
             lo = np.searchsorted(self._arc, self._s_robot - 0.2)
             hi = np.searchsorted(self._arc, self._s_robot + cfg.sim_time * vcap + cfg.lookahead,
                                  side="right")
-            ahead = self.path[lo:max(hi, lo + 1)]
+            ahead = path[lo:max(hi, lo + 1)]
             d = np.hypot(ends[:, None, 0] - ahead[None, :, 0], ends[:, None, 1] - ahead[None, :, 1])
             nearest = np.argmin(d, axis=1)
             path_dist = d[np.arange(len(ends)), nearest]
@@ -403,18 +330,19 @@ class LocalPlanner:
             self.blocked = bool(progress[best] <= 0.0)
         return twists[best]
 
-    def _detour_target(self, costmap: LocalCostmap):
-        """The first free path point after a blockage of the path ahead (the detour's target);
+    def _detour_target(self, path: NDArray[np.float64],
+                       costmap: LocalCostmap) -> NDArray[np.float64] | Literal[False] | None:
+        """The first free point of ``path`` after a blockage of the path ahead (the detour's target);
         None if the path inside the window is free or the blockage reaches past the window;
         False if the path is blocked up to its end (the goal itself)."""
         cfg = self.cfg
         reach = 0.5 * cfg.costmap_size - 0.3
         lo = np.searchsorted(self._arc, self._s_robot)
         hi = np.searchsorted(self._arc, self._s_robot + reach, side="right")
-        ahead = self.path[lo:hi]
+        ahead = path[lo:hi]
         if len(ahead) == 0:
             return None
-        cost = costmap.cost_at(ahead)
+        cost = np.asarray(costmap.cost_at(ahead))
         lethal = cost >= LETHAL_COST
         if not lethal.any():
             return None
@@ -425,16 +353,16 @@ class LocalPlanner:
             return ahead[last_blocked + 1 + int(beyond[0])]
         if last_blocked + 1 < len(ahead):
             return ahead[-1]
-        if hi >= len(self.path):
+        if hi >= len(path):
             return False  # the goal itself is blocked
         return None  # the blockage reaches past the window: keep following until it is in view
 
-    def _escape(self, twists: np.ndarray, poses: np.ndarray, costmap: LocalCostmap,
-                pose: np.ndarray) -> np.ndarray:
+    def _escape(self, twists: NDArray[np.float64], poses: NDArray[np.float64], costmap: LocalCostmap,
+                pose: NDArray[np.float64]) -> NDArray[np.float64]:
         """The robot stands in a lethal cell (an obstacle came to it): leave by the rollout that
         gains the most distance from obstacles, or wait if none gains any."""
         start = costmap.distance_at(pose[:2])
-        dist = costmap.distance_at(poses[..., :2])                       # (N, M)
+        dist = np.asarray(costmap.distance_at(poses[..., :2]))           # (N, M)
         worst = dist.min(axis=1)
         gain = dist[:, -1]
         # Never get closer than we are: the rollout's worst point must not be below the start.

@@ -14,9 +14,10 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from anticipate.config import Config
 from anticipate.control.costmap import LocalCostmap
@@ -47,7 +48,7 @@ class Navigator:
         self._costmap = LocalCostmap(cfg.nav, footprint_radius, static_map)
         self.global_planner = GlobalPlanner(static_map, cfg.nav, footprint_radius)
         self.local_planner = LocalPlanner(cfg.nav, cfg.robot)
-        self._goal: np.ndarray | None = None
+        self._goal: NDArray[np.float64] | None = None
         self._path: np.ndarray | None = None
         self._state = ActionState.PENDING  # idle: no goal yet
         self._failure: str | None = None
@@ -87,7 +88,7 @@ class Navigator:
                                                           ActionState.RUNNING)
 
     # ---- protocol ----------------------------------------------------------------------
-    def start(self, goal_pose, tolerance: float | None = None,
+    def start(self, goal_pose: ArrayLike, tolerance: float | None = None,
               yaw_tolerance: float | None = None) -> None:
         """Starts navigating to ``goal_pose`` ``(x, y, theta)`` in ``map``.
 
@@ -116,16 +117,17 @@ class Navigator:
         self._needs_plan = True
         self._last_global_plan = -math.inf
 
-    def update_goal(self, goal_pose) -> None:
+    def update_goal(self, goal_pose: ArrayLike) -> None:
         """Moves the goal of a running navigation (the path follows within
         ``global_replan_period``; the final approach uses the new goal at once)."""
-        if not self.running:
+        current = self._goal
+        if not self.running or current is None:
             return
         goal = self._checked_goal(goal_pose)
         if goal is None:
             return
-        moved = float(np.hypot(*(goal[:2] - self._goal[:2])))
-        turned = abs(float(wrap_angle(goal[2] - self._goal[2])))
+        moved = float(np.hypot(*(goal[:2] - current[:2])))
+        turned = abs(float(wrap_angle(goal[2] - current[2])))
         if moved < 1e-3 and turned < 1e-3:
             return
         self._goal = goal
@@ -147,7 +149,7 @@ class Navigator:
     def status(self) -> ActionStatus:
         return ActionStatus(self._state, self._progress, self._message, self._failure)
 
-    def set_virtual_obstacles(self, points: np.ndarray, stamp: float) -> None:
+    def set_virtual_obstacles(self, points: ArrayLike, stamp: float) -> None:
         """Hands over Algorithm 1's cloud ``(N, 3)`` in ``base_link`` outside :meth:`update`
         (as ``RobotInterface.publish_virtual_obstacles`` does); it is put into the cost map at the
         next sensor tick with the pose of that update."""
@@ -156,8 +158,8 @@ class Navigator:
                                  None, float(stamp))
 
     # ---- control step ------------------------------------------------------------------
-    def update(self, now: float, pose, velocity, scan: LaserScan | None = None,
-               virtual_points_base: np.ndarray | None = None) -> tuple[float, float, float]:
+    def update(self, now: float, pose: ArrayLike, velocity: ArrayLike | None, scan: LaserScan | None = None,
+               virtual_points_base: ArrayLike | None = None) -> tuple[float, float, float]:
         """One control step.
 
         Args:
@@ -177,10 +179,11 @@ class Navigator:
         finally:
             self.update_ms = 1e3 * (time.perf_counter() - t0)
 
-    def _update(self, now: float, pose, velocity, scan, virtual) -> tuple[float, float, float]:
-        pose = np.asarray(pose, dtype=float).reshape(-1)
+    def _update(self, now: float, pose_in: ArrayLike, velocity: ArrayLike | None, scan: LaserScan | None,
+                virtual: ArrayLike | None) -> tuple[float, float, float]:
+        pose = np.asarray(pose_in, dtype=float).reshape(-1)
         if pose.shape != (3,) or not np.all(np.isfinite(pose)) or not math.isfinite(now):
-            # No trustworthy pose: do not move (SPEC section 12).
+            # No trustworthy pose: do not move.
             self.local_planner.smoother.reset()
             return _ZERO
         self._resync_smoother(velocity)
@@ -221,10 +224,10 @@ class Navigator:
         self._state = ActionState.RUNNING
         if self._off_path(pose) and now - self._last_global_plan >= self.nav.global_replan_period:
             self._needs_plan = True
-        return tuple(float(v) for v in cmd)
+        return (float(cmd[0]), float(cmd[1]), float(cmd[2]))
 
     # ---- internals ---------------------------------------------------------------------
-    def _checked_goal(self, goal_pose) -> np.ndarray | None:
+    def _checked_goal(self, goal_pose: ArrayLike) -> NDArray[np.float64] | None:
         goal = np.asarray(goal_pose, dtype=float).reshape(-1)
         if goal.shape != (3,) or not np.all(np.isfinite(goal)):
             self._fail("goal_in_collision", f"goal {goal.tolist()} is not a finite (x, y, theta)")
@@ -244,7 +247,7 @@ class Navigator:
         self._path = None
         self.local_planner.clear()
 
-    def _resync_smoother(self, velocity) -> None:
+    def _resync_smoother(self, velocity: ArrayLike | None) -> None:
         """If the base did not follow the command (blocked, stopped by the backend), restart
         the smoother from the measured velocity so the next command is reachable."""
         v = np.asarray(velocity, dtype=float).reshape(-1) if velocity is not None else None
@@ -272,15 +275,17 @@ class Navigator:
         cm.update(now)
 
     def _plan(self, pose: np.ndarray, now: float) -> bool:
+        goal = self._goal
+        assert goal is not None  # only a running navigation plans
         self._needs_plan = False
         self._last_global_plan = now
         try:
-            path = self.global_planner.plan(pose, self._goal)
+            path = self.global_planner.plan(pose, goal)
         except PlanningError as err:
             self._fail(err.failure, str(err))
             return False
         self._path = path
-        self.local_planner.set_path(path, self._goal)
+        self.local_planner.set_path(path, goal)
         self.local_planner.reset_timing()
         if self._initial_distance <= 0.0:
             self._initial_distance = max(self.local_planner.distance_to_go(pose), 1e-6)
@@ -335,7 +340,7 @@ class Navigator:
         if np.max(np.abs(cmd)) < 1e-4:
             lp.smoother.reset()
             return _ZERO
-        return tuple(float(v) for v in cmd)
+        return (float(cmd[0]), float(cmd[1]), float(cmd[2]))
 
 
 class BackendNavigator:
@@ -368,11 +373,11 @@ class BackendNavigator:
     def path(self) -> np.ndarray | None:
         return self.navigator.path
 
-    def start(self, goal, tolerance: float | None = None,
+    def start(self, goal: ArrayLike, tolerance: float | None = None,
               yaw_tolerance: float | None = None) -> None:
         self.navigator.start(goal, tolerance, yaw_tolerance)
 
-    def update_goal(self, goal) -> None:
+    def update_goal(self, goal: ArrayLike) -> None:
         self.navigator.update_goal(goal)
 
     def cancel(self) -> None:
@@ -381,7 +386,7 @@ class BackendNavigator:
     def status(self) -> ActionStatus:
         return self.navigator.status()
 
-    def set_virtual_obstacles(self, points: np.ndarray, stamp: float) -> None:
+    def set_virtual_obstacles(self, points: ArrayLike, stamp: float) -> None:
         self.navigator.set_virtual_obstacles(points, stamp)
 
     def update(self, dt: float, state: RobotState) -> tuple[float, float, float]:

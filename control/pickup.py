@@ -19,10 +19,11 @@ Pure: numpy and :mod:`anticipate` core types only.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from anticipate.config import PickupConfig
 from anticipate.geometry import angle_diff, wrap_angle
@@ -57,7 +58,7 @@ class PickupDecision:
 
     table_id: str
     side: int
-    goal: np.ndarray
+    goal: NDArray[np.float64]
     person_id: int
     done: bool
     pos_error: float
@@ -94,7 +95,7 @@ def select_person(persons: Sequence[Person], pickup_area: Area, tau_p: float) ->
     return best
 
 
-def closest_table(tables: Sequence[SceneObject], person_xy) -> SceneObject | None:
+def closest_table(tables: Sequence[SceneObject], person_xy: ArrayLike) -> SceneObject | None:
     """The table whose centre is closest to the person's root (line 5)."""
     if not tables:
         return None
@@ -103,7 +104,7 @@ def closest_table(tables: Sequence[SceneObject], person_xy) -> SceneObject | Non
     return tables[int(np.argmin(d))]
 
 
-def approach_side(table_pose, person_xy) -> int:
+def approach_side(table_pose: Sequence[float] | NDArray[np.float64], person_xy: ArrayLike) -> int:
     """``s = sign(n_p . n_t)`` with ``n_p = x_t - x_p`` (lines 7-8); +1 when exactly 0."""
     th = float(table_pose[2])
     n_t = np.array([np.cos(th), np.sin(th)])
@@ -111,7 +112,8 @@ def approach_side(table_pose, person_xy) -> int:
     return -1 if float(n_p @ n_t) < 0.0 else 1
 
 
-def pickup_goal_pose(table_pose, side: int, delta_grasp: float) -> np.ndarray:
+def pickup_goal_pose(table_pose: Sequence[float] | NDArray[np.float64], side: int,
+                     delta_grasp: float) -> NDArray[np.float64]:
     """``x_goal = x_t + s * delta_grasp * n_t`` and ``adjust_ori``: the robot faces the table (lines 9-10).
 
     Args:
@@ -128,7 +130,8 @@ def pickup_goal_pose(table_pose, side: int, delta_grasp: float) -> np.ndarray:
     return np.array([goal_xy[0], goal_xy[1], theta_goal])
 
 
-def pickup_goal_reached(goal, robot_pose, robot_velocity, cfg: PickupConfig) -> tuple[bool, float, float]:
+def pickup_goal_reached(goal: ArrayLike, robot_pose: ArrayLike, robot_velocity: ArrayLike,
+                        cfg: PickupConfig) -> tuple[bool, float, float]:
     """Line 12: ``pos_diff < tau_goal`` and ``|v_r| < tau_vel`` (plus yaw within ``tau_yaw``).
 
     Returns:
@@ -147,7 +150,7 @@ def pickup_goal_reached(goal, robot_pose, robot_velocity, cfg: PickupConfig) -> 
 
 
 def anticipate_pickup_pose(persons: Sequence[Person], tables: Sequence[SceneObject],
-                           pickup_area: Area, robot_pose, robot_velocity,
+                           pickup_area: Area, robot_pose: ArrayLike, robot_velocity: ArrayLike,
                            cfg: PickupConfig) -> PickupDecision | None:
     """Pickup pose anticipation, one pass of the loop of Algorithm 2, lines 2-13.
 
@@ -177,6 +180,7 @@ def anticipate_pickup_pose(persons: Sequence[Person], tables: Sequence[SceneObje
         return None
     person_xy = np.asarray(person.root, dtype=float)[:2]
     table = closest_table(candidates, person_xy)
+    assert table is not None  # candidates is not empty
     side = approach_side(table.pose, person_xy)
     goal = pickup_goal_pose(table.pose, side, cfg.delta_grasp)
     done, pos_err, yaw_err = pickup_goal_reached(goal, robot_pose, robot_velocity, cfg)
@@ -185,7 +189,7 @@ def anticipate_pickup_pose(persons: Sequence[Person], tables: Sequence[SceneObje
                           pos_error=pos_err, yaw_error=yaw_err)
 
 
-def baseline_pickup_pose(table: SceneObject, side: int, cfg: PickupConfig) -> np.ndarray:
+def baseline_pickup_pose(table: SceneObject, side: int, cfg: PickupConfig) -> NDArray[np.float64]:
     """The touchscreen baseline: the same goal geometry for a table and side the person entered.
 
     ``side`` is the end the *robot* takes (as :attr:`PickupDecision.side`).

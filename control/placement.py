@@ -11,9 +11,10 @@ This is ``update_goal`` of Algorithm 3, line 2. Pure: numpy and :mod:`anticipate
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from anticipate.geometry import angle_diff, se2_compose, se2_inverse, wrap_angle
 from anticipate.scene import Layout, ObjectClass, Slot
@@ -22,7 +23,7 @@ __all__ = ["object_in_base", "slot_orientation_for_carry", "robot_goal_for_slot"
            "update_goal"]
 
 
-def object_in_base(robot_pose, object_pose) -> np.ndarray:
+def object_in_base(robot_pose: ArrayLike, object_pose: ArrayLike) -> NDArray[np.float64]:
     """The grasp offset: the object's pose in ``base_link`` (both poses in ``map``)."""
     return se2_compose(se2_inverse(np.asarray(robot_pose, float)), np.asarray(object_pose, float))
 
@@ -39,7 +40,8 @@ def slot_orientation_for_carry(slot: Slot, carried_yaw: float | None) -> float:
     return wrap_angle(theta)
 
 
-def robot_goal_for_slot(slot: Slot, robot_offset, robot_pose=None) -> np.ndarray:
+def robot_goal_for_slot(slot: Slot, robot_offset: ArrayLike,
+                        robot_pose: Sequence[float] | NDArray[np.float64] | None = None) -> NDArray[np.float64]:
     """The robot pose ``(x, y, theta)`` in ``map`` that puts the carried object on ``slot``.
 
     Args:
@@ -53,14 +55,16 @@ def robot_goal_for_slot(slot: Slot, robot_offset, robot_pose=None) -> np.ndarray
     return _goal_for_slot(slot, se2_inverse(offset), _carried_yaw(offset, robot_pose))
 
 
-def _carried_yaw(offset: np.ndarray, robot_pose) -> float | None:
+def _carried_yaw(offset: NDArray[np.float64],
+                 robot_pose: Sequence[float] | NDArray[np.float64] | None) -> float | None:
     """The carried object's yaw in ``map`` (None without a robot pose)."""
     if robot_pose is None:
         return None
     return float(wrap_angle(float(robot_pose[2]) + offset[2]))
 
 
-def _goal_for_slot(slot: Slot, inverse_offset: np.ndarray, carried_yaw: float | None) -> np.ndarray:
+def _goal_for_slot(slot: Slot, inverse_offset: NDArray[np.float64],
+                   carried_yaw: float | None) -> NDArray[np.float64]:
     """:func:`robot_goal_for_slot` with the offset's inverse and the carried yaw computed by the
     caller (once for all the slots :func:`update_goal` compares)."""
     theta = slot_orientation_for_carry(slot, carried_yaw)
@@ -68,7 +72,7 @@ def _goal_for_slot(slot: Slot, inverse_offset: np.ndarray, carried_yaw: float | 
     return se2_compose(target, inverse_offset)
 
 
-def fillable_slots(slots: Sequence[Slot], origin, half_width: float) -> list[Slot]:
+def fillable_slots(slots: Sequence[Slot], origin: ArrayLike | None, half_width: float) -> list[Slot]:
     """The slots that can be filled now without closing the way to another free slot.
 
     A carried table sweeps a band on its straight way from where it comes from (``origin``, e.g.
@@ -91,12 +95,12 @@ def fillable_slots(slots: Sequence[Slot], origin, half_width: float) -> list[Slo
         return slots
     blocked = set()
     rel = [np.array([slot.x, slot.y]) - o for slot in slots]  # each slot seen from the origin
-    for target, d in zip(slots, rel):
+    for target, d in zip(slots, rel, strict=True):
         length = float(np.hypot(*d))
         if length < 1e-9:
             continue
         u = d / length
-        for other, r in zip(slots, rel):
+        for other, r in zip(slots, rel, strict=True):
             if other is target:
                 continue
             along = float(r @ u)
@@ -105,9 +109,9 @@ def fillable_slots(slots: Sequence[Slot], origin, half_width: float) -> list[Slo
     return [s for s in slots if s.slot_id not in blocked] or slots
 
 
-def update_goal(layout: Layout | Sequence[Slot], robot_pose, object_in_base_pose,
-                cls: ObjectClass | str, origin=None,
-                half_width: float = 0.0) -> tuple[Slot, np.ndarray] | None:
+def update_goal(layout: Layout | Sequence[Slot], robot_pose: ArrayLike, object_in_base_pose: ArrayLike,
+                cls: ObjectClass | str, origin: ArrayLike | None = None,
+                half_width: float = 0.0) -> tuple[Slot, NDArray[np.float64]] | None:
     """``update_goal`` of Algorithm 3, line 2: the slot of class ``cls`` whose robot goal is closest.
 
     Beyond the paper, with ``origin`` the candidates are the :func:`fillable_slots` (a slot that
@@ -142,6 +146,6 @@ def update_goal(layout: Layout | Sequence[Slot], robot_pose, object_in_base_pose
         d = float(np.hypot(*(goal[:2] - pose[:2])))
         if d < best_d:
             best, best_goal, best_d = slot, goal, d
-    if best is None:
+    if best is None or best_goal is None:
         return None
     return best, best_goal

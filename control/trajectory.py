@@ -19,8 +19,8 @@ lets ruckig plan those coordinates, with limits scaled so that no joint exceeds 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Mapping, Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -44,12 +44,14 @@ class MotionLimits:
     jerk: float | Sequence[float]
 
     @classmethod
-    def from_config(cls, grasp: GraspConfig) -> "MotionLimits":
+    def from_config(cls, grasp: GraspConfig) -> MotionLimits:
         return cls(grasp.max_joint_vel, grasp.max_joint_acc, grasp.max_joint_jerk)
 
     def arrays(self, dof: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return tuple(np.broadcast_to(np.asarray(v, dtype=float), (dof,)).copy()
-                     for v in (self.velocity, self.acceleration, self.jerk))
+        """``(velocity, acceleration, jerk)`` limits, one per joint of ``dof``."""
+        vel, acc, jerk = (np.broadcast_to(np.asarray(v, dtype=float), (dof,)).copy()
+                          for v in (self.velocity, self.acceleration, self.jerk))
+        return vel, acc, jerk
 
 
 def _plan(start: np.ndarray, goal: np.ndarray, vel: np.ndarray, acc: np.ndarray, jerk: np.ndarray,
@@ -188,7 +190,7 @@ class CartesianPath:
         self.joint_names: list[str] = []
         self._offsets: dict[str, slice] = {}
         self._segments: dict[str, list[_Segment]] = {}
-        self._timings: list[tuple[float, list[str], Trajectory | None]] = []
+        self._timings: list[tuple[float, list[str], Trajectory]] = []
         self._start = {a: np.asarray(q_start[a], dtype=float).copy() for a in self.arms if a in q_start}
         self.final: dict[str, np.ndarray] = {}
         for arm in self.arms:
@@ -212,7 +214,7 @@ class CartesianPath:
         self.failure = "ik_unreachable"
         self.message = message
 
-    def _build_arm(self, kin: ArmKinematics, poses: Sequence[np.ndarray], q0: np.ndarray, torso,
+    def _build_arm(self, kin: ArmKinematics, poses: Sequence[np.ndarray], q0: np.ndarray, torso: float | None,
                    max_step: float, max_rot: float, max_jump: float) -> list[_Segment] | None:
         q = kin.clamp(q0)
         current = pin.SE3(kin.fk(q, torso))
@@ -314,7 +316,7 @@ class CartesianPath:
         t = min(max(float(t), 0.0), self.duration)
         # Index of the active timing: the last one that started at or before t.
         active = None
-        for idx, (t0, arms, traj) in enumerate(self._timings):
+        for idx, (t0, _arms, _traj) in enumerate(self._timings):
             if t0 <= t:
                 active = idx
         for a in self.arms:

@@ -13,8 +13,8 @@ from anticipate.control.anticipation import (
     anticipatory_cost_points,
     filter_outlier,
     inflation_radii,
-    naive_anticipatory_cost_points,
     inflation_ring,
+    naive_anticipatory_cost_points,
     prediction_steps,
 )
 from anticipate.scene import NUM_KEYPOINTS, Person

@@ -185,7 +185,7 @@ def test_controller_partner_done_latches_set_down_and_partner_absence_releases()
 
 
 def test_partner_holds_table_from_wrist_keypoints():
-    from anticipate.control.carry import partner_holds_table
+    from anticipate.control.carried_object import partner_holds_table
     from anticipate.scene import NUM_KEYPOINTS, Person
 
     table = [5.0, 3.0, 0.0]
@@ -205,7 +205,7 @@ def test_partner_holds_table_from_wrist_keypoints():
 
 def test_partner_with_hidden_wrists_at_the_far_end_still_holds():
     """The cameras lose the co-carrier's wrists behind the table: occluded is not let go."""
-    from anticipate.control.carry import partner_holds_table
+    from anticipate.control.carried_object import partner_holds_table
     from anticipate.scene import NUM_KEYPOINTS, Person
 
     table = [5.0, 3.0, 0.0]

@@ -4,11 +4,11 @@ import numpy as np
 import py_trees
 from py_trees.common import Access, Status
 
+from anticipate.app.runner import MissionRunner
 from anticipate.behaviors.chair import PushChairToSlot, SelectChair
 from anticipate.behaviors.common import Keys
 from anticipate.behaviors.perception import scene_model_perception
 from anticipate.config import Config
-from anticipate.runner import MissionRunner
 from anticipate.scene import Layout
 from anticipate.testing.scripted import lab_world
 from anticipate.trees.chair_task import create_chair_task
@@ -301,7 +301,7 @@ def test_arms_home_failing_after_the_release_keeps_the_placement():
         cfg = Config()
         robot, bb, root, runner, push = _pushing_chair_c1(cfg)
         robot.script_failure("arm", "did_not_converge", count=failures)
-        runner.tick_until(lambda: root.status in (Status.SUCCESS, Status.FAILURE), 8000)
+        runner.tick_until(lambda root=root: root.status in (Status.SUCCESS, Status.FAILURE), 8000)
         assert root.status is expected, failures
         assert len(_get(Keys.LAYOUT)) == 0
         assert [p["object"] for p in _get(Keys.PLACEMENTS)] == ["chair_1"]
@@ -403,13 +403,13 @@ def test_released_chair_without_a_fresh_estimate_is_left_unverified():
 def test_chair_task_stows_arms_left_out_by_a_failed_task_before_driving():
     """A task that failed half way left the arms at the pre-grasp pose with a gripper closed on
     something: the next task lets go and brings the arms home before the base moves."""
-    from anticipate.behaviors.manipulation import HOME_JOINTS, PREGRASP_JOINTS, arm_targets
+    from anticipate.robot.model import HOME_JOINTS, PREGRASP_JOINTS, arm_targets
 
     cfg = Config()
     robot, bb = lab_world(cfg)
     bb[Keys.LAYOUT] = Layout([s for s in bb[Keys.LAYOUT].slots if s.slot_id == "C1"])
     for arm, q in arm_targets(robot.arms, PREGRASP_JOINTS["table"]).items():
-        for name, value in zip(robot.arm_joint_names(arm), q):
+        for name, value in zip(robot.arm_joint_names(arm), q, strict=True):
             robot.joint_positions[name] = float(value)
     robot.grippers_closed = {a: True for a in robot.arms}
     robot.held = ("chair_1", np.array([0.7, 0.0, 0.0]))
@@ -423,7 +423,7 @@ def test_chair_task_stows_arms_left_out_by_a_failed_task_before_driving():
     joints = robot.state().joint_positions
     home = arm_targets(robot.arms, HOME_JOINTS)
     for arm, q in home.items():
-        for name, value in zip(robot.arm_joint_names(arm), q):
+        for name, value in zip(robot.arm_joint_names(arm), q, strict=True):
             assert abs(joints[name] - value) < 1e-6
     assert all(np.allclose(v, 0.0) for v in robot.velocity_commands), "no motion before stowing"
 

@@ -1,28 +1,25 @@
 """Arm configurations and manipulation leaves."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 from py_trees.common import Status
 
+from anticipate.app.runner import MissionRunner
 from anticipate.behaviors.common import Keys
-from anticipate.behaviors.manipulation import (
-    HOME_JOINTS, PREGRASP_JOINTS, MoveArmsToPregrasp, ReachGrasp, arm_targets, mirror_for_left,
-    offset_along_approach)
+from anticipate.behaviors.manipulation import MoveArmsToPregrasp, ReachGrasp, offset_along_approach
 from anticipate.behaviors.perception import PerceivedObject, box_grasp_poses, grasp_frame
 from anticipate.config import Config
-from anticipate.runner import MissionRunner
+from anticipate.control.kinematics import ArmKinematics
+from anticipate.furniture import TABLE_SIZE
+from anticipate.robot.model import HOME_JOINTS, PREGRASP_JOINTS, TIAGO, arm_targets, mirror_for_left
 from anticipate.testing.scripted import ScriptedRobot
 
-URDF = Path(__file__).resolve().parents[1] / "sim" / "models" / "tiago.urdf"
+URDF = TIAGO.urdf
 
 
 @pytest.mark.skipif(not URDF.exists(), reason="robot model not built")
 @pytest.mark.parametrize("cls", ["table", "chair"])
 def test_pregrasp_configurations_are_within_limits_and_reach_ahead(cls):
-    from anticipate.control.kinematics import ArmKinematics
-
     for arm in ("left", "right"):
         kin = ArmKinematics(URDF, arm)
         q = arm_targets([arm], PREGRASP_JOINTS[cls])[arm]
@@ -51,7 +48,7 @@ def test_offset_along_approach_moves_back_along_z():
 def test_reach_sends_the_two_step_path():
     cfg = Config()
     robot = ScriptedRobot(cfg)
-    poses = box_grasp_poses((1.35, 0.0, 0.0), (1.6, 0.8, 0.75), "table")
+    poses = box_grasp_poses((1.35, 0.0, 0.0), TABLE_SIZE, "table")
     perceived = PerceivedObject("table_1", "table", np.array([1.35, 0.0, 0.0]), poses)
     sent = {}
     original = robot.move_arm_cartesian
@@ -91,7 +88,7 @@ def test_arm_with_other_joint_count_gets_a_named_failure():
 
 def test_box_grasp_poses_face_the_robot_for_either_table_end():
     for th in (0.0, np.pi):
-        poses = box_grasp_poses((1.35, 0.0, th), (1.6, 0.8, 0.75), "table")
+        poses = box_grasp_poses((1.35, 0.0, th), TABLE_SIZE, "table")
         assert poses["left"][1, 3] == pytest.approx(0.25) and poses["right"][1, 3] == pytest.approx(-0.25)
         assert poses["left"][0, 3] == pytest.approx(0.55)
     chair = box_grasp_poses((0.55, 0.0, 0.0), (0.45, 0.45, 0.9), "chair")

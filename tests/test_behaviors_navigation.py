@@ -5,11 +5,11 @@ import py_trees
 import pytest
 from py_trees.common import Access, Status
 
+from anticipate.app.runner import MissionRunner
 from anticipate.behaviors.common import Keys
 from anticipate.behaviors.navigation import NavigateTo
 from anticipate.config import Config
 from anticipate.robot.interface import ActionState
-from anticipate.runner import MissionRunner
 from anticipate.testing.scripted import ScriptedRobot
 from anticipate.trees.navigation import create_navigation_subtree
 

@@ -1,14 +1,14 @@
-"""The safety guard: stale state stops the base and holds the mission (SPEC section 12)."""
+"""The safety guard: stale state stops the base and holds the mission."""
 
 import numpy as np
 import py_trees
 from py_trees.common import Status
 
+from anticipate.app.runner import MissionRunner
 from anticipate.behaviors.common import Keys
 from anticipate.behaviors.navigation import NavigateTo
 from anticipate.behaviors.safety import SafetyGuard
 from anticipate.config import Config
-from anticipate.runner import MissionRunner
 from anticipate.testing.scripted import ScriptedRobot
 
 

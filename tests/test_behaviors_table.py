@@ -4,13 +4,14 @@ import numpy as np
 import py_trees
 from py_trees.common import Access, Status
 
+from anticipate.app.runner import MissionRunner
 from anticipate.behaviors.anticipation import AnticipatePickupPose, ProjectPredictedPersons, TouchscreenInput
 from anticipate.behaviors.carry import CarryCompliant
 from anticipate.behaviors.common import Keys
 from anticipate.behaviors.perception import AlignAndPerceive, PerceivedObject, scene_model_perception
 from anticipate.behaviors.person import WaitForPerson
 from anticipate.config import Config
-from anticipate.runner import MissionRunner
+from anticipate.furniture import TABLE_SIZE
 from anticipate.testing.scripted import lab_world
 from anticipate.trees.table_task import create_grasp_subtree, create_release_subtree, create_table_task
 
@@ -303,7 +304,7 @@ def test_onboard_perception_adapts_the_head_camera_grasp_perception():
     intr = default_intrinsics()
     cam = look_at_pose([0.0, 0.0, 1.4], [1.2, 0.0, 0.7])
     pose = np.array([1.3, 0.0, math.pi / 2])
-    frame = table_frame(intr, cam, [("table_1", pose, 1.6, 0.8)])
+    frame = table_frame(intr, cam, [("table_1", pose, *TABLE_SIZE[:2])])
     frame.frame_id = "base_link"
 
     class _Camera(ScriptedRobot):
@@ -312,12 +313,12 @@ def test_onboard_perception_adapts_the_head_camera_grasp_perception():
 
     cfg = Config()
     robot = _Camera(cfg)
-    target = SceneObject("table_1", "table", pose, (1.6, 0.8, 0.75))
+    target = SceneObject("table_1", "table", pose, TABLE_SIZE)
     seen = onboard_perception(robot, target, cfg)
     assert isinstance(seen, PerceivedObject)
     assert np.hypot(*(seen.pose_in_base[:2] - pose[:2])) < 0.03
     assert seen.grasp_poses["left"][1, 3] > seen.grasp_poses["right"][1, 3]
-    other = SceneObject("table_2", "table", pose, (1.6, 0.8, 0.75))
+    other = SceneObject("table_2", "table", pose, TABLE_SIZE)
     assert "not table_2" in onboard_perception(robot, other, cfg)
     assert onboard_perception(ScriptedRobot(cfg), target, cfg) == "no head camera frame"
 
@@ -357,8 +358,8 @@ def test_a_new_task_does_not_start_from_the_previous_tasks_goal():
 
 def test_slot_and_table_available_ignores_a_table_the_mission_placed():
     """The scene model still shows a placed table in the pickup area (it lags): not a candidate."""
+    from anticipate.app.runner import MissionRunner
     from anticipate.behaviors.layout import SlotAndObjectAvailable
-    from anticipate.runner import MissionRunner
     from anticipate.scene import ObjectClass
     from anticipate.testing.scripted import lab_world
 

@@ -1,7 +1,7 @@
-"""The collaborative carrying experiment end to end in PyBullet (paper Table II, SPEC section 9).
+"""The collaborative carrying experiment end to end in PyBullet (paper Table II).
 
 Each run is the table task of the mission on the simulated lab of the ``carry`` scenario, with
-the simulated co-carrier; metrics from ground truth (:func:`anticipate.bench.carry.run_carry_trial`).
+the simulated co-carrier; metrics from ground truth (:func:`anticipate.experiments.carry.run_carry_trial`).
 """
 
 from __future__ import annotations
@@ -11,11 +11,8 @@ import math
 import numpy as np
 import pytest
 
-pytest.importorskip("pybullet")
-
-from anticipate.bench.carry import (ARMS, CarryRecord, format_carry_table, run_carry_trial,
-                                    summarise_records)
 from anticipate.config import Config
+from anticipate.experiments.carry import ARMS, CarryRecord, format_carry_table, run_carry_trial, summarise_records
 
 # A person without the random hesitations and changes of mind keeps the runs short; the
 # remaining parameters are those of subject 1.
@@ -51,10 +48,10 @@ def test_co_carrier_who_lets_go_mid_carry_stops_the_robot_with_a_named_failure()
 def test_unreachable_grasp_pose_gives_ik_unreachable():
     import py_trees
 
+    from anticipate.app.runner import MissionRunner
     from anticipate.behaviors.common import Keys
     from anticipate.behaviors.manipulation import ReachGrasp
     from anticipate.behaviors.perception import PerceivedObject, grasp_frame
-    from anticipate.runner import MissionRunner
     from anticipate.scene import ObjectClass
     from anticipate.sim.lab import build_lab
 
@@ -89,7 +86,7 @@ def test_metrics_and_table_from_records():
 
 
 def test_held_object_offset_follows_the_rigid_motion_of_both_hands():
-    from anticipate.control.carry import held_object_offset
+    from anticipate.control.carried_object import held_object_offset
     from anticipate.geometry import se2_compose
 
     offset = np.array([1.3, 0.0, math.pi])
@@ -111,8 +108,8 @@ def test_held_object_offset_follows_the_rigid_motion_of_both_hands():
 
 
 def test_partner_release_is_told_from_the_scene_model_hands():
-    from anticipate.control.carry import partner_holds_table
-    from anticipate.testing.scripted import standing_person
+    from anticipate.control.carried_object import partner_holds_table
+    from anticipate.testing.people import standing_person
 
     table = (5.0, 2.0, 0.0)
     robot_xy = (3.9, 2.0)  # at the table's -x end: the partner holds the +x end at x = 5.8

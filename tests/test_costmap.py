@@ -7,13 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from anticipate.config import NavConfig
-from anticipate.control.costmap import LETHAL_COST, CostToGo, LocalCostmap
-from anticipate.robot.interface import LaserScan
-
 from _nav_sim import empty_room
+from anticipate.config import NavConfig
+from anticipate.control.cost_to_go import CostToGo
+from anticipate.control.costmap import LETHAL_COST, LocalCostmap
+from anticipate.robot.interface import LaserScan
+from anticipate.robot.model import TIAGO
 
-R = 0.27
+R = TIAGO.footprint_radius
 
 
 def _costmap(**kw) -> LocalCostmap:

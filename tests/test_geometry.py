@@ -73,3 +73,25 @@ def test_polygons_and_rectangles():
 def test_as_pose_rejects_wrong_shape():
     with pytest.raises(ValueError):
         g.as_pose([1, 2])
+
+
+def test_clip_planar_velocity_keeps_direction_and_limits():
+    v = g.clip_planar_velocity((3.0, 4.0, 2.0), 0.5, 1.0)
+    assert np.hypot(v[0], v[1]) == pytest.approx(0.5)
+    assert v[0] / v[1] == pytest.approx(0.75)
+    assert v[2] == 1.0
+    assert np.array_equal(g.clip_planar_velocity((0.1, 0.0, -0.2), 0.5, 1.0), [0.1, 0.0, -0.2])
+    # a limit of zero (or less) allows no motion on that part
+    assert np.array_equal(g.clip_planar_velocity((0.3, 0.1, 0.2), 0.0, 1.0), [0.0, 0.0, 0.2])
+    assert np.array_equal(g.clip_planar_velocity((0.3, 0.1, 0.2), -1.0, -1.0), [0.0, 0.0, 0.0])
+    # NaN or infinity anywhere: the zero twist
+    assert np.array_equal(g.clip_planar_velocity((np.nan, 0.1, 0.2), 0.5, 1.0), np.zeros(3))
+    assert np.array_equal(g.clip_planar_velocity((0.1, 0.1, np.inf), 0.5, 1.0), np.zeros(3))
+
+
+def test_circular_mean_with_weights_and_table_symmetry():
+    assert g.circular_mean(np.array([math.pi - 0.1, -math.pi + 0.1])) == pytest.approx(-math.pi)
+    assert g.circular_mean(np.array([0.0, 1.0]), np.array([3.0, 1.0])) == pytest.approx(
+        math.atan2(math.sin(1.0), 3.0 + math.cos(1.0)))
+    # a table at 0.05 rad and one at pi - 0.05 rad are 0.1 rad apart: their mean is 0
+    assert g.circular_mean(np.array([0.05, math.pi - 0.05]), symmetry=2) == pytest.approx(0.0, abs=1e-12)

@@ -1,11 +1,11 @@
-"""Clearance, placement error and summaries of SPEC section 9."""
+"""Clearance, placement error and summaries of the experiments' metrics."""
 
 import math
 
 import numpy as np
 import pytest
 
-from anticipate.metrics import ClearanceMonitor, PathMonitor, placement_error, summarise
+from anticipate.app.metrics import ClearanceMonitor, PathMonitor, placement_error, summarise
 
 
 def test_clearance_min_and_collision_count():

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from anticipate.bench import nav
+from anticipate.experiments import nav
 from anticipate.scenario import load_scenario
 
 
@@ -75,10 +75,10 @@ def test_seeded_corner_run_with_anticipation_keeps_clearance(corner):
 
 
 def test_goal_inside_a_wall_fails_by_name_without_moving(corner):
+    from anticipate.app.runner import MissionRunner
     from anticipate.behaviors.common import Keys
-    from anticipate.runner import MissionRunner
+    from anticipate.experiments.nav_experiment import create_nav_experiment
     from anticipate.sim.lab import build_lab
-    from anticipate.trees.nav_experiment import create_nav_experiment
 
     cfg = nav.bench_config(None)
     scenario = nav.scenario_without_people(corner)

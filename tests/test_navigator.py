@@ -7,14 +7,14 @@ import math
 
 import numpy as np
 
+from _nav_sim import circle_scan, empty_room, integrate, standing_person
 from anticipate.config import Config
 from anticipate.control.anticipation import anticipatory_cost_points
 from anticipate.control.navigator import Navigator
 from anticipate.robot.interface import ActionState
+from anticipate.robot.model import TIAGO
 
-from _nav_sim import circle_scan, empty_room, integrate, standing_person
-
-R = 0.27
+R = TIAGO.footprint_radius
 
 
 def _run(nav: Navigator, pose, steps: int, dt: float = 0.02, persons=(), obstacles=(),
@@ -147,7 +147,7 @@ def test_blocked_goal_recovers_then_fails_no_progress():
     messages = []
     pose = np.array([2.0, 5.0, 0.0])
     t, vel = 0.0, np.zeros(3)
-    for k in range(40):
+    for _ in range(40):
         pose, log = _run(nav, pose, 25, persons=[person], t0=t, vel=vel)
         t, vel = log["t"][-1], log["cmd"][-1]
         messages.append(nav.status().message)

@@ -7,17 +7,18 @@ import math
 import numpy as np
 import pytest
 
+from _nav_sim import empty_room, integrate, standing_person
 from anticipate.config import Alg1Config, NavConfig, RobotLimits
 from anticipate.control.anticipation import anticipatory_cost_points
 from anticipate.control.costmap import LocalCostmap
 from anticipate.control.global_planner import GlobalPlanner, PlanningError, path_length
-from anticipate.control.local_planner import LocalPlanner, VelocitySmoother, rollout
+from anticipate.control.local_planner import LocalPlanner, rollout
+from anticipate.control.velocity_smoother import VelocitySmoother
 from anticipate.geometry import transform_points
+from anticipate.robot.model import TIAGO
 from anticipate.scene import StaticMap
 
-from _nav_sim import empty_room, integrate, standing_person
-
-R = 0.27
+R = TIAGO.footprint_radius
 
 
 def _room_with_box() -> StaticMap:

@@ -1,5 +1,6 @@
 """The mission runner: ticking, recording, events, stall guard, results."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -7,11 +8,11 @@ import py_trees
 import pytest
 from py_trees.common import Access, Status
 
+from anticipate.app.runner import MissionRunner, read_recording, to_jsonable
 from anticipate.behaviors.common import Keys, RobotBehaviour
 from anticipate.behaviors.perception import scene_model_perception
-from anticipate.config import Config
+from anticipate.config import Config, ConfigError, apply_overrides
 from anticipate.errors import UserError
-from anticipate.runner import MissionRunner, read_recording, to_jsonable
 from anticipate.scene import Layout, ObjectClass, Slot
 from anticipate.testing.scripted import ScriptedRobot, lab_world
 from anticipate.trees import create_mission
@@ -109,8 +110,10 @@ def test_stall_guard_stops_the_base():
 
 
 def test_bad_tick_rate_is_a_user_error():
-    from anticipate.config import apply_overrides
-    cfg = apply_overrides(Config(), {"tree": {"tick_rate": 0.0}})
+    with pytest.raises(ConfigError, match=r"^overrides: tree\.tick_rate: "):
+        apply_overrides(Config(), {"tree": {"tick_rate": 0.0}})
+    # a config built in code skips the file validator: the runner still refuses it
+    cfg = dataclasses.replace(Config(), tree=dataclasses.replace(Config().tree, tick_rate=0.0))
     with pytest.raises(UserError):
         MissionRunner(_Count(1), ScriptedRobot(cfg), cfg, {}).run(1.0)
 

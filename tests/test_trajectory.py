@@ -1,26 +1,24 @@
 """Tests of anticipate.control.trajectory (ruckig timing, Cartesian paths by chained IK)."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from anticipate.config import GraspConfig
 from anticipate.control.kinematics import ArmKinematics
 from anticipate.control.trajectory import CartesianPath, JointTrajectory, MotionLimits
+from anticipate.robot.model import TIAGO
 
-TIAGO = Path(__file__).resolve().parents[1] / "sim" / "models" / "tiago.urdf"
 LIMITS = MotionLimits.from_config(GraspConfig())
 
 
 @pytest.fixture(scope="module")
 def kin():
-    return {a: ArmKinematics(TIAGO, a, torso=0.15, seed=1) for a in ("left", "right")}
+    return {a: ArmKinematics(TIAGO.urdf, a, torso=0.15, seed=1) for a in ("left", "right")}
 
 
 def _samples(traj, n=400):
     ts = np.linspace(0.0, traj.duration, n)
-    qs, qds = zip(*(traj.sample(t) for t in ts))
+    qs, qds = zip(*(traj.sample(t) for t in ts), strict=True)
     return ts, np.array(qs), np.array(qds)
 
 

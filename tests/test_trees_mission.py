@@ -5,15 +5,15 @@ import py_trees
 import pytest
 from py_trees.common import Access, Status
 
+from anticipate.app.cli import main
+from anticipate.app.runner import MissionRunner
 from anticipate.behaviors.common import Keys
 from anticipate.behaviors.perception import scene_model_perception
-from anticipate.cli import main
 from anticipate.config import Config
-from anticipate.runner import MissionRunner
+from anticipate.experiments.profiling import bench_tick
 from anticipate.scene import Layout, ObjectClass, Slot
 from anticipate.testing.scripted import lab_world
 from anticipate.trees import TREES, create_mission, mission_blackboard
-from anticipate.trees.profiling import bench_tick
 from anticipate.trees.render import tree_dot, write_tree
 
 

@@ -5,27 +5,32 @@ from __future__ import annotations
 import py_trees
 from py_trees.composites import Selector, Sequence
 
-from anticipate.behaviors.chair import BackAway, PushChairToSlot, SelectChair, VerifyChairOnSlot
-from anticipate.behaviors.manipulation import DisableCompliance, MoveArmsHome, RetractFromGrasp
-from anticipate.behaviors.navigation import StopBase
+from anticipate.behaviors.chair import PushChairToSlot, SelectChair
+from anticipate.behaviors.chair_release import BackAway, VerifyChairOnSlot
 from anticipate.behaviors.common import ClearTask, Fail, Keys
 from anticipate.behaviors.layout import UpdateLayout
+from anticipate.behaviors.manipulation import DisableCompliance, MoveArmsHome, RetractFromGrasp
+from anticipate.behaviors.navigation import StopBase
 from anticipate.behaviors.perception import Perceiver
 from anticipate.config import Config
 from anticipate.scene import ObjectClass
-
 from anticipate.trees.navigation import create_navigation_subtree
-from anticipate.trees.table_task import (create_arms_home, create_grasp_subtree, create_open_grippers,
-                                         create_ready_to_drive)
+from anticipate.trees.table_task import (
+    create_arms_home,
+    create_grasp_subtree,
+    create_open_grippers,
+    create_ready_to_drive,
+)
 
 __all__ = ["create_chair_task", "create_chair_release_subtree", "create_chair_check_subtree"]
 
 
 def create_chair_task(config: Config | None = None,
                       perceive: Perceiver | None = None) -> py_trees.behaviour.Behaviour:
-    """One chair: clear the task keys -> ready to drive (arms stowed) -> select it and its slot -> drive behind the backrest -> grasp (retry with
-    re-perception) -> push to the slot -> release -> check it where it rests, grasp again when it
-    is off (:func:`create_chair_check_subtree`) -> update layout -> arms home. No compliance.
+    """One chair: clear the task keys -> ready to drive (arms stowed) -> select it and its slot
+    -> drive behind the backrest -> grasp (retry with re-perception) -> push to the slot ->
+    release -> check it where it rests, grasp again when it is off
+    (:func:`create_chair_check_subtree`) -> update layout -> arms home. No compliance.
 
     Args:
         config: Config.

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
+from typing import Any
 
 import py_trees
 from py_trees.common import ParallelPolicy
@@ -14,13 +15,12 @@ from anticipate.behaviors.layout import LayoutEmpty, SlotAndObjectAvailable
 from anticipate.behaviors.perception import Perceiver
 from anticipate.behaviors.safety import SafetyGuard
 from anticipate.config import Config
-from anticipate.scene import ObjectClass
-
+from anticipate.scene import Area, Layout, ObjectClass
 from anticipate.trees.chair_task import create_chair_task
 from anticipate.trees.navigation import create_navigation_subtree
 from anticipate.trees.table_task import create_table_task
 
-__all__ = ["create_mission", "mission_blackboard", "TREES"]
+__all__ = ["create_mission", "mission_blackboard", "beside_person_prediction", "TREES"]
 
 
 def create_mission(config: Config | None = None, anticipation: bool = True,
@@ -65,16 +65,29 @@ def create_mission(config: Config | None = None, anticipation: bool = True,
         py_trees.decorators.SuccessIsRunning("Until the layout is empty", next_slot),
     ])
     guarded = SafetyGuard("Safety guard", arrange, cfg)
+    return beside_person_prediction("Mission" if anticipation else "Mission (baseline)", guarded, cfg,
+                                    anticipation)
+
+
+def beside_person_prediction(name: str, main: py_trees.behaviour.Behaviour, config: Config,
+                             anticipation: bool = True) -> Parallel:
+    """``main`` in a Parallel named ``name`` with Algorithm 1's leaf beside it.
+
+    The Parallel's status is ``main``'s (``SuccessOnSelected([main])``); with ``anticipation``
+    :class:`~anticipate.behaviors.anticipation.ProjectPredictedPersons` ticks first on every tick
+    and keeps the predicted persons in the cost map while ``main`` runs; without it ``main`` is
+    the only child (the baseline).
+    """
     children: list[py_trees.behaviour.Behaviour] = []
     if anticipation:
-        children.append(ProjectPredictedPersons("Project predicted persons", cfg))
-    children.append(guarded)
-    return Parallel("Mission" if anticipation else "Mission (baseline)",
-                    policy=ParallelPolicy.SuccessOnSelected([guarded], synchronise=False),
+        children.append(ProjectPredictedPersons("Project predicted persons", config))
+    children.append(main)
+    return Parallel(name, policy=ParallelPolicy.SuccessOnSelected([main], synchronise=False),
                     children=children)
 
 
-def mission_blackboard(layout, table_area=None, chair_area=None) -> dict:
+def mission_blackboard(layout: Layout, table_area: Area | None = None,
+                       chair_area: Area | None = None) -> dict[str, Any]:
     """The blackboard a mission starts from (``MissionRunner(blackboard_init=...)``).
 
     Args:
@@ -96,17 +109,10 @@ def _chair(config: Config | None = None, anticipation: bool = True,
     return create_chair_task(config, perceive)
 
 
-def _nav_experiment(config: Config | None = None, anticipation: bool = True, perceive=None):
-    from anticipate.trees.nav_experiment import create_nav_experiment
-
-    return create_nav_experiment(config, anticipation)
-
-
 TREES: dict[str, Callable[..., py_trees.behaviour.Behaviour]] = {
     "mission": create_mission,
     "table_task": create_table_task,
     "chair_task": _chair,
     "navigation": _navigation,
-    "nav_experiment": _nav_experiment,
 }
 """Tree builders by name, each ``(config=None, anticipation=True, perceive=None) -> root``."""

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import shutil
 import subprocess
+import uuid
 from pathlib import Path
 
 import py_trees
@@ -58,7 +59,7 @@ def tree_dot(root: py_trees.behaviour.Behaviour) -> str:
         pass
     lines = [f"digraph {_quote(root.name)} {{", "  graph [ordering=out];",
              '  node [fontname="times-roman", style=filled];']
-    ids: dict = {}
+    ids: dict[uuid.UUID, str] = {}
     for i, node in enumerate(root.iterate(direct_descendants=False)):
         ids[node.id] = f"n{i}"
     for node in root.iterate():
@@ -71,6 +72,7 @@ def tree_dot(root: py_trees.behaviour.Behaviour) -> str:
 
 
 def _draw_with_matplotlib(root: py_trees.behaviour.Behaviour, path: Path, fmt: str) -> None:
+    # Local import: matplotlib is heavy and only this fallback needs it.
     import matplotlib
 
     matplotlib.use("Agg")
@@ -78,7 +80,7 @@ def _draw_with_matplotlib(root: py_trees.behaviour.Behaviour, path: Path, fmt: s
 
     rows: list[tuple[int, py_trees.behaviour.Behaviour]] = []
 
-    def walk(node, depth):
+    def walk(node: py_trees.behaviour.Behaviour, depth: int) -> None:
         rows.append((depth, node))
         for child in node.children:
             walk(child, depth + 1)
@@ -91,7 +93,7 @@ def _draw_with_matplotlib(root: py_trees.behaviour.Behaviour, path: Path, fmt: s
     ax.set_xlim(0, fig_w)
     ax.set_ylim(-len(rows), 1)
     ax.axis("off")
-    ypos = {}
+    ypos: dict[uuid.UUID, tuple[float, float]] = {}
     for i, (depth, node) in enumerate(rows):
         y = -i
         x = 0.2 + 0.45 * depth

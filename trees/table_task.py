@@ -8,18 +8,25 @@ from py_trees.composites import Parallel, Selector, Sequence
 
 from anticipate.behaviors.anticipation import AnticipatePickupPose, TouchscreenInput
 from anticipate.behaviors.carry import CarryCompliant, ReportCarryFailure
-from anticipate.behaviors.common import ClearTask, Fail, Keys
+from anticipate.behaviors.common import ClearTask, Keys
 from anticipate.behaviors.head import LookAtObject
 from anticipate.behaviors.layout import UpdateLayout
 from anticipate.behaviors.manipulation import (
-    ArmsStowed, DisableCompliance, EnableCompliance, GraspDetected, MoveArmsHome,
-    MoveArmsToPregrasp, ReachGrasp, RetractFromGrasp, SetGrippers)
+    ArmsStowed,
+    DisableCompliance,
+    EnableCompliance,
+    GraspDetected,
+    MoveArmsHome,
+    MoveArmsToPregrasp,
+    ReachGrasp,
+    RetractFromGrasp,
+    SetGrippers,
+)
 from anticipate.behaviors.navigation import StopBase
 from anticipate.behaviors.perception import AlignAndPerceive, Perceiver
 from anticipate.behaviors.person import WaitForPerson
 from anticipate.config import Config
 from anticipate.scene import ObjectClass
-
 from anticipate.trees.navigation import create_navigation_subtree
 
 __all__ = ["create_grasp_subtree", "create_release_subtree", "create_open_grippers", "create_arms_home",
@@ -69,8 +76,8 @@ def create_release_subtree(name: str, config: Config | None = None,
 def create_open_grippers(name: str = "Open grippers",
                          config: Config | None = None) -> py_trees.behaviour.Behaviour:
     """Opening to let go, tried three times: the object is free at the first command, but the
-    fingers may still jitter on its faces when the first open times out (seen at a table's edge:
-    the task then failed with the table let go and the arms not yet retracted)."""
+    fingers may still jitter on its faces when the first open times out; failing there would end
+    the task with the object let go and the arms not yet retracted."""
     cfg = config or Config()
     return py_trees.decorators.Retry(name, SetGrippers(f"{name}: open", closed=False, config=cfg),
                                      num_failures=3)
@@ -84,7 +91,7 @@ def create_ready_to_drive(name: str = "Ready to drive",
                   stop -> stiff arms -> open -> retract (if it can) -> arms home ]
 
     A task that failed half way (a release that timed out) leaves the arms out over furniture;
-    the next task would otherwise sweep it along (seen in the demo: a placed table pushed 45 cm).
+    the next task would otherwise sweep it along.
     """
     cfg = config or Config()
     stow = Sequence("Stow the arms", memory=True, children=[
@@ -110,10 +117,11 @@ def create_table_task(config: Config | None = None, anticipation: bool = True,
 
     With anticipation (the paper)::
 
-        ClearTask -> ready to drive (arms stowed) -> WaitForPerson -> Parallel[AnticipatePickupPose (Alg. 2, SUCCESS when done),
-                                  navigation to /task/pickup_goal (follows the goal)]
-        -> grasp (retry with re-perception) -> compliance on -> carry (Alg. 3) -> place -> update layout
-        -> arms home
+        ClearTask -> ready to drive (arms stowed) -> WaitForPerson
+        -> Parallel[AnticipatePickupPose (Alg. 2, SUCCESS when done),
+                    navigation to /task/pickup_goal (follows the goal)]
+        -> grasp (retry with re-perception) -> compliance on -> carry (Alg. 3) -> place
+        -> update layout -> arms home
 
     Baseline: TouchscreenInput -> navigation -> the same, with Alg. 3 without the goal term.
     A person who lets go mid-carry: the arms release the table safely and the task fails with
