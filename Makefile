@@ -9,7 +9,7 @@ SHELL   := /bin/bash
 # Every ROS 2 process started from here stays on this machine.
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
-.PHONY: demo test venv clean bench
+.PHONY: demo test lint venv clean bench
 
 venv: $(STAMP)
 
@@ -25,11 +25,16 @@ $(STAMP): pyproject.toml setup.py .ci/install-pybullet
 demo: $(STAMP)
 	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-61} $(VENV)/bin/anticipate demo --out demo_out
 
-test: $(STAMP)
+# ruff (pyflakes, pycodestyle, isort, bugbear, pyupgrade) and mypy, configured in pyproject.toml.
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	bash .ci/typecheck $(PY)
+
+test: lint
 	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-62} $(PY) -m pytest -q tests
 
 bench: $(STAMP)
 	$(VENV)/bin/anticipate bench perf
 
 clean:
-	rm -rf $(VENV) .pytest_cache demo_out
+	rm -rf $(VENV) .pytest_cache .typecheck demo_out

@@ -8,7 +8,7 @@ shape ``(N, 3)`` where that makes sense and return ``numpy`` arrays of float64.
 from __future__ import annotations
 
 import math
-from typing import Iterable
+from collections.abc import Iterable
 
 import numpy as np
 
@@ -16,11 +16,15 @@ __all__ = [
     "wrap_angle",
     "angle_diff",
     "fold_pi",
+    "circular_mean",
+    "clip_planar_velocity",
     "yaw_error_symmetric",
     "se2_compose",
     "se2_inverse",
     "se2_between",
     "se2_matrix",
+    "se2_matrix_3d",
+    "se2_inverse_matrix_3d",
     "se2_from_matrix",
     "transform_points",
     "inverse_transform_points",
@@ -52,6 +56,44 @@ def fold_pi(angle):
     return float(a) if a.ndim == 0 else a
 
 
+def circular_mean(angles, weights=None, symmetry: int = 1) -> float:
+    r"""Weighted mean of angles with ``symmetry``-fold symmetry (2: theta and theta + pi are one).
+
+    .. math:: \bar\theta = \frac{1}{s}\,\operatorname{atan2}\Big(\sum_i w_i \sin(s\theta_i),
+              \sum_i w_i \cos(s\theta_i)\Big)
+
+    folded into [0, pi) for ``s = 2`` and wrapped into [-pi, pi) otherwise.
+    """
+    a = np.asarray(angles, dtype=float) * symmetry
+    w = np.ones(len(a)) if weights is None else np.asarray(weights, dtype=float)
+    m = math.atan2(float((w * np.sin(a)).sum()), float((w * np.cos(a)).sum())) / symmetry
+    return fold_pi(m) if symmetry == 2 else wrap_angle(m)
+
+
+def clip_planar_velocity(v, max_lin: float, max_rot: float) -> np.ndarray:
+    r"""A base twist ``(v_x, v_y, omega)`` within the limits.
+
+    The linear part is scaled as a vector, so the direction of travel is kept:
+
+    .. math:: v_{xy} \leftarrow v_{xy} \min\!\Big(1, \frac{v_{max}}{\lVert v_{xy} \rVert}\Big),
+              \qquad \omega \leftarrow \operatorname{clip}(\omega, -\omega_{max}, \omega_{max})
+
+    A limit of zero or less allows no motion on that part; a twist with a NaN or an infinity is
+    the zero twist.
+    """
+    cmd = np.array(v, dtype=float).reshape(3)
+    if not np.all(np.isfinite(cmd)):
+        return np.zeros(3)
+    if max_lin <= 0.0:
+        cmd[:2] = 0.0
+    else:
+        speed = math.hypot(cmd[0], cmd[1])
+        if speed > max_lin:
+            cmd[:2] *= max_lin / speed
+    cmd[2] = float(np.clip(cmd[2], -max_rot, max_rot)) if max_rot > 0.0 else 0.0
+    return cmd
+
+
 def yaw_error_symmetric(a, b, symmetry: int = 1):
     """Absolute yaw error between ``a`` and ``b`` for an object with ``symmetry``-fold yaw symmetry.
 
@@ -68,6 +110,30 @@ def se2_matrix(pose) -> np.ndarray:
     x, y, th = (float(v) for v in pose)
     c, s = math.cos(th), math.sin(th)
     return np.array([[c, -s, x], [s, c, y], [0.0, 0.0, 1.0]])
+
+
+def se2_matrix_3d(pose) -> np.ndarray:
+    """Homogeneous 4x4 matrix of a pose ``(x, y, theta)`` on the ground plane (z = 0, a rotation
+    about z): :func:`se2_matrix` lifted to 3-D."""
+    m = se2_matrix(pose)
+    t = np.eye(4)
+    t[:2, :2] = m[:2, :2]
+    t[:2, 3] = m[:2, 2]
+    return t
+
+
+def se2_inverse_matrix_3d(pose) -> np.ndarray:
+    r"""Inverse of :func:`se2_matrix_3d` in closed form (no matrix inversion):
+
+    .. math:: T^{-1} = \begin{pmatrix} R^\top & -R^\top t \\ 0 & 1 \end{pmatrix}
+    """
+    x, y, th = (float(v) for v in pose)
+    c, s = math.cos(th), math.sin(th)
+    t = np.eye(4)
+    t[:2, :2] = [[c, s], [-s, c]]
+    t[0, 3] = -(c * x + s * y)
+    t[1, 3] = s * x - c * y
+    return t
 
 
 def se2_from_matrix(m: np.ndarray) -> np.ndarray:

@@ -9,11 +9,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 from enum import Enum
-from typing import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from anticipate.geometry import fold_pi, point_in_polygon, polygon_centroid
+from anticipate.robot.model import TIAGO
 
 __all__ = [
     "COCO_KEYPOINTS",
@@ -45,7 +46,9 @@ ROOT_KEYPOINTS = (11, 12)
 """The root joint is the hip centre: the mean of the left and right hip keypoints."""
 
 
-class ObjectClass(str, Enum):
+# A StrEnum would make str() and f-strings of a class give its value ("table") instead of
+# "ObjectClass.TABLE", which changes the track ids and messages built from it.
+class ObjectClass(str, Enum):  # noqa: UP042
     """Semantic classes of movable furniture."""
 
     TABLE = "table"
@@ -114,7 +117,7 @@ class RobotModelState:
     velocity: np.ndarray
     stamp: float
     covariance: np.ndarray = field(default_factory=lambda: np.eye(3) * 1e-4)
-    footprint_radius: float = 0.27
+    footprint_radius: float = TIAGO.footprint_radius
 
 
 @dataclass
@@ -185,7 +188,7 @@ class Layout:
                 return s
         raise KeyError(f"no slot {slot_id!r} in the layout")
 
-    def copy(self) -> "Layout":
+    def copy(self) -> Layout:
         return Layout(list(self.slots))
 
     def __len__(self) -> int:
@@ -212,7 +215,7 @@ class Area:
             object.__setattr__(self, "_centre", cached)
         return cached.copy()
 
-    def contains(self, point: Sequence[float]) -> bool:
+    def contains(self, point: ArrayLike) -> bool:
         return point_in_polygon(point, self.vertices)
 
 
@@ -282,5 +285,5 @@ class SceneModel:
                 return o
         return None
 
-    def with_objects(self, objects: list[SceneObject]) -> "SceneModel":
+    def with_objects(self, objects: list[SceneObject]) -> SceneModel:
         return replace(self, objects=objects)

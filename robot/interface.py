@@ -1,7 +1,7 @@
-"""The robot interface: everything a behavior may ask of the robot (SPEC section 4).
+"""The robot interface: everything a behavior may ask of the robot (``docs/architecture.md``).
 
 One abstract class, two backends (``anticipate.sim.backend.PyBulletRobot`` and
-``anticipate.robot.ros2.Ros2Robot``). No backend type leaks through it: arguments and results are
+``anticipate.robot.ros2.backend.Ros2Robot``). No backend type leaks through it: arguments and results are
 numpy arrays, floats and the dataclasses of this module and of :mod:`anticipate.scene`.
 
 Nothing here blocks a tick. Quick calls return at once; long actions (navigation, arm motions,
@@ -16,11 +16,13 @@ from __future__ import annotations
 
 import abc
 import enum
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Mapping, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from anticipate.robot.model import TIAGO
 from anticipate.scene import SceneModel, StaticMap
 
 __all__ = [
@@ -28,6 +30,8 @@ __all__ = [
     "ActionState",
     "ActionStatus",
     "ActionHandle",
+    "FinishedHandle",
+    "NavigationHandle",
     "CameraIntrinsics",
     "RGBDFrame",
     "LaserScan",
@@ -87,6 +91,33 @@ class ActionHandle(abc.ABC):
         return self.status().state.done
 
 
+class FinishedHandle(ActionHandle):
+    """An action that ended as soon as it was asked: a failure found before moving, or nothing to do.
+
+    Args:
+        status: The final status every :meth:`status` call returns.
+    """
+
+    def __init__(self, status: ActionStatus) -> None:
+        self._status = status
+
+    def status(self) -> ActionStatus:
+        return self._status
+
+    def cancel(self) -> None:
+        """Nothing to stop."""
+
+
+class NavigationHandle(ActionHandle):
+    """A running navigation whose goal can move while it runs (what :meth:`RobotInterface.navigate_to`
+    returns)."""
+
+    @abc.abstractmethod
+    def update_goal(self, goal: ArrayLike) -> None:
+        """Moves the goal ``(x, y, theta)`` in ``map`` of this navigation; ignored once it is done
+        or when ``goal`` is not three finite numbers."""
+
+
 @dataclass(frozen=True)
 class CameraIntrinsics:
     """Pinhole intrinsics of an image of ``width`` x ``height`` pixels (OpenCV convention)."""
@@ -103,7 +134,7 @@ class CameraIntrinsics:
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
     @classmethod
-    def from_fov(cls, width: int, height: int, vertical_fov_deg: float) -> "CameraIntrinsics":
+    def from_fov(cls, width: int, height: int, vertical_fov_deg: float) -> CameraIntrinsics:
         f = 0.5 * height / np.tan(np.radians(vertical_fov_deg) / 2.0)
         return cls(width, height, f, f, (width - 1) / 2.0, (height - 1) / 2.0)
 
@@ -192,8 +223,8 @@ class RobotInterface(abc.ABC):
 
     #: Arms this robot has.
     arms: tuple[str, ...] = ARMS
-    #: Base footprint radius, m.
-    footprint_radius: float = 0.27
+    #: Base footprint radius, m (the TIAGo++-class robot's unless a backend knows its robot).
+    footprint_radius: float = TIAGO.footprint_radius
 
     # ---- clock and time ----------------------------------------------------------------
     @abc.abstractmethod
@@ -232,11 +263,12 @@ class RobotInterface(abc.ABC):
         self.set_base_velocity(0.0, 0.0, 0.0)
 
     @abc.abstractmethod
-    def navigate_to(self, goal: Sequence[float], *, tolerance: float | None = None,
+    def navigate_to(self, goal: ArrayLike, *, tolerance: float | None = None,
                     yaw_tolerance: float | None = None) -> ActionHandle:
         """Starts navigation to ``goal`` ``(x, y, theta)`` in ``map`` through the cost map
-        (laser plus the virtual obstacle cloud). The handle's ``update_goal(goal)`` moves the goal
-        of a running navigation where supported."""
+        (laser plus the virtual obstacle cloud). A backend whose navigation can move a running
+        goal returns a :class:`NavigationHandle`; one that cannot (a plain action server) returns
+        an :class:`ActionHandle` and the caller restarts the navigation instead."""
 
     @abc.abstractmethod
     def publish_virtual_obstacles(self, points: np.ndarray, stamp: float) -> None:
@@ -280,7 +312,7 @@ class RobotInterface(abc.ABC):
 
     # ---- head and sensors --------------------------------------------------------------
     @abc.abstractmethod
-    def look_at(self, point: Sequence[float], frame: str = "map") -> ActionHandle:
+    def look_at(self, point: ArrayLike, frame: str = "map") -> ActionHandle:
         """Points the head camera at ``point`` ``(x, y, z)``."""
 
     @abc.abstractmethod
@@ -298,4 +330,5 @@ class RobotInterface(abc.ABC):
         return None
 
     def close(self) -> None:
-        """Releases the backend's resources."""
+        """Releases the backend's resources (a backend that holds none keeps this default)."""
+        return None
