@@ -311,11 +311,16 @@ class MissionRunner:
         message = self._get(Keys.FAILURE_MESSAGE) or f"{self.root.name} failed"
         return RunResult(str(name), str(message), self.ticks, sim_time, wall_time, placements, self.stalls)
 
-    def run(self, max_time: float) -> RunResult:
+    def run(self, max_time: float, *, on_tick: Callable[[float], None] | None = None) -> RunResult:
         """Ticks until the root succeeds or fails, or ``max_time`` seconds of the robot's clock.
 
         The base is stopped at the end; a tree still running at the timeout is stopped (its
         actions cancelled).
+
+        Args:
+            max_time: Limit on the robot's clock since the start of the run, s.
+            on_tick: Called after each tick with the robot's clock since the start of the run, s
+                (e.g. :meth:`anticipate.app.progress.Progress.update`).
         """
         rate = self.config.tree.tick_rate
         if not (rate > 0 and math.isfinite(rate)):
@@ -326,6 +331,8 @@ class MissionRunner:
         try:
             while True:
                 status = self.tick_once()
+                if on_tick is not None:
+                    on_tick(self.robot.now() - t0)
                 if status in (Status.SUCCESS, Status.FAILURE):
                     break
                 if self.robot.now() - t0 >= max_time:

@@ -16,15 +16,18 @@ from __future__ import annotations
 import argparse
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from anticipate.app.progress import Progress
 from anticipate.app.provenance import provenance, stamp_picture
 
-__all__ = ["add_parser", "run", "run_demo", "DemoMonitor", "DemoResult", "ground_truth_placements"]
+__all__ = ["add_parser", "run", "run_demo", "time_limit", "DemoMonitor", "DemoResult",
+           "ground_truth_placements"]
 
 SAMPLE_PERIOD = 0.1
 """Ground-truth sampling period of the monitor (clearance, paths), s."""
@@ -175,6 +178,11 @@ def _finite(v):
     return round(v, 4) if math.isfinite(v) else None
 
 
+def time_limit(scenario, max_time: float | None) -> float:
+    """The mission's simulated time limit: ``max_time``, else the scenario's ``limits.time_s``, s."""
+    return float(max_time) if max_time is not None else float(scenario.time_s)
+
+
 @dataclass
 class DemoResult:
     """What :func:`run_demo` returns: the report and the monitor."""
@@ -186,7 +194,8 @@ class DemoResult:
 
 def run_demo(scenario, *, config=None, seed: int | None = None, gui: bool = False,
              out: str | Path | None = "demo_out", baseline: bool = False,
-             max_time: float | None = None, on_event=print, write_files: bool = True) -> DemoResult:
+             max_time: float | None = None, on_event=print, write_files: bool = True,
+             on_tick: Callable[[float], None] | None = None) -> DemoResult:
     """Runs the mission in the simulated lab and writes the report and figures.
 
     Args:
@@ -199,6 +208,8 @@ def run_demo(scenario, *, config=None, seed: int | None = None, gui: bool = Fals
         max_time: Simulated time limit (default: ``limits.time_s`` of the scenario).
         on_event: Called with each progress line.
         write_files: Write ``topdown.png`` and ``tree.svg`` besides the report.
+        on_tick: Called after each tick with the mission's simulated time so far, s
+            (:meth:`anticipate.app.runner.MissionRunner.run`).
     """
     from anticipate.app.runner import MissionRunner
     from anticipate.config import Config
@@ -213,7 +224,7 @@ def run_demo(scenario, *, config=None, seed: int | None = None, gui: bool = Fals
     out_dir = Path(out) if out is not None else None
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
-    limit = float(max_time) if max_time is not None else float(scenario.time_s)
+    limit = time_limit(scenario, max_time)
     wall0 = time.perf_counter()
     with build_lab(scenario, config, seed=seed, gui=gui,
                    cocarrier_mode="baseline" if baseline else "anticipation") as lab:
@@ -233,7 +244,7 @@ def run_demo(scenario, *, config=None, seed: int | None = None, gui: bool = Fals
         record = out_dir / "ticks.jsonl" if out_dir is not None else None
         with MissionRunner(root, lab.robot, config, bb, record_path=record, on_event=on_event,
                            record_header=stamp("anticipate.ticks")) as runner:
-            result = runner.run(limit)
+            result = runner.run(limit, on_tick=on_tick)
         wall = time.perf_counter() - wall0
         placements = ground_truth_placements(lab, result.placements)
         report = _report(lab, scenario, result, placements, monitor, wall, baseline, seed)
@@ -350,9 +361,11 @@ def run(args) -> int:
         check_number(args.max_time, *TIME_LIMIT_RANGE, where="--max-time", unit="s")
     if args.seed is not None:
         check_number(args.seed, 0, MAX_SEED, where="--seed")
-    result = run_demo(scenario, config=config, seed=args.seed, gui=args.gui, out=args.out,
-                      baseline=args.baseline, max_time=args.max_time,
-                      on_event=lambda line: print(line, flush=True))
+    # the mission's lines on stdout, the status line on stderr (live on a terminal)
+    with Progress(f"demo {scenario.name}", sim_limit=time_limit(scenario, args.max_time)) as progress:
+        result = run_demo(scenario, config=config, seed=args.seed, gui=args.gui, out=args.out,
+                          baseline=args.baseline, max_time=args.max_time, on_event=progress.print,
+                          on_tick=lambda t: progress.update(sim_time=t))
     r = result.report
     print(f"{r['status']}: {r['tables_placed']} tables, {r['chairs_placed']} chairs placed; "
           f"min clearance {r['min_clearance_m']} m, {r['collisions']} collisions; "

@@ -23,6 +23,7 @@ import sys
 import time
 from pathlib import Path
 
+from anticipate.app.progress import Progress
 from anticipate.app.provenance import provenance
 from anticipate.errors import UserError
 from anticipate.robot.model import TIAGO
@@ -178,6 +179,7 @@ def run(args) -> int:
     if kinematics is not None:
         kinematics.torso = lambda: robot.joint_position("torso_lift_joint")
     runner = None
+    progress = None
     ticking = {"now": False}
     try:
         recorder = {"gt": GroundTruthRecorder(config.robot.radius)}
@@ -224,10 +226,12 @@ def run(args) -> int:
                               extra={"backend": "ros2", "layout": args.layout,
                                      "mode": "baseline" if args.baseline else "anticipation"})
 
+        # the mission's lines on stdout, the status line on stderr (live on a terminal)
+        progress = Progress("run" if scenario is None else f"run {scenario.name}", sim_limit=max_time)
         runner = MissionRunner(root, robot, config,
                                mission_blackboard(layout, areas.get("table_pickup"),
                                                   areas.get("chair_pickup")),
-                               record_path=args.record, on_event=lambda line: print(line, flush=True),
+                               record_path=args.record, on_event=progress.print,
                                record_header=stamp("anticipate.ticks"))
         probe = LatencyProbe(robot)
         runner.tree.add_pre_tick_handler(probe.pre_tick)
@@ -235,12 +239,12 @@ def run(args) -> int:
         runner.tree.add_post_tick_handler(
             lambda tree: snapshots.publish(String(data=_snapshot(runner, runner.ticks))))
         recorder["gt"] = GroundTruthRecorder(config.robot.radius)  # the mission's own span
-        print(f"run: mission on {len(layout)} slots ({', '.join(s.slot_id for s in layout.slots)}), "
-              f"up to {max_time:.0f} s; tree snapshots on {snapshots.topic_name}", flush=True)
+        progress.print(f"run: mission on {len(layout)} slots ({', '.join(s.slot_id for s in layout.slots)}), "
+                       f"up to {max_time:.0f} s; tree snapshots on {snapshots.topic_name}")
         mission_start = robot.now()
         ticking["now"] = True
         try:
-            result = runner.run(max_time)
+            result = runner.run(max_time, on_tick=lambda t: progress.update(sim_time=t))
         except Ros2TimeoutError as exc:
             robot.stop_base()
             from anticipate.app.runner import RunResult
@@ -248,6 +252,7 @@ def run(args) -> int:
             result = RunResult("stale_state", str(exc), runner.ticks, 0.0, 0.0,
                                list(runner.result().placements), runner.stalls)
         ticking["now"] = False
+        progress.close()
         robot.spin(0.3)  # the newest ground truth after the last placement
         gt = recorder["gt"]
         sim_elapsed = gt.sim_elapsed() if not sim_time else None
@@ -264,6 +269,8 @@ def run(args) -> int:
         print(f"run: {result.status}; report in {path}", flush=True)
         return 0 if result.status == "success" else 1
     finally:
+        if progress is not None:
+            progress.close()
         if runner is not None:
             runner.close()
         robot.close()
