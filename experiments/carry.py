@@ -28,11 +28,8 @@ Means are over the placed runs; ``ARM_placed_fraction`` counts every run.
 from __future__ import annotations
 
 import math
-import multiprocessing
-import os
 import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -40,13 +37,23 @@ import numpy as np
 import py_trees
 
 from anticipate.app.metrics import placement_error, summarise
+from anticipate.app.provenance import canonical_sha256, provenance
 from anticipate.app.runner import MissionRunner
 from anticipate.behaviors.common import Keys
 from anticipate.behaviors.safety import SafetyGuard
 from anticipate.cocarrier_params import cocarrier_params
 from anticipate.config import Config, apply_overrides, load_config
-from anticipate.errors import UserError
 from anticipate.experiments.common import format_table, progress, write_bench_json
+from anticipate.experiments.runner import (
+    RunOutcome,
+    RunResult,
+    RunSpec,
+    execute_runs,
+    executor_from_args,
+    parse_subset,
+    runs_path,
+    select_subset,
+)
 from anticipate.scenario import load_scenario
 from anticipate.scenario_specs import Scenario
 from anticipate.scene import ObjectClass
@@ -65,7 +72,9 @@ __all__ = [
     "bench_config",
     "summarise_records",
     "format_carry_table",
-    "bench_jobs",
+    "carry_runs",
+    "run_case",
+    "record_of",
     "run",
 ]
 
@@ -309,70 +318,70 @@ def _subject_metrics(records: list[CarryRecord]) -> dict[str, dict[str, Any]]:
     return out
 
 
-def bench_jobs() -> int:
-    """Worker processes of the bench: ``ANTICIPATE_BENCH_JOBS`` (default: up to 2 cores)."""
-
-    text = os.environ.get("ANTICIPATE_BENCH_JOBS")
-    if text:
-        try:
-            return max(1, int(text))
-        except ValueError:
-            raise UserError(f"ANTICIPATE_BENCH_JOBS: expected a whole number, got {text!r}") from None
-    return max(1, min(2, os.cpu_count() or 1))
-
-
-def _trial_job(job: tuple) -> CarryRecord:
-    scenario, config, arm, subject, seed = job
-    return run_carry_trial(scenario, config, arm=arm, subject=subject, seed=seed)
-
-
-def run(args) -> dict:
-    """The ``bench carry`` command (``args``: runs, out, scenario, config, seed).
-
-    Runs are independent simulations; they run in :func:`bench_jobs` worker processes.
-    """
+def carry_runs(args: Any) -> tuple[Scenario, Config, list[RunSpec]]:
+    """The bench's runs in summary order (subject, seed, arm), validated before any starts."""
     runs = int(args.runs) if getattr(args, "runs", None) else DEFAULT_RUNS
     first_seed = int(getattr(args, "seed", 0) or 0)
-    scenario = load_scenario(getattr(args, "scenario", None) or "carry")
-    config = bench_config(getattr(args, "config", None))
-    jobs = [(scenario, config, arm, subject, seed) for subject in SUBJECT_NAMES
-            for seed in range(first_seed, first_seed + runs) for arm in ARMS]
-    total = len(jobs)
+    scenario_ref = getattr(args, "scenario", None) or "carry"
+    config_path = getattr(args, "config", None)
+    scenario = load_scenario(scenario_ref)
+    config = bench_config(config_path)
+    config_sha = canonical_sha256(config)
+    specs = [RunSpec("carry", "anticipate.experiments.carry:run_case", scenario_ref, seed, arm, config_sha,
+                     {"subject": subject, "config": config_path})
+             for subject in SUBJECT_NAMES for seed in range(first_seed, first_seed + runs) for arm in ARMS]
+    return scenario, config, specs
+
+
+def run_case(spec: RunSpec) -> RunResult:
+    """One run of the bench (in a worker): the scenario and config are read again from their
+    files, as the driver read them."""
+    rec = run_carry_trial(spec.scenario, bench_config(spec.params.get("config")), arm=spec.arm,
+                          subject=str(spec.params["subject"]), seed=spec.seed)
+    line = (f"{rec.arm} {_subject_label(rec.subject)} seed {rec.seed}: {rec.status}; table "
+            f"{_cm(rec.table_trans_m)} cm, {_num(rec.table_yaw_deg, 2)} deg; robot {_cm(rec.robot_trans_m)} cm; "
+            f"{_num(rec.duration_s, 1)} s")
+    sim = rec.sim_time_s if math.isfinite(rec.sim_time_s) else 0.0
+    return RunResult(asdict(rec), sim_time_s=sim, line=line)
+
+
+def record_of(outcome: RunOutcome) -> CarryRecord:
+    """The run's record; a run that failed or crashed is a run that placed nothing."""
+    if outcome.status == "done" and outcome.record is not None:
+        return CarryRecord(**outcome.record)
+    spec = outcome.spec
+    reason = (outcome.error or "").strip().splitlines()
+    return CarryRecord(spec.arm, str(spec.params["subject"]), spec.seed, outcome.status,
+                       reason[-1] if reason else outcome.status, placed=False)
+
+
+def run(args: Any) -> dict:
+    """The ``bench carry`` command (``args``: runs, out, scenario, config, seed and the runner's
+    options, :func:`anticipate.experiments.runner.executor_from_args`)."""
+    scenario, config, specs = carry_runs(args)
+    specs = select_subset(specs, parse_subset(getattr(args, "runs_subset", None)))
+    executor = executor_from_args(args)
     w0 = time.perf_counter()
-    workers = min(bench_jobs(), total)
-    progress(f"bench carry: {total} runs ({runs} per subject and arm) in {workers} process(es)")
-    records: list[CarryRecord] = []
-
-    def report(rec: CarryRecord) -> None:
-        records.append(rec)
-        progress(f"[{len(records)}/{total}] {rec.arm} {_subject_label(rec.subject)} seed {rec.seed}: "
-                 f"{rec.status}; table {_cm(rec.table_trans_m)} cm, "
-                 f"{_num(rec.table_yaw_deg, 2)} deg; robot {_cm(rec.robot_trans_m)} cm; "
-                 f"{_num(rec.duration_s, 1)} s (wall {rec.wall_time_s:.0f} s)")
-
-    if workers <= 1:
-        for job in jobs:
-            report(_trial_job(job))
-    else:
-
-        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-            futures = [pool.submit(_trial_job, job) for job in jobs]
-            for future in as_completed(futures):
-                report(future.result())
-    order = {(subject, seed, arm): i for i, (_, _, arm, subject, seed) in enumerate(jobs)}
-    records.sort(key=lambda r: order.get((r.subject, r.seed, r.arm), 0))
+    progress(f"bench carry: {len(specs)} runs with the {executor.name} executor")
+    header = provenance("anticipate.bench", scenario=scenario, scenario_name=scenario.name, config=config,
+                        seed=specs[0].seed if specs else None)
+    outcomes = execute_runs("carry", specs, executor, args.out, resume=bool(getattr(args, "resume", False)),
+                            header=header)
+    records = [record_of(o) for o in outcomes]
     metrics = summarise_records(records)
     print(format_carry_table(records))
     print(f"duration ratio (anticipation / baseline): {_num(metrics['duration_ratio'], 3)}; "
           f"wall {time.perf_counter() - w0:.0f} s")
+    runs = int(args.runs) if getattr(args, "runs", None) else DEFAULT_RUNS
     return write_bench_json(
-        args.out, "carry", metrics, scenario=scenario.name, config=config, seed=first_seed,
-        scenario_data=scenario, runs_per_condition=runs, first_seed=first_seed, subjects=list(SUBJECT_NAMES),
+        args.out, "carry", metrics, scenario=scenario.name, config=config,
+        seed=specs[0].seed if specs else None, scenario_data=scenario, runs_per_condition=runs,
+        first_seed=int(getattr(args, "seed", 0) or 0), subjects=list(SUBJECT_NAMES),
         per_subject=_subject_metrics(records),
         targets={"anticipation_table_trans_mean_m": 0.03, "anticipation_table_yaw_mean_deg": 0.5,
                  "duration_ratio": 0.8, "anticipation_placed_fraction": 1.0},
-        wall_time_s=round(time.perf_counter() - w0, 1),
-        records=[r.as_dict() for r in records])
+        wall_time_s=round(time.perf_counter() - w0, 1), executor=executor.name,
+        runs_file=str(runs_path(args.out)), records=[r.as_dict() for r in records])
 
 
 def _cm(v: float) -> str:

@@ -11,9 +11,11 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from anticipate.app.provenance import provenance
 
-__all__ = ["progress", "format_table", "write_bench_json"]
+__all__ = ["progress", "format_table", "write_bench_json", "json_default"]
 
 
 def progress(message: str) -> None:
@@ -75,20 +77,16 @@ def write_bench_json(path: str | Path | None, bench: str, metrics: dict[str, flo
     if path is not None:
         p = Path(path)
         p.parent.mkdir(parents=True, exist_ok=True)
-        p.write_text(json.dumps(doc, indent=2, default=_json_default) + "\n")
+        p.write_text(json.dumps(doc, indent=2, default=json_default) + "\n")
     return doc
 
 
-def _json_default(obj):
-    try:
-        import numpy as np
-
-        if isinstance(obj, np.generic):
-            return obj.item()
-        if isinstance(obj, np.ndarray):
-            return obj.tolist()
-    except ImportError:  # pragma: no cover
-        pass
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
+def json_default(obj: Any) -> Any:
+    """JSON for what ``json`` cannot write itself: numpy numbers and arrays, dataclasses as dicts."""
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return dataclasses.asdict(obj)
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")

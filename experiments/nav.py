@@ -23,22 +23,29 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import multiprocessing
-import os
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from anticipate.app.metrics import ClearanceMonitor, PathMonitor
+from anticipate.app.provenance import canonical_sha256, provenance
 from anticipate.app.runner import MissionRunner
 from anticipate.behaviors.common import Keys
 from anticipate.config import Config, apply_overrides, load_config
 from anticipate.errors import UserError
 from anticipate.experiments.common import format_table, progress, write_bench_json
 from anticipate.experiments.nav_experiment import create_nav_experiment
+from anticipate.experiments.runner import (
+    RunResult,
+    RunSpec,
+    execute_runs,
+    executor_from_args,
+    parse_subset,
+    runs_path,
+    select_subset,
+)
 from anticipate.scenario import load_scenario
 from anticipate.scenario_specs import PERSON_SPEED_RANGE, PersonSpec, Scenario, WaypointSpec
 from anticipate.sim.lab import build_lab
@@ -55,7 +62,7 @@ __all__ = [
     "scenario_without_people",
     "run_corner",
     "bench_config",
-    "bench_jobs",
+    "run_case",
     "run_seed",
     "summarise_runs",
     "run",
@@ -400,17 +407,6 @@ def _table(metrics: dict[str, float]) -> str:
     return format_table(header, rows)
 
 
-def bench_jobs() -> int:
-    """Worker processes: ``ANTICIPATE_BENCH_JOBS`` if set, else up to 2 of the machine's CPUs."""
-    env = os.environ.get("ANTICIPATE_BENCH_JOBS", "").strip()
-    if env:
-        try:
-            return max(1, int(env))
-        except ValueError:
-            raise UserError(f"ANTICIPATE_BENCH_JOBS: expected a whole number, got {env!r}") from None
-    return max(1, min(2, os.cpu_count() or 1))
-
-
 def run_seed(scenario_ref: str, config_path: str | None, robot: str,
              seed: int) -> tuple[dict, list[RunRecord], str]:
     """The three runs of one robot and seed: alone, with anticipation, baseline.
@@ -450,8 +446,19 @@ def run_seed(scenario_ref: str, config_path: str | None, robot: str,
     return ref_dict, records, "; ".join(parts)
 
 
-def run(args) -> dict:
-    """The ``bench nav`` command (``args``: runs, out, scenario, config, seed)."""
+def run_case(spec: RunSpec) -> RunResult:
+    """One case of the bench (in a worker): :func:`run_seed` for the spec's robot and seed."""
+    ref, records, line = run_seed(spec.scenario, spec.params.get("config"), spec.arm, spec.seed)
+    sim = sum(float(r.time_to_goal_s) for r in records if math.isfinite(r.time_to_goal_s))
+    if math.isfinite(float(ref.get("time_to_goal_s") or math.nan)):
+        sim += float(ref["time_to_goal_s"])
+    full = [{k: v for k, v in dataclasses.asdict(r).items() if k != "timeline"} for r in records]
+    return RunResult({"reference": ref, "runs": full}, sim_time_s=sim, line=line)
+
+
+def run(args: Any) -> dict:
+    """The ``bench nav`` command (``args``: runs, out, scenario, config, seed and the runner's
+    options, :func:`anticipate.experiments.runner.executor_from_args`)."""
     runs = int(args.runs) if getattr(args, "runs", None) else DEFAULT_RUNS
     first_seed = int(getattr(args, "seed", 0) or 0)
     scenario_ref = getattr(args, "scenario", None) or "corner"
@@ -460,38 +467,36 @@ def run(args) -> dict:
     _crosser(scenario)
     _path_line(scenario)
     config = bench_config(config_path)
-    jobs = [(robot, seed) for robot in ROBOTS for seed in range(first_seed, first_seed + runs)]
-    workers = min(bench_jobs(), len(jobs))
-    progress(f"bench nav: {len(jobs)} robot x seed cases, 3 runs each, {workers} worker(s)")
-    results: dict[tuple[str, int], tuple[dict, list[RunRecord]]] = {}
+    config_sha = canonical_sha256(config)
+    specs = [RunSpec("nav", "anticipate.experiments.nav:run_case", scenario_ref, seed, robot, config_sha,
+                     {"config": config_path})
+             for robot in ROBOTS for seed in range(first_seed, first_seed + runs)]
+    specs = select_subset(specs, parse_subset(getattr(args, "runs_subset", None)))
+    executor = executor_from_args(args)
+    progress(f"bench nav: {len(specs)} robot x seed cases, 3 runs each, {executor.name} executor")
     w0 = time.perf_counter()
-
-    def report(key, out, done):
-        ref, recs, line = out
-        results[key] = (ref, recs)
-        progress(f"[{done}/{len(jobs)}] {line} [{time.perf_counter() - w0:.0f} s]")
-
-    if workers <= 1:
-        for n, (robot, seed) in enumerate(jobs, 1):
-            report((robot, seed), run_seed(scenario_ref, config_path, robot, seed), n)
-    else:
-
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-            futures = {pool.submit(run_seed, scenario_ref, config_path, robot, seed): (robot, seed)
-                       for robot, seed in jobs}
-            for n, fut in enumerate(as_completed(futures), 1):
-                report(futures[fut], fut.result(), n)
-    records = [r for key in jobs for r in results[key][1]]
-    references = [results[key][0] for key in jobs]
+    header = provenance("anticipate.bench", scenario=scenario, scenario_name=scenario.name, config=config,
+                        seed=first_seed)
+    outcomes = execute_runs("nav", specs, executor, args.out, resume=bool(getattr(args, "resume", False)),
+                            header=header)
+    records: list[RunRecord] = []
+    references: list[dict] = []
+    failed = []
+    for outcome in outcomes:
+        if outcome.status != "done" or outcome.record is None:
+            failed.append({"robot": outcome.spec.arm, "seed": outcome.spec.seed, "status": outcome.status,
+                           "error": outcome.error})
+            continue
+        references.append(outcome.record["reference"])
+        records += [RunRecord(**r) for r in outcome.record["runs"]]
     metrics = summarise_runs(records)
+    metrics["cases_failed"] = float(len(failed))
     print("Navigation past an occluding corner (ground truth; clearance = distance to the nearest "
           "keypoint - robot radius)")
     print(_table(metrics))
-    doc = write_bench_json(getattr(args, "out", None), "nav", metrics,
-                           scenario=scenario.name, config=config, seed=first_seed, scenario_data=scenario,
-                           runs_per_condition=runs, first_seed=first_seed,
-                           wall_time_s=round(time.perf_counter() - w0, 1),
-                           config_overrides=NAV_BENCH_OVERRIDES,
-                           runs=[r.as_dict() for r in records], references=references)
-    return doc
+    return write_bench_json(getattr(args, "out", None), "nav", metrics,
+                            scenario=scenario.name, config=config, seed=first_seed, scenario_data=scenario,
+                            runs_per_condition=runs, first_seed=first_seed,
+                            wall_time_s=round(time.perf_counter() - w0, 1), executor=executor.name,
+                            runs_file=str(runs_path(args.out)), config_overrides=NAV_BENCH_OVERRIDES,
+                            runs=[r.as_dict() for r in records], references=references, failed_cases=failed)

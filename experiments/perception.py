@@ -33,12 +33,23 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
+from anticipate.app.provenance import canonical_sha256, provenance
 from anticipate.config import Config, load_config
-from anticipate.experiments.common import format_table, progress, write_bench_json
+from anticipate.experiments.common import format_table, write_bench_json
+from anticipate.experiments.runner import (
+    RunResult,
+    RunSpec,
+    execute_runs,
+    executor_from_args,
+    parse_subset,
+    runs_path,
+    select_subset,
+)
 from anticipate.geometry import inverse_transform_points, yaw_error_symmetric
 from anticipate.perception.grasp import perceive_grasp
 from anticipate.perception.localization_corrector import LocalizationCorrector
@@ -47,7 +58,8 @@ from anticipate.sim.robot import SimRobot
 from anticipate.sim.sensor_network import SensorNetwork
 from anticipate.sim.world import SimWorld
 
-__all__ = ["run_perception_bench", "run", "LONG_DRIVE_DRIFT", "LONG_DRIVE_LOOP", "long_drive"]
+__all__ = ["run_perception_bench", "perception_seed", "summarise_seeds", "run_case", "run", "LONG_DRIVE_DRIFT",
+           "LONG_DRIVE_LOOP", "long_drive"]
 
 LONG_DRIVE_DRIFT = (0.02, 0.01, 0.005)
 """Odometry errors of the long drive: translation scale 2 %, rotation scale 1 %, heading bias
@@ -223,98 +235,98 @@ def long_drive(scenario, config: Config, seed: int, duration: float = 80.0, spee
         world.close()
 
 
-def run_perception_bench(runs: int = 3, seeds: Sequence[int] | None = None, out: str | None = None,
-                         config: Config | None = None, scenario: str = "lab",
-                         long_drive_s: float = 80.0) -> dict:
-    """Runs the perception benchmark (module docstring) and writes the bench JSON.
-
-    Args:
-        runs: Number of runs (seeds ``0..runs-1`` unless ``seeds`` is given).
-        seeds: Explicit seeds.
-        out: JSON output path (None: not written).
-        config: System config.
-        scenario: Scenario name or file.
-        long_drive_s: Duration of the long drifting drive (0: skipped; the loop is laid out
-            for the ``lab``).
-
-    Returns:
-        The JSON document (``metrics`` holds the flat numbers).
-    """
-
-    config = config or Config()
-    seeds = list(seeds) if seeds is not None else list(range(runs))
+def perception_seed(scenario: str, config: Config, seed: int, long_drive_s: float = 80.0) -> dict[str, Any]:
+    """One seed of the bench: its errors per figure (lists) and its long drive (when
+    ``long_drive_s`` > 0), JSON-ready."""
     base = load_scenario(scenario)
     t_tr: list[float] = []
     t_yaw: list[float] = []
     c_tr: list[float] = []
     c_yaw: list[float] = []
-    p_root, p_vel, odo, ext, corr, grasp, table_ms = ([] for _ in range(7))
-    long_runs: list[dict] = []
-    wall0 = time.time()
-    for seed in seeds:
-        sc = _jittered(base, seed)
-        world, robot = _make_world(sc, config, seed)
-        try:
-            sn = SensorNetwork(world, config, robot=robot)
-            corrector = LocalizationCorrector(robot, sn, config)
-            for _ in range(48):  # start-up: 3 object updates at 2 Hz
-                world.step(8)
-                sn.update()
-            gt = {o.object_id: o for o in world.ground_truth().objects}
-            for o in sn.scene_model().objects:
-                g = gt.get(o.object_id)
-                if g is None:
-                    continue
-                e = float(np.hypot(*(o.pose[:2] - g.pose[:2])))
-                y = math.degrees(yaw_error_symmetric(o.pose[2], g.pose[2], g.cls.yaw_symmetry))
-                (t_tr if g.cls.value == "table" else c_tr).append(e)
-                (t_yaw if g.cls.value == "table" else c_yaw).append(y)
-            # persons and the robot: 6 s with the walkers walking and the robot on an arc
-            robot.set_base_velocity(0.3, 0.0, 0.15)
-            for k in range(180):
-                world.step(8)
-                sn.update()
-                corrector.update()
-                if k % 6 == 5:
-                    sm = sn.scene_model()
-                    truth = world.ground_truth()
-                    for p_ in sm.persons:
-                        g = min(truth.persons, key=lambda q: np.linalg.norm(q.root - p_.root))
-                        p_root.append(float(np.linalg.norm(p_.root - g.root)))
-                        p_vel.append(float(np.linalg.norm(p_.velocity[:2] - g.velocity[:2])))
-                    true_pose = robot.ground_truth_pose()
-                    odo.append(float(np.hypot(*(robot.odometry_pose()[:2] - true_pose[:2]))))
-                    if sm.robot is not None:
-                        ext.append(float(np.hypot(*(sm.robot.pose[:2] - true_pose[:2]))))
-                    corr.append(float(np.hypot(*(robot.estimated_pose()[:2] - true_pose[:2]))))
-            table_ms += sn.stats.table_ms
-        finally:
-            world.close()
-        grasp += _grasp_errors(sc, config, seed)
-        if long_drive_s > 0:
-            long_runs.append(long_drive(sc, config, seed, long_drive_s))
-        progress(f"bench perception: seed {seed} done ({time.time() - wall0:.0f} s)")
+    p_root: list[float] = []
+    p_vel: list[float] = []
+    odo: list[float] = []
+    ext: list[float] = []
+    corr: list[float] = []
+    sc = _jittered(base, seed)
+    world, robot = _make_world(sc, config, seed)
+    try:
+        sn = SensorNetwork(world, config, robot=robot)
+        corrector = LocalizationCorrector(robot, sn, config)
+        for _ in range(48):  # start-up: 3 object updates at 2 Hz
+            world.step(8)
+            sn.update()
+        gt = {o.object_id: o for o in world.ground_truth().objects}
+        for o in sn.scene_model().objects:
+            g = gt.get(o.object_id)
+            if g is None:
+                continue
+            e = float(np.hypot(*(o.pose[:2] - g.pose[:2])))
+            y = math.degrees(yaw_error_symmetric(o.pose[2], g.pose[2], g.cls.yaw_symmetry))
+            (t_tr if g.cls.value == "table" else c_tr).append(e)
+            (t_yaw if g.cls.value == "table" else c_yaw).append(y)
+        # persons and the robot: 6 s with the walkers walking and the robot on an arc
+        robot.set_base_velocity(0.3, 0.0, 0.15)
+        for k in range(180):
+            world.step(8)
+            sn.update()
+            corrector.update()
+            if k % 6 == 5:
+                sm = sn.scene_model()
+                truth = world.ground_truth()
+                for p_ in sm.persons:
+                    g = min(truth.persons, key=lambda q: np.linalg.norm(q.root - p_.root))
+                    p_root.append(float(np.linalg.norm(p_.root - g.root)))
+                    p_vel.append(float(np.linalg.norm(p_.velocity[:2] - g.velocity[:2])))
+                true_pose = robot.ground_truth_pose()
+                odo.append(float(np.hypot(*(robot.odometry_pose()[:2] - true_pose[:2]))))
+                if sm.robot is not None:
+                    ext.append(float(np.hypot(*(sm.robot.pose[:2] - true_pose[:2]))))
+                corr.append(float(np.hypot(*(robot.estimated_pose()[:2] - true_pose[:2]))))
+        table_ms = list(sn.stats.table_ms)
+    finally:
+        world.close()
+    grasp = _grasp_errors(sc, config, seed)
+    drive = None
+    if long_drive_s > 0:
+        r = long_drive(sc, config, seed, long_drive_s)
+        drive = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in r.items()}
+    return {"table_trans": t_tr, "table_yaw": t_yaw, "chair_trans": c_tr, "chair_yaw": c_yaw,
+            "person_root": p_root, "person_vel": p_vel, "odom": odo, "external": ext, "corrected": corr,
+            "grasp": grasp, "table_ms": table_ms, "long_drive": drive}
 
-    def med(v):
+
+def summarise_seeds(seeds: Sequence[int], results: Sequence[Mapping[str, Any]],
+                    long_drive_s: float) -> tuple[dict[str, float], list[dict]]:
+    """The flat ``metrics`` and the long drives' series from the seeds' results (in seed order)."""
+    def joined(key: str) -> list[float]:
+        return [float(x) if x is not None else math.nan for r in results for x in r[key]]
+
+    def med(v: list[float]) -> float:
         v = [x for x in v if np.isfinite(x)]
         return float(np.median(v)) if v else float("nan")
 
-    def p95(v):
+    def p95(v: list[float]) -> float:
         v = [x for x in v if np.isfinite(x)]
         return float(np.percentile(v, 95)) if v else float("nan")
 
+    grasp = joined("grasp")
     metrics = {
-        "table_trans_median_m": med(t_tr), "table_trans_p95_m": p95(t_tr),
-        "table_yaw_median_deg": med(t_yaw), "table_yaw_p95_deg": p95(t_yaw),
-        "chair_trans_median_m": med(c_tr), "chair_yaw_median_deg": med(c_yaw),
-        "person_root_median_m": med(p_root), "person_vel_median_mps": med(p_vel),
+        "table_trans_median_m": med(joined("table_trans")), "table_trans_p95_m": p95(joined("table_trans")),
+        "table_yaw_median_deg": med(joined("table_yaw")), "table_yaw_p95_deg": p95(joined("table_yaw")),
+        "chair_trans_median_m": med(joined("chair_trans")), "chair_yaw_median_deg": med(joined("chair_yaw")),
+        "person_root_median_m": med(joined("person_root")), "person_vel_median_mps": med(joined("person_vel")),
         "grasp_median_m": med(grasp),
-        "robot_odom_median_m": med(odo), "robot_external_median_m": med(ext),
-        "robot_corrected_median_m": med(corr),
-        "table_ms_per_view": med(table_ms),
+        "robot_odom_median_m": med(joined("odom")), "robot_external_median_m": med(joined("external")),
+        "robot_corrected_median_m": med(joined("corrected")),
+        "table_ms_per_view": med(joined("table_ms")),
         "runs": float(len(seeds)),
         "grasp_failures": float(sum(1 for g in grasp if not np.isfinite(g))),
     }
+    long_runs = [
+        {k: (np.array(v, dtype=float) if k in ("t", "odom", "corrected", "external") else v)
+         for k, v in r["long_drive"].items()}
+        for r in results if r.get("long_drive")]
     series = []
     if long_runs:
         for key in ("odom", "corrected", "external"):
@@ -329,7 +341,8 @@ def run_perception_bench(runs: int = 3, seeds: Sequence[int] | None = None, out:
         metrics["robot_long_max_step_deg"] = math.degrees(max(r["max_step"][1] for r in long_runs))
         metrics["robot_long_rejected_fixes"] = float(sum(r["rejected"] for r in long_runs))
         metrics["robot_long_duration_s"] = float(long_drive_s)
-        for seed, r in zip(seeds, long_runs, strict=False):
+        with_drive = [seed for seed, r in zip(seeds, results, strict=True) if r.get("long_drive")]
+        for seed, r in zip(with_drive, long_runs, strict=True):
             every = max(1, int(round(1.0 / 0.2)))
             series.append({
                 "seed": seed, "drift": {"lin_scale": r["drift"][0], "rot_scale": r["drift"][1],
@@ -340,17 +353,53 @@ def run_perception_bench(runs: int = 3, seeds: Sequence[int] | None = None, out:
                 "odom_deg": np.degrees(r["odom"][every - 1::every, 1]).round(3).tolist(),
                 "corrected_deg": np.degrees(r["corrected"][every - 1::every, 1]).round(3).tolist(),
             })
+    return metrics, series
+
+
+def run_case(spec: RunSpec) -> RunResult:
+    """One seed of the bench (in a worker)."""
+    config = load_config(spec.params.get("config"))
+    long_drive_s = float(spec.params.get("long_drive_s", 80.0))
+    result = perception_seed(spec.scenario, config, spec.seed, long_drive_s)
+    return RunResult(result, sim_time_s=9.0 + long_drive_s, line=f"seed {spec.seed} done")
+
+
+def run_perception_bench(args: Any, seeds: Sequence[int], long_drive_s: float = 80.0) -> dict:
+    """Runs the perception benchmark (module docstring) for ``seeds`` with the runner's options
+    in ``args`` and writes the bench JSON (``args.out``).
+
+    Returns:
+        The JSON document (``metrics`` holds the flat numbers).
+    """
+    scenario = getattr(args, "scenario", None) or "lab"
+    config_path = getattr(args, "config", None)
+    config = load_config(config_path)
+    load_scenario(scenario)  # bad input fails here, before any worker starts
+    specs = [RunSpec("perception", "anticipate.experiments.perception:run_case", scenario, seed, "lab",
+                     canonical_sha256(config), {"config": config_path, "long_drive_s": long_drive_s})
+             for seed in seeds]
+    specs = select_subset(specs, parse_subset(getattr(args, "runs_subset", None)))
+    executor = executor_from_args(args)
+    wall0 = time.time()
+    outcomes = execute_runs("perception", specs, executor, args.out,
+                            resume=bool(getattr(args, "resume", False)),
+                            header=provenance("anticipate.bench", scenario_name=scenario, config=config,
+                                              seed=specs[0].seed if specs else None))
+    done = [o for o in outcomes if o.status == "done" and o.record is not None]
+    metrics, series = summarise_seeds([o.spec.seed for o in done], [o.record or {} for o in done], long_drive_s)
+    metrics["runs_failed"] = float(len(outcomes) - len(done))
     rows = [(k, v) for k, v in metrics.items()]
     print(format_table(["metric", "value"], rows))
-    return write_bench_json(out, "perception", metrics, seeds=seeds, scenario=scenario, config=config,
-                            seed=seeds[0] if seeds else None,
-                            wall_time_s=time.time() - wall0, long_drive=series)
+    return write_bench_json(args.out, "perception", metrics, seeds=[o.spec.seed for o in done],
+                            scenario=scenario, config=config, seed=specs[0].seed if specs else None,
+                            wall_time_s=time.time() - wall0, executor=executor.name,
+                            runs_file=str(runs_path(args.out)), long_drive=series,
+                            failed_runs=[{"seed": o.spec.seed, "status": o.status, "error": o.error}
+                                         for o in outcomes if o not in done])
 
 
-def run(args) -> dict:
+def run(args: Any) -> dict:
     """Entry point of ``anticipate bench perception`` (see :mod:`anticipate.app.commands.bench`)."""
-    config = load_config(getattr(args, "config", None))
     runs = args.runs or 3
     first = getattr(args, "seed", 0) or 0
-    return run_perception_bench(runs, list(range(first, first + runs)), args.out, config,
-                                getattr(args, "scenario", None) or "lab")
+    return run_perception_bench(args, list(range(first, first + runs)))

@@ -6,15 +6,23 @@ The ``--config`` and ``--scenario`` files and the options are validated before a
 starts (an experiment reads them again with its own defaults).
 
 Each experiment is a module ``anticipate.experiments.<name>`` with ``run(args) -> dict`` returning the
-document that :func:`anticipate.experiments.common.write_bench_json` wrote.
+document that :func:`anticipate.experiments.common.write_bench_json` wrote. ``nav``, ``carry`` and
+``perception`` run their runs with the experiment runner (:mod:`anticipate.experiments.runner`):
+every finished run is appended to ``<out>.runs.jsonl`` (``bench_nav.json`` ->
+``bench_nav.runs.jsonl``), ``--resume`` skips the runs already there, ``--runs-subset K/N`` runs
+every N-th, ``--executor ray`` runs each as a Ray task. SIGINT or SIGTERM stops the workers and
+keeps the finished runs; the exit status is then 128 + the signal's number. ``perf`` times each
+part alone in this process and takes none of these options.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import sys
 
 from anticipate.errors import UserError
+from anticipate.experiments.runner import BenchInterrupted, add_runner_arguments, parse_subset
 
 __all__ = ["KINDS", "MAX_RUNS", "add_parser", "run"]
 
@@ -30,6 +38,7 @@ def add_parser(sub, name: str) -> None:
     p.add_argument("--scenario", default=None, help="scenario name or YAML file (default: the experiment's own)")
     p.add_argument("--config", default=None, help="YAML file overriding parameters")
     p.add_argument("--seed", type=int, default=0, help="first seed")
+    add_runner_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -48,6 +57,12 @@ def run(args) -> int:
     load_config(args.config)
     if args.scenario is not None:
         load_scenario(args.scenario)
+    parse_subset(args.runs_subset)
+    if args.workers is not None:
+        check_number(args.workers, 1, 1024, where="--workers")
+    if args.kind == "perf" and (args.resume or args.runs_subset or args.executor != "local" or args.workers):
+        raise UserError("bench perf: times each part alone in this process; --resume, --runs-subset, "
+                        "--executor and --workers do not apply")
     if args.out is None:
         args.out = f"bench_{args.kind}.json"
     try:
@@ -56,6 +71,10 @@ def run(args) -> int:
         if exc.name == f"anticipate.experiments.{args.kind}":
             raise UserError(f"bench {args.kind}: not available in this build") from None
         raise
-    module.run(args)
+    try:
+        module.run(args)
+    except BenchInterrupted as exc:
+        print(f"anticipate bench: {exc}", file=sys.stderr)
+        return exc.exit_status
     print(f"wrote {args.out}")
     return 0
