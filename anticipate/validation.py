@@ -273,6 +273,8 @@ def _build(cls: Any, data: Any, where: str, ctx: _Context, base: Any,
 
 
 def _convert(value: Any, hint: Any, rule: Rule, where: str, ctx: _Context, current: Any = None) -> Any:
+    if hint is Any:  # a value the schema leaves to its reader (e.g. a blackboard value)
+        return value
     origin, args = get_origin(hint), get_args(hint)
     if origin is Union or origin is types.UnionType:
         inner = [a for a in args if a is not type(None)]

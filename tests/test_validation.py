@@ -18,10 +18,11 @@ from anticipate.config import Config, apply_overrides, load_config
 from anticipate.errors import UserError, ValidationError
 from anticipate.robot.ros2.config import Ros2Config, load_ros2_config
 from anticipate.scenario import LayoutFile, ScenarioError, ScenarioFile, builtin_scenario_path, load_scenario
+from anticipate.testing.tree_script import TreeScript
 from anticipate.validation import Rule, bounded, check_number, field_types, from_mapping, rule_of, vector
 from anticipate.yaml_reader import MAX_DEPTH, MAX_FILE_BYTES, load_yaml_mapping
 
-VALIDATED = [Config, Ros2Config, CoCarrierParams, ScenarioFile, LayoutFile]
+VALIDATED = [Config, Ros2Config, CoCarrierParams, ScenarioFile, LayoutFile, TreeScript]
 """Every dataclass the validator builds from a file (nested ones are walked from these)."""
 
 
@@ -60,6 +61,8 @@ def _check(hint: Any, rule: Rule, default: Any, where: str, seen: set[type]) -> 
     hint = _strip_optional(hint)
     origin, args = get_origin(hint), get_args(hint)
     if hint is bool or hint is str:
+        return [], 0
+    if hint is Any:  # data passed through untouched (a blackboard value): the reader bounds its size
         return [], 0
     if hint is int or hint is float:
         if rule.low is None or rule.high is None or not (math.isfinite(rule.low) and math.isfinite(rule.high)):
