@@ -44,16 +44,8 @@ from anticipate.behaviors.safety import SafetyGuard
 from anticipate.cocarrier_params import cocarrier_params
 from anticipate.config import Config, apply_overrides, load_config
 from anticipate.experiments.common import format_table, progress, write_bench_json
-from anticipate.experiments.runner import (
-    RunOutcome,
-    RunResult,
-    RunSpec,
-    execute_runs,
-    executor_from_args,
-    parse_subset,
-    runs_path,
-    select_subset,
-)
+from anticipate.experiments.runner import execute_runs, executor_from_args
+from anticipate.experiments.runs import RunOutcome, RunResult, RunSpec, parse_subset, runs_path, select_subset
 from anticipate.scenario import load_scenario
 from anticipate.scenario_specs import Scenario
 from anticipate.scene import ObjectClass

@@ -37,15 +37,8 @@ from anticipate.config import Config, apply_overrides, load_config
 from anticipate.errors import UserError
 from anticipate.experiments.common import format_table, progress, write_bench_json
 from anticipate.experiments.nav_experiment import create_nav_experiment
-from anticipate.experiments.runner import (
-    RunResult,
-    RunSpec,
-    execute_runs,
-    executor_from_args,
-    parse_subset,
-    runs_path,
-    select_subset,
-)
+from anticipate.experiments.runner import execute_runs, executor_from_args
+from anticipate.experiments.runs import RunResult, RunSpec, parse_subset, runs_path, select_subset
 from anticipate.scenario import load_scenario
 from anticipate.scenario_specs import PERSON_SPEED_RANGE, PersonSpec, Scenario, WaypointSpec
 from anticipate.sim.lab import build_lab

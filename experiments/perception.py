@@ -41,15 +41,8 @@ import numpy as np
 from anticipate.app.provenance import canonical_sha256, provenance
 from anticipate.config import Config, load_config
 from anticipate.experiments.common import format_table, write_bench_json
-from anticipate.experiments.runner import (
-    RunResult,
-    RunSpec,
-    execute_runs,
-    executor_from_args,
-    parse_subset,
-    runs_path,
-    select_subset,
-)
+from anticipate.experiments.runner import execute_runs, executor_from_args
+from anticipate.experiments.runs import RunResult, RunSpec, parse_subset, runs_path, select_subset
 from anticipate.geometry import inverse_transform_points, yaw_error_symmetric
 from anticipate.perception.grasp import perceive_grasp
 from anticipate.perception.localization_corrector import LocalizationCorrector

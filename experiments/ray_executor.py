@@ -23,7 +23,7 @@ from collections.abc import Iterator, Sequence
 from typing import Any
 
 from anticipate.errors import UserError
-from anticipate.experiments.runner import RunOutcome, RunSpec, _outcome, _StopFlag, call_run
+from anticipate.experiments.runs import RunOutcome, RunSpec, StopFlag, call_run, outcome_of
 
 __all__ = ["RayExecutor", "LOCAL_OBJECT_STORE_BYTES"]
 
@@ -72,7 +72,7 @@ class RayExecutor:
                                                "RAY_USAGE_STATS_ENABLED": "0"}})
         return True
 
-    def execute(self, specs: Sequence[RunSpec], stop: _StopFlag) -> Iterator[RunOutcome]:
+    def execute(self, specs: Sequence[RunSpec], stop: StopFlag) -> Iterator[RunOutcome]:
         ray = _ray()
         started_here = self._init(ray)
         remote = ray.remote(num_cpus=1, max_retries=0)(_task)
@@ -96,7 +96,7 @@ class RayExecutor:
                         yield RunOutcome(spec, "crashed", error=f"{type(exc).__name__}: {reason}, twice",
                                          attempts=attempt, wall_time_s=wall)
                         continue
-                    yield _outcome(spec, message, attempt, wall)
+                    yield outcome_of(spec, message, attempt, wall)
         finally:
             for ref in refs:
                 ray.cancel(ref, force=True)

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from anticipate.experiments.runner import RunResult, RunSpec
+from anticipate.experiments.runs import RunResult, RunSpec
 
 TARGET = "_tiny_bench:run"
 

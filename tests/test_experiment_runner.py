@@ -16,14 +16,9 @@ import pytest
 
 from _tiny_bench import spec
 from anticipate.errors import UserError
-from anticipate.experiments.runner import (
-    LocalExecutor,
-    execute_runs,
-    parse_subset,
-    read_runs,
-    runs_path,
-    select_subset,
-)
+from anticipate.experiments.local_executor import LocalExecutor
+from anticipate.experiments.runner import execute_runs
+from anticipate.experiments.runs import parse_subset, read_runs, runs_path, select_subset
 
 TESTS = Path(__file__).resolve().parent
 
@@ -96,7 +91,8 @@ _DRIVER = """
 import sys
 sys.path.insert(0, {tests!r})
 from _tiny_bench import spec
-from anticipate.experiments.runner import BenchInterrupted, LocalExecutor, execute_runs
+from anticipate.experiments.local_executor import LocalExecutor
+from anticipate.experiments.runner import BenchInterrupted, execute_runs
 specs = [spec(0), spec(1, mode="block", dir={dir!r}), spec(2, mode="block", dir={dir!r}), spec(3)]
 try:
     execute_runs("tiny", specs, LocalExecutor(2), {out!r})

@@ -22,7 +22,8 @@ import importlib
 import sys
 
 from anticipate.errors import UserError
-from anticipate.experiments.runner import BenchInterrupted, add_runner_arguments, parse_subset
+from anticipate.experiments.runner import BenchInterrupted, add_runner_arguments
+from anticipate.experiments.runs import parse_subset
 
 __all__ = ["KINDS", "MAX_RUNS", "add_parser", "run"]
 
