@@ -27,6 +27,7 @@ COMMANDS: dict[str, str] = {
     "run": "run",
     "sim-bridge": "sim_bridge",
     "snapshot": "snapshot",
+    "replay": "replay",
 }
 
 

@@ -12,7 +12,13 @@ stops the base when the robot's clock advanced more than ``safety.tick_stall_tim
 ticks (on the robot the clock is wall time; in simulation a stall is simulated time that passed
 without a tick). With ``record_path`` every tick is written as one JSON line: the nodes that ran
 with their status and feedback, and the blackboard keys that changed; read it back with
-:func:`read_recording`.
+:func:`read_recording`. The recording's first line holds the tree's structure (every node's id,
+parent, type and name: :func:`anticipate.trees.ids.tree_structure`, :func:`read_recording_tree`)
+and the run's provenance (:func:`read_recording_header`), so a recording stands alone
+(``anticipate replay``, :mod:`anticipate.app.replay`).
+
+The runner gives every node its stable id (:func:`anticipate.trees.ids.assign_ids`, derived from
+the node's path) before the tree is set up: the same tree has the same ids in every run.
 """
 
 from __future__ import annotations
@@ -36,8 +42,10 @@ from anticipate.config import Config
 from anticipate.errors import UserError
 from anticipate.robot.interface import RobotInterface
 from anticipate.scene import Layout, Slot
+from anticipate.trees.ids import assign_ids, tree_structure
 
-__all__ = ["RunResult", "MissionRunner", "read_recording", "read_recording_header", "to_jsonable"]
+__all__ = ["RunResult", "MissionRunner", "read_recording", "read_recording_file", "read_recording_header",
+           "read_recording_tree", "to_jsonable"]
 
 _OWNED_PREFIXES = ("/mission/", "/task/")
 _log = logging.getLogger("anticipate.app.runner")
@@ -95,17 +103,36 @@ def to_jsonable(value: Any, depth: int = 0) -> Any:
 
 def read_recording(path: str | Path) -> list[dict]:
     """The ticks of a recording, one dict per tick: ``tick``, ``time``, ``status``, ``nodes``
-    (``[name, status, feedback]`` of every node that ran, in tree order) and ``blackboard``
-    (``{key: value}`` of the keys that changed during the tick). The header line
-    (:func:`read_recording_header`) is not among them."""
-    return [line for line in _recording_lines(path) if "provenance" not in line]
+    (``[name, status, feedback]`` of every node that ran, in the order of the tree's
+    ``iterate()``: children before their parent) and ``blackboard`` (``{key: value}`` of the keys
+    that changed during the tick). The header line (:func:`read_recording_header`) is not among
+    them."""
+    return read_recording_file(path)[1]
 
 
 def read_recording_header(path: str | Path) -> dict | None:
     """The provenance record of a recording's first line (:mod:`anticipate.app.provenance`);
     ``None`` for a recording written without one."""
+    return read_recording_file(path)[0].get("provenance")
+
+
+def read_recording_tree(path: str | Path) -> dict | None:
+    """The tree's structure in a recording's first line (:func:`anticipate.trees.ids.tree_structure`);
+    ``None`` for a recording written without it."""
+    return read_recording_file(path)[0].get("tree")
+
+
+def read_recording_file(path: str | Path) -> tuple[dict, list[dict]]:
+    """A recording's header line (``{"provenance": ..., "tree": ...}``, ``{}`` when it has none)
+    and its ticks (:func:`read_recording`), from one read of the file."""
     lines = _recording_lines(path)
-    return lines[0]["provenance"] if lines and "provenance" in lines[0] else None
+    if lines and _is_header(lines[0]):
+        return lines[0], lines[1:]
+    return {}, lines
+
+
+def _is_header(line: dict) -> bool:
+    return "tick" not in line and ("provenance" in line or "tree" in line)
 
 
 def _recording_lines(path: str | Path) -> list[dict]:
@@ -165,7 +192,8 @@ class MissionRunner:
             values are cleared first.
         record_path: Write a JSON-lines recording of every tick here.
         record_header: The provenance record (:func:`anticipate.app.provenance.provenance`) the
-            recording's first line holds as ``{"provenance": ...}``.
+            recording's first line holds as ``{"provenance": ..., "tree": ...}`` (without it the
+            first line holds only the tree).
         on_event: Called with each progress line (``placed table_2 in slot T1 ...``).
     """
 
@@ -177,6 +205,7 @@ class MissionRunner:
         self.config = config or Config()
         self.robot = robot
         self.root = tree_root
+        assign_ids(tree_root)
         self.on_event = on_event
         self.events: list[str] = []
         self.ticks = 0
@@ -206,8 +235,9 @@ class MissionRunner:
             path = Path(record_path)
             path.parent.mkdir(parents=True, exist_ok=True)
             self._record = path.open("w")
-            if record_header is not None:
-                self._record.write(json.dumps({"provenance": record_header}) + "\n")
+            header: dict[str, Any] = {} if record_header is None else {"provenance": record_header}
+            header["tree"] = tree_structure(tree_root)
+            self._record.write(json.dumps(header) + "\n")
             py_trees.blackboard.Blackboard.enable_activity_stream(maximum_size=100000)
 
     # ---- tick handlers ------------------------------------------------------------------

@@ -66,7 +66,7 @@ def test_tick_recording_starts_with_its_provenance(tmp_path):
                        record_header=header) as runner:
         runner.run(max_time=5.0)
     first = json.loads(path.read_text().splitlines()[0])
-    assert first == {"provenance": header}
+    assert first["provenance"] == header and "tree" in first
     assert read_recording_header(path) == header
     ticks = read_recording(path)
     assert ticks and all("tick" in t for t in ticks)
