@@ -13,13 +13,18 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
 venv: $(STAMP)
 
-$(STAMP): pyproject.toml setup.py .ci/install-pybullet
+# The ROS 2 interfaces PyPI has no wheels for, generated and compiled into the venv (docs/ros2.md).
+ROS_INTERFACES := .ci/generate-ros-interfaces robot/ros2/interfaces/build.py \
+                  $(wildcard robot/ros2/interfaces/*/msg/* robot/ros2/interfaces/*/srv/* robot/ros2/interfaces/*/action/*)
+
+$(STAMP): pyproject.toml setup.py .ci/install-pybullet $(ROS_INTERFACES)
 	@PY312="$$(bash .ci/find-python312)" || exit 1; \
 	if [ ! -x $(PY) ]; then echo "creating $(VENV) with $$PY312"; "$$PY312" -m venv $(VENV) || exit 1; fi
 	$(PY) -m pip install --upgrade pip setuptools wheel >/dev/null
 	$(PY) -m pip install 'numpy>=1.26'
 	bash .ci/install-pybullet $(PY)
 	$(PY) -m pip install -e '.[test]'
+	bash .ci/generate-ros-interfaces $(PY)
 	@touch $(STAMP)
 
 demo: $(STAMP)
