@@ -15,7 +15,7 @@ from typing import Any
 
 import yaml
 
-from anticipate.errors import ValidationError
+from anticipate.errors import UserError, ValidationError
 from anticipate.validation import describe
 
 __all__ = ["MAX_FILE_BYTES", "MAX_DEPTH", "load_yaml_mapping"]
@@ -56,6 +56,30 @@ def _where(mark: Any) -> str:
     return f"line {mark.line + 1}, column {mark.column + 1}" if mark is not None else "top level"
 
 
+def read_input_text(path: str | Path, *, error: type[UserError], source: str | None = None) -> str:
+    """The UTF-8 text of an input file (YAML, a tree file...), at most :data:`MAX_FILE_BYTES` long.
+
+    Raises:
+        UserError: ``error("<source>: cannot read: ...")`` or ``error("<source>: too large: ...")``.
+    """
+    name = str(path) if source is None else source
+    try:
+        with Path(path).open("rb") as stream:
+            raw = stream.read(MAX_FILE_BYTES + 1)
+    except FileNotFoundError:
+        raise error(f"{name}: cannot read: no such file") from None
+    except IsADirectoryError:
+        raise error(f"{name}: cannot read: is a directory") from None
+    except OSError as exc:
+        raise error(f"{name}: cannot read: {(exc.strerror or str(exc)).lower()}") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise error(f"{name}: too large: more than {MAX_FILE_BYTES} bytes")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise error(f"{name}: cannot read: not UTF-8 text (byte {exc.start})") from None
+
+
 def load_yaml_mapping(path: str | Path, *, error: type[ValidationError], source: str | None = None,
                       allow_empty: bool = True) -> dict[str, Any]:
     """The mapping at the top of the YAML file ``path``, read within the resource bounds.
@@ -72,23 +96,8 @@ def load_yaml_mapping(path: str | Path, *, error: type[ValidationError], source:
             ``"<source>: line L, column C: nested more than 16 levels deep"`` or
             ``"<source>: top level: expected a mapping, ..."``.
     """
-    path = Path(path)
     name = str(path) if source is None else source
-    try:
-        with path.open("rb") as stream:
-            raw = stream.read(MAX_FILE_BYTES + 1)
-    except FileNotFoundError:
-        raise error(f"{name}: cannot read: no such file") from None
-    except IsADirectoryError:
-        raise error(f"{name}: cannot read: is a directory") from None
-    except OSError as exc:
-        raise error(f"{name}: cannot read: {(exc.strerror or str(exc)).lower()}") from None
-    if len(raw) > MAX_FILE_BYTES:
-        raise error(f"{name}: too large: more than {MAX_FILE_BYTES} bytes")
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise error(f"{name}: cannot read: not UTF-8 text (byte {exc.start})") from None
+    text = read_input_text(path, error=error, source=name)
     loader = _BoundedLoader(text)
     try:
         data = loader.get_single_data()

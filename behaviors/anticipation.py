@@ -9,6 +9,7 @@ from py_trees.common import Access, Status
 
 from anticipate.behaviors.common import Keys, RobotBehaviour
 from anticipate.behaviors.layout import placed_object_ids
+from anticipate.behaviors.ports import ports
 from anticipate.config import Config
 from anticipate.control.anticipation import anticipatory_cost_points
 from anticipate.control.pickup import anticipate_pickup_pose, baseline_pickup_pose
@@ -17,6 +18,7 @@ from anticipate.scene import ObjectClass
 __all__ = ["ProjectPredictedPersons", "AnticipatePickupPose", "TouchscreenInput"]
 
 
+@ports()
 class ProjectPredictedPersons(RobotBehaviour):
     """Algorithm 1 on every tick: predicted person keypoints -> the robot's local cost map.
 
@@ -56,6 +58,7 @@ class ProjectPredictedPersons(RobotBehaviour):
             self.robot.publish_virtual_obstacles(np.zeros((0, 3)), self.robot.now())
 
 
+@ports()
 class AnticipatePickupPose(RobotBehaviour):
     """Algorithm 2 on every tick: which table the person lifts, from which side; the robot's goal.
 
@@ -121,6 +124,7 @@ class AnticipatePickupPose(RobotBehaviour):
         return Status.RUNNING
 
 
+@ports()
 class TouchscreenInput(RobotBehaviour):
     """Baseline (no anticipation): waits for the person's touchscreen entry of table and side.
 

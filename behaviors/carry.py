@@ -8,6 +8,7 @@ from py_trees.common import Access, Status
 
 from anticipate.behaviors.common import Keys, RobotBehaviour
 from anticipate.behaviors.perception import PerceivedObject
+from anticipate.behaviors.ports import Port, ports
 from anticipate.config import Config
 from anticipate.control.carried_object import held_object_offset, partner_holds_table, table_offset_from_grasps
 from anticipate.control.carry import CarryController
@@ -26,6 +27,7 @@ def ee_positions(robot: RobotInterface, state: RobotState | None = None) -> dict
     return {arm: state.ee_position(arm) for arm in robot.arms}
 
 
+@ports(Port("anticipation", bool), Port("cls", ObjectClass))
 class CarryCompliant(RobotBehaviour):
     """Carries the object with the person: Algorithm 3 through
     :class:`~anticipate.control.carry.CarryController`.
@@ -252,6 +254,7 @@ class CarryCompliant(RobotBehaviour):
             self.robot.stop_base()
 
 
+@ports(Port("carry", CarryCompliant))
 class ReportCarryFailure(RobotBehaviour):
     """Fails with the failure of ``carry`` (a :class:`CarryCompliant`), once the arms have let go.
 

@@ -13,6 +13,7 @@ from py_trees.common import Access, Status
 
 from anticipate.behaviors.common import Keys, RobotBehaviour
 from anticipate.behaviors.layout import placed_object_ids, placement_errors
+from anticipate.behaviors.ports import ports
 from anticipate.config import Config
 from anticipate.control.chair import chair_approach_pose, chair_push_velocity, chair_robot_goal
 from anticipate.control.placement import object_in_base, robot_goal_for_slot
@@ -33,6 +34,7 @@ def mean_pose(poses: Sequence[ArrayLike] | NDArray[np.float64]) -> tuple[NDArray
     return mean, spread, yaw_spread
 
 
+@ports()
 class SelectChair(RobotBehaviour):
     """Picks the chair to move and its slot.
 
@@ -83,6 +85,7 @@ class SelectChair(RobotBehaviour):
         return Status.SUCCESS
 
 
+@ports()
 class PushChairToSlot(RobotBehaviour):
     """Drives the base with the chair in its grippers until the chair is on ``/task/slot``.
 

@@ -9,6 +9,7 @@ from py_trees.common import Access, Status
 from anticipate.behaviors.chair import mean_pose
 from anticipate.behaviors.common import Keys, RobotBehaviour
 from anticipate.behaviors.layout import placement_errors
+from anticipate.behaviors.ports import Port, ports
 from anticipate.config import Config
 from anticipate.control.chair import chair_approach_pose
 from anticipate.geometry import angle_diff
@@ -17,6 +18,7 @@ from anticipate.scene import ObjectClass
 __all__ = ["BackAway", "VerifyChairOnSlot"]
 
 
+@ports(Port("distance", float, unit="m"), Port("speed", float, unit="m/s"), Port("timeout", float, unit="s"))
 class BackAway(RobotBehaviour):
     """Drives the base straight back ``distance`` (odometry of the localization estimate).
 
@@ -71,6 +73,7 @@ class BackAway(RobotBehaviour):
             self.robot.stop_base()
 
 
+@ports()
 class VerifyChairOnSlot(RobotBehaviour):
     """After letting go and backing off: is the chair on ``/task/slot``, as the sensor network sees it?
 

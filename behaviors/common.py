@@ -22,6 +22,7 @@ from typing import Any
 import py_trees
 from py_trees.common import Access, Status
 
+from anticipate.behaviors.ports import Port, ports
 from anticipate.config import Config
 from anticipate.robot.interface import RobotInterface
 
@@ -188,6 +189,7 @@ class RobotBehaviour(py_trees.behaviour.Behaviour):
         self.require_robot()
 
 
+@ports(Port("duration", float, unit="s"), Port("stop_base", bool))
 class Wait(RobotBehaviour):
     """Waits ``duration`` seconds of the robot's clock.
 
@@ -226,6 +228,7 @@ class Wait(RobotBehaviour):
         return Status.RUNNING
 
 
+@ports(Port("failure", str), Port("message", str), Port("defer_to_earlier", bool))
 class Fail(RobotBehaviour):
     """Fails at once with a named failure (ends a branch that has exhausted its options).
 
@@ -265,6 +268,7 @@ class Fail(RobotBehaviour):
         return self.fail(self.failure, self.message)
 
 
+@ports()
 class ClearTask(RobotBehaviour):
     """The first step of every task: nothing of the previous object carries over.
 

@@ -7,6 +7,7 @@ from py_trees.common import Access
 
 from anticipate.behaviors.common import Keys
 from anticipate.behaviors.manipulation import ActionLeaf
+from anticipate.behaviors.ports import BlackboardKey, Port, ports
 from anticipate.config import Config
 from anticipate.furniture import TABLE_SIZE
 from anticipate.robot.interface import ActionHandle
@@ -14,6 +15,7 @@ from anticipate.robot.interface import ActionHandle
 __all__ = ["LookAt", "LookAtObject"]
 
 
+@ports(Port("key", BlackboardKey), Port("height", float, unit="m"))
 class LookAt(ActionLeaf):
     """Points the head at the ``(x, y[, theta])`` pose in ``key`` (``map``) at ``height``.
 
@@ -54,6 +56,7 @@ class LookAt(ActionLeaf):
         return (float(pose[0] + np.cos(pose[2])), float(pose[1] + np.sin(pose[2])), self.height)
 
 
+@ports()
 class LookAtObject(LookAt):
     """Points the head at the task's object before perceiving it: at the middle of its height.
 

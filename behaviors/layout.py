@@ -11,6 +11,7 @@ from numpy.typing import ArrayLike
 from py_trees.common import Access, Status
 
 from anticipate.behaviors.common import Keys, RobotBehaviour
+from anticipate.behaviors.ports import BlackboardKey, Port, ports
 from anticipate.config import Config
 from anticipate.geometry import yaw_error_symmetric
 from anticipate.scene import Area, ObjectClass, Slot
@@ -27,6 +28,7 @@ def placed_object_ids(placements: Iterable[Mapping[str, Any]] | None) -> set[str
     return {str(p.get("object")) for p in (placements or []) if p.get("object")}
 
 
+@ports(condition=True)
 class LayoutEmpty(RobotBehaviour):
     """Condition: is the layout filled?
 
@@ -51,6 +53,7 @@ class LayoutEmpty(RobotBehaviour):
         return Status.SUCCESS if left == 0 else Status.FAILURE
 
 
+@ports(Port("cls", ObjectClass), Port("area_key", BlackboardKey), condition=True)
 class SlotAndObjectAvailable(RobotBehaviour):
     """Condition: is there work of class ``cls``, a free slot and an object in the pickup area?
 
@@ -105,6 +108,7 @@ def placement_errors(object_pose: ArrayLike, slot: Slot, cls: ObjectClass | str)
     return trans, math.degrees(yaw)
 
 
+@ports()
 class UpdateLayout(RobotBehaviour):
     """Removes the filled slot ``/task/slot`` from the layout and records the placement.
 

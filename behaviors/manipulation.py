@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 from py_trees.common import Access, Status
 
 from anticipate.behaviors.common import Keys, RobotBehaviour
+from anticipate.behaviors.ports import Port, ports
 from anticipate.config import Config
 from anticipate.furniture import FURNITURE_MASS
 from anticipate.robot.interface import ActionHandle, ActionState, RobotInterface
@@ -100,6 +101,7 @@ class ActionLeaf(RobotBehaviour):
         self.handle = None
 
 
+@ports(Port("cls", ObjectClass))
 class MoveArmsToPregrasp(ActionLeaf):
     """Every arm from wherever it is to the pre-grasp configuration of ``cls`` (jerk-limited).
 
@@ -129,6 +131,7 @@ class MoveArmsToPregrasp(ActionLeaf):
         return self.robot.move_arm_joints(targets)
 
 
+@ports()
 class MoveArmsHome(ActionLeaf):
     """Every arm to the home configuration (:data:`anticipate.robot.model.HOME_JOINTS`).
 
@@ -148,6 +151,7 @@ class MoveArmsHome(ActionLeaf):
         return self.robot.move_arm_joints(targets)
 
 
+@ports(Port("tolerance", float, unit="rad"), condition=True)
 class ArmsStowed(RobotBehaviour):
     """Condition: may the base drive? The arms are home and no gripper holds anything.
 
@@ -196,6 +200,7 @@ class ArmsStowed(RobotBehaviour):
         return Status.SUCCESS
 
 
+@ports()
 class ReachGrasp(ActionLeaf):
     """Two-step Cartesian path to the perceived grasp poses (paper Sec. III-E).
 
@@ -231,6 +236,7 @@ class ReachGrasp(ActionLeaf):
         return self.robot.move_arm_cartesian(paths, speed=self.config.grasp.cartesian_speed)
 
 
+@ports(Port("lower", bool))
 class RetractFromGrasp(ActionLeaf):
     """Placing is the grasp in reverse: from the grasp pose back along the approach axis.
 
@@ -271,6 +277,7 @@ class RetractFromGrasp(ActionLeaf):
         return self.robot.move_arm_cartesian(paths, speed=self.config.grasp.cartesian_speed)
 
 
+@ports(Port("closed", bool))
 class SetGrippers(ActionLeaf):
     """Opens or closes every gripper.
 
@@ -294,6 +301,7 @@ class SetGrippers(ActionLeaf):
         return self.robot.set_grippers(list(self.robot.arms), self.closed)
 
 
+@ports(condition=True)
 class GraspDetected(RobotBehaviour):
     """Condition: does every gripper hold the object?
 
@@ -313,6 +321,7 @@ class GraspDetected(RobotBehaviour):
         return Status.SUCCESS
 
 
+@ports(Port("payload_kg", float, unit="kg"))
 class EnableCompliance(RobotBehaviour):
     """Arms to gravity compensation holding ``payload_kg`` (the robot's share of the table).
 
@@ -339,6 +348,7 @@ class EnableCompliance(RobotBehaviour):
         return Status.SUCCESS
 
 
+@ports()
 class DisableCompliance(RobotBehaviour):
     """Arms back to position control, holding the current configuration.
 

@@ -7,6 +7,7 @@ from numpy.typing import NDArray
 from py_trees.common import Access, Status
 
 from anticipate.behaviors.common import RobotBehaviour
+from anticipate.behaviors.ports import BlackboardKey, Port, ports
 from anticipate.config import Config
 from anticipate.geometry import angle_diff
 from anticipate.robot.interface import ActionHandle, ActionState, NavigationHandle
@@ -14,6 +15,7 @@ from anticipate.robot.interface import ActionHandle, ActionState, NavigationHand
 __all__ = ["NavigateTo", "StopBase"]
 
 
+@ports(Port("goal_key", BlackboardKey), Port("hold", bool), Port("tolerance", float, unit="m"))
 class NavigateTo(RobotBehaviour):
     """Navigates to the pose in ``goal_key`` through the robot's anticipatory cost map.
 
@@ -128,6 +130,7 @@ class NavigateTo(RobotBehaviour):
         self.handle = None
 
 
+@ports()
 class StopBase(RobotBehaviour):
     """Sends a zero base velocity.
 

@@ -23,6 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 from py_trees.common import Access, Status
 
 from anticipate.behaviors.common import Keys, RobotBehaviour
+from anticipate.behaviors.ports import ports
 from anticipate.config import Config
 from anticipate.geometry import angle_diff, se2_compose, se2_inverse, wrap_angle
 from anticipate.perception.grasp import perceive_grasp
@@ -178,6 +179,7 @@ def aligned_base_pose(perceived: PerceivedObject, size: Sequence[float], config:
     return np.array([p[0], p[1], wrap_angle(math.atan2(-toward_robot[1], -toward_robot[0]))])
 
 
+@ports()
 class AlignAndPerceive(RobotBehaviour):
     """Perceive the task's object, re-align the base to it, perceive again (paper Sec. III-E).
 

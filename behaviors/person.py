@@ -6,12 +6,14 @@ import numpy as np
 from py_trees.common import Access, Status
 
 from anticipate.behaviors.common import Keys, RobotBehaviour
+from anticipate.behaviors.ports import BlackboardKey, Port, ports
 from anticipate.config import Config
 from anticipate.control.pickup import select_person
 
 __all__ = ["WaitForPerson"]
 
 
+@ports(Port("area_key", BlackboardKey), Port("timeout", float, unit="s"))
 class WaitForPerson(RobotBehaviour):
     """Waits until a tracked person stands within ``pickup.tau_p`` of the area's centre.
 

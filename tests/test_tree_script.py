@@ -70,3 +70,18 @@ def test_a_leaf_the_tree_does_not_have_is_named():
     script = tree_script_from_mapping({"tree": "navigation", "leaves": {"Fly": ["SUCCESS"]}}, "s.yaml")
     with pytest.raises(TreeScriptError, match="s.yaml: leaves.Fly: no leaf of that name or class"):
         run_tree_script(script, source="s.yaml")
+
+
+def test_cli_runs_a_script_on_a_tree_file_and_reports_unmet_expectations(tmp_path, capsys):
+    from anticipate.app.cli import main
+
+    tree = tmp_path / "mission.xml"
+    assert main(["tree", "show", "mission", "--format", "xml", "--out", str(tree)]) == 0
+    assert main(["tree", "test", str(tree), "--script", str(SCRIPTS[0])]) == 0
+    bad = tmp_path / "s.yaml"
+    bad.write_text("tree: mission\nticks: 2\nunscripted: SUCCESS\nexpect: [{tick: 1, status: {Mission: FAILURE}}]\n")
+    capsys.readouterr()
+    assert main(["tree", "test", "--script", str(bad)]) == 1
+    assert "status.Mission: expected FAILURE, got SUCCESS" in capsys.readouterr().err
+    bad.write_text("tree: mission\nleaves: {Fly: [SUCCESS]}\n")
+    assert main(["tree", "test", "--script", str(bad)]) == 2
