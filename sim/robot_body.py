@@ -15,7 +15,7 @@ import numpy as np
 import pybullet as p
 
 from anticipate.geometry import se2_inverse_matrix_3d, se2_matrix_3d, wrap_angle
-from anticipate.sim.transforms import pose_matrix
+from anticipate.se3 import pose_matrix
 
 __all__ = ["BASE_JOINTS", "BulletBody"]
 

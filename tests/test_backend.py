@@ -373,7 +373,7 @@ def test_link_poses_in_base_match_one_by_one(backend):
     batch = robot.link_poses_in_base(links)
     import pybullet as pb
 
-    from anticipate.sim.transforms import pose_matrix
+    from anticipate.se3 import pose_matrix
 
     for link, T in zip(links, batch, strict=True):
         st = pb.getLinkState(robot.body, link, computeForwardKinematics=True, physicsClientId=robot.client)

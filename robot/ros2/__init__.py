@@ -18,7 +18,10 @@ Modules, one per ROS primitive or concept:
 - :mod:`.arm_motion`: arm motion requests as controller trajectories;
 - :mod:`.arm_kinematics`: the arm kinematics the backend needs;
 - :mod:`.backend`: ``Ros2Robot``, the robot interface over ROS 2;
-- :mod:`.sensor_network_node`: ``SensorNetworkNode``, the scene model's publisher.
+- :mod:`.sensor_network_node`: ``SensorNetworkNode``, the scene model's publisher;
+- :mod:`.tf_buffer`, :mod:`.tf_messages`: a TF buffer of frames with time interpolation (pure),
+  and ``tf2_msgs/TFMessage`` into and out of it;
+- :mod:`.interfaces`: the interface files whose type support ``make venv`` generates.
 
 The simulator's side of the wire (the robot-side node, the bridge) lives in
 :mod:`anticipate.sim.ros2`.
