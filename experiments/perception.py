@@ -229,8 +229,8 @@ def long_drive(scenario, config: Config, seed: int, duration: float = 80.0, spee
 
 
 def perception_seed(scenario: str, config: Config, seed: int, long_drive_s: float = 80.0) -> dict[str, Any]:
-    """One seed of the bench: its errors per figure (lists) and its long drive (when
-    ``long_drive_s`` > 0), JSON-ready."""
+    """One seed of the bench: its errors per figure (lists), its long drive (when
+    ``long_drive_s`` > 0) and the simulated seconds of both (``sim_time_s``), JSON-ready."""
     base = load_scenario(scenario)
     t_tr: list[float] = []
     t_yaw: list[float] = []
@@ -277,6 +277,7 @@ def perception_seed(scenario: str, config: Config, seed: int, long_drive_s: floa
                     ext.append(float(np.hypot(*(sm.robot.pose[:2] - true_pose[:2]))))
                 corr.append(float(np.hypot(*(robot.estimated_pose()[:2] - true_pose[:2]))))
         table_ms = list(sn.stats.table_ms)
+        sim_time = float(world.time)
     finally:
         world.close()
     grasp = _grasp_errors(sc, config, seed)
@@ -284,7 +285,8 @@ def perception_seed(scenario: str, config: Config, seed: int, long_drive_s: floa
     if long_drive_s > 0:
         r = long_drive(sc, config, seed, long_drive_s)
         drive = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in r.items()}
-    return {"table_trans": t_tr, "table_yaw": t_yaw, "chair_trans": c_tr, "chair_yaw": c_yaw,
+        sim_time += float(drive["t"][-1]) if drive["t"] else 0.0
+    return {"sim_time_s": sim_time, "table_trans": t_tr, "table_yaw": t_yaw, "chair_trans": c_tr, "chair_yaw": c_yaw,
             "person_root": p_root, "person_vel": p_vel, "odom": odo, "external": ext, "corrected": corr,
             "grasp": grasp, "table_ms": table_ms, "long_drive": drive}
 
@@ -354,7 +356,7 @@ def run_case(spec: RunSpec) -> RunResult:
     config = load_config(spec.params.get("config"))
     long_drive_s = float(spec.params.get("long_drive_s", 80.0))
     result = perception_seed(spec.scenario, config, spec.seed, long_drive_s)
-    return RunResult(result, sim_time_s=9.0 + long_drive_s, line=f"seed {spec.seed} done")
+    return RunResult(result, sim_time_s=result["sim_time_s"], line=f"seed {spec.seed} done")
 
 
 def run_perception_bench(args: Any, seeds: Sequence[int], long_drive_s: float = 80.0) -> dict:

@@ -206,11 +206,6 @@ def _fixed_leaf(node: py_trees.behaviour.Behaviour, status: Status) -> None:
                       terminate=lambda new_status: None)
 
 
-def _jsonish(value: Any) -> Any:
-    """A blackboard value as plain data for comparison (the tick recording's view of it)."""
-    return to_jsonable(value)
-
-
 def run_tree_script(script: TreeScript, root: py_trees.behaviour.Behaviour | None = None,
                     config: Config | None = None, source: str = "<tree script>") -> TreeTestResult:
     """Ticks ``root`` (default: the script's built-in tree) with its scripted leaves and checks
@@ -303,8 +298,8 @@ def _unmet(e: Expectation, nodes: Sequence[py_trees.behaviour.Behaviour], ran: l
     for key, expected in e.blackboard.items():
         if key not in storage:
             out.append(f"tick {e.tick}: blackboard.{key}: not set (expected {expected!r})")
-        elif _jsonish(storage[key]) != expected:
-            out.append(f"tick {e.tick}: blackboard.{key}: expected {expected!r}, got {_jsonish(storage[key])!r}")
+        elif (actual := to_jsonable(storage[key])) != expected:  # as the tick recording shows it
+            out.append(f"tick {e.tick}: blackboard.{key}: expected {expected!r}, got {actual!r}")
     for name in e.not_ran:
         if name in ran:
             out.append(f"tick {e.tick}: not_ran: {name!r} ran")
