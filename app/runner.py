@@ -2,7 +2,7 @@
 
 ::
 
-    runner = MissionRunner(create_mission(cfg), robot, cfg,
+    runner = MissionRunner(load_builtin("mission", cfg), robot, cfg,
                            mission_blackboard(layout, table_area, chair_area),
                            record_path="run.jsonl", on_event=print)
     result = runner.run(max_time=600.0)      # RunResult(status="success", ...)
@@ -19,6 +19,9 @@ and the run's provenance (:func:`read_recording_header`), so a recording stands 
 
 The runner gives every node its stable id (:func:`anticipate.trees.ids.assign_ids`, derived from
 the node's path) before the tree is set up: the same tree has the same ids in every run.
+:meth:`MissionRunner.replace_tree` swaps the tree between two ticks (a tree file reloaded,
+:mod:`anticipate.app.tree_reload`): the first tick line of the new tree carries its structure
+(``"reload": {"source", "tree"}``), and its nodes at the paths of the old tree keep their ids.
 """
 
 from __future__ import annotations
@@ -183,7 +186,7 @@ class MissionRunner:
     """Runs a behavior tree on a robot.
 
     Args:
-        tree_root: Root of the tree (e.g. :func:`anticipate.trees.create_mission`).
+        tree_root: Root of the tree (e.g. :func:`anticipate.trees.load_builtin` ``("mission")``).
         robot: The robot (any backend, or the scripted test world).
         config: Config; ``tree.tick_rate`` and ``safety.tick_stall_timeout`` are used here, and it
             is handed to every leaf.
@@ -231,6 +234,7 @@ class MissionRunner:
         self._nodes = {node.id: node for node in tree_root.iterate()}
         self._record = None
         self._recorded: dict[str, str] = {}
+        self._reload: dict | None = None
         if record_path is not None:
             path = Path(record_path)
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -304,8 +308,31 @@ class MissionRunner:
                 diff[key] = js
         line = {"tick": self.ticks, "time": round(self.robot.now(), 4),
                 "status": self.root.status.value, "nodes": nodes, "blackboard": diff}
+        if self._reload is not None:
+            line["reload"], self._reload = self._reload, None
         assert self._record is not None
         self._record.write(json.dumps(line) + "\n")
+
+    def replace_tree(self, root: py_trees.behaviour.Behaviour, *, source: str | None = None) -> None:
+        """Ticks ``root`` instead of the running tree from the next tick on (call it between ticks).
+
+        The running tree is stopped (its actions cancelled) and shut down; ``root`` gets its ids
+        (a node at an old node's path gets its id) and is set up. The blackboard stays (the layout
+        left to fill, the placements); an event reports the swap, and the next tick line carries
+        ``"reload": {"source": source, "tree": <its structure>}``. ``source``: the tree file.
+        """
+        self.root.stop(Status.INVALID)
+        self.tree.shutdown()
+        assign_ids(root)
+        self.tree.root = root
+        self.root = root
+        self.tree.setup(robot=self.robot, config=self.config)
+        self._nodes = {node.id: node for node in root.iterate()}
+        if self._record is not None:
+            self._reload = {"source": source, "tree": tree_structure(root)}
+        if self.tree.tree_update_handler is not None:  # py_trees' hook for "the tree changed"
+            self.tree.tree_update_handler()
+        self._event(f"tree replaced by {root.name!r}" + (f" from {source}" if source else ""))
 
     # ---- running ------------------------------------------------------------------------
     def tick_once(self) -> Status:

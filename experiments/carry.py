@@ -3,7 +3,7 @@
 For each co-carrier subject (:data:`anticipate.cocarrier_params.SUBJECTS`: ``subject_1``,
 ``subject_2``) and each seed, the ``carry`` scenario is run twice on the PyBullet backend of
 :func:`anticipate.sim.lab.build_lab`, with the table task of the mission
-(:func:`anticipate.trees.table_task.create_table_task`, see :func:`create_carry_experiment`):
+(the built-in tree ``carry_experiment``, ``trees/xml/carry_experiment.xml``):
 
 - ``anticipation``: wait for the person, Alg. 2 pickup anticipation while driving, align and
   perceive, grasp (real grippers), compliance, Alg. 3 with the goal term and the direct
@@ -40,7 +40,6 @@ from anticipate.app.metrics import placement_error, summarise
 from anticipate.app.provenance import canonical_sha256, provenance
 from anticipate.app.runner import MissionRunner
 from anticipate.behaviors.common import Keys
-from anticipate.behaviors.safety import SafetyGuard
 from anticipate.cocarrier_params import cocarrier_params
 from anticipate.config import Config, apply_overrides, load_config
 from anticipate.experiments.common import format_table, progress, write_bench_json
@@ -50,8 +49,8 @@ from anticipate.scenario import load_scenario
 from anticipate.scenario_specs import Scenario
 from anticipate.scene import ObjectClass
 from anticipate.sim.lab import build_lab
-from anticipate.trees.mission import beside_person_prediction, mission_blackboard
-from anticipate.trees.table_task import create_table_task
+from anticipate.trees.builtin import load_builtin
+from anticipate.trees.mission import mission_blackboard
 
 __all__ = [
     "ARMS",
@@ -59,7 +58,6 @@ __all__ = [
     "DEFAULT_RUNS",
     "CARRY_BENCH_OVERRIDES",
     "CarryRecord",
-    "create_carry_experiment",
     "run_carry_trial",
     "bench_config",
     "summarise_records",
@@ -155,21 +153,6 @@ class _CarryWatch:
         self.was_compliant = compliant
 
 
-def create_carry_experiment(config: Config | None = None, anticipation: bool = True):
-    """The tree of one run: the mission's table task under the mission's safety guard.
-
-    As :func:`anticipate.trees.mission.create_mission` for one table slot, but the table task's
-    own failure (``co_carrier_released``, ``ik_unreachable``...) ends the run instead of the
-    mission's search for another object. With anticipation Alg. 1 runs beside it (as in the
-    mission).
-    """
-    cfg = config or Config()
-    guarded = SafetyGuard("Safety guard", create_table_task(cfg, anticipation), cfg)
-    if not anticipation:
-        return guarded
-    return beside_person_prediction("Carry experiment", guarded, cfg)
-
-
 def run_carry_trial(scenario: Scenario | str, config: Config | None = None, *, arm: str = "anticipation",
                     subject: str | dict = "subject_1", seed: int = 0, max_time: float | None = None,
                     cocarrier_overrides: dict | None = None,
@@ -204,7 +187,7 @@ def run_carry_trial(scenario: Scenario | str, config: Config | None = None, *, a
         _wait_for_perception(lab, scenario)
         watch = _CarryWatch(lab)
         areas = scenario.areas()
-        root = create_carry_experiment(config, anticipation=anticipation)
+        root = load_builtin("carry_experiment", config, anticipation=anticipation)
         bb = mission_blackboard(scenario.layout(), areas.get("table_pickup"), areas.get("chair_pickup"))
         events: list[str] = []
 

@@ -3,8 +3,8 @@
 For each robot model (``tiago``, ``hsr``) and seed, three runs of the ``corner`` scenario:
 
 1. without a person (the reference time to goal, and the robot's nominal timeline);
-2. with the person and anticipation (:func:`anticipate.experiments.nav_experiment.create_nav_experiment`
-   with Algorithm 1's virtual cloud of predicted persons in the local cost map);
+2. with the person and anticipation (the built-in tree ``corner_run``, ``trees/xml/corner_run.xml``:
+   the navigation with Algorithm 1's virtual cloud of predicted persons in the local cost map);
 3. with the person, without anticipation (the same navigator; the cost map holds only the
    robot's own laser).
 
@@ -36,12 +36,12 @@ from anticipate.behaviors.common import Keys
 from anticipate.config import Config, apply_overrides, load_config
 from anticipate.errors import UserError
 from anticipate.experiments.common import format_table, progress, write_bench_json
-from anticipate.experiments.nav_experiment import create_nav_experiment
 from anticipate.experiments.runner import execute_runs, executor_from_args
 from anticipate.experiments.runs import RunResult, RunSpec, parse_subset, runs_path, select_subset
 from anticipate.scenario import load_scenario
 from anticipate.scenario_specs import PERSON_SPEED_RANGE, PersonSpec, Scenario, WaypointSpec
 from anticipate.sim.lab import build_lab
+from anticipate.trees.builtin import load_builtin
 
 __all__ = [
     "ROBOTS",
@@ -326,7 +326,7 @@ def run_corner(scenario: Scenario, config: Config, *, anticipation: bool, seed: 
                 clearance.update(pose[:2], [p.keypoints() for p in people])
 
         lab.world.add_step_hook(sample, rate=SAMPLE_RATE)
-        tree = create_nav_experiment(config, anticipation=anticipation, goal_key=Keys.NAV_GOAL)
+        tree = load_builtin("corner_run", config, anticipation=anticipation)
         runner = MissionRunner(tree, lab.robot, config, {Keys.NAV_GOAL: goal.copy()})
         t0 = lab.robot.now()
         result = runner.run(max_time if max_time is not None else scenario.time_s)

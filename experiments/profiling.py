@@ -9,7 +9,7 @@ import py_trees
 from py_trees.common import Status
 
 from anticipate.config import Config
-from anticipate.trees.mission import create_mission
+from anticipate.trees.builtin import load_builtin
 
 __all__ = ["bench_tick"]
 
@@ -41,7 +41,7 @@ def _hollow_leaves(root: py_trees.behaviour.Behaviour, running: tuple[str, ...])
 def bench_tick(ticks: int = 2000, config: Config | None = None, anticipation: bool = True) -> float:
     """Median wall time of one tick of the mission tree without leaf work, ms.
 
-    The mission tree is built as :func:`anticipate.trees.create_mission` builds it, its leaves
+    The mission tree is the built-in ``mission`` (:func:`anticipate.trees.builtin.load_builtin`), its leaves
     hollowed (each returns its status at once, see :func:`_hollow_leaves`) and held mid-carry, so a
     tick is the framework's traversal of the active path: the Parallel with Alg. 1's leaf, the
     guard, the layout selector, the next-slot selector, the table task's sequence down to the
@@ -49,10 +49,10 @@ def bench_tick(ticks: int = 2000, config: Config | None = None, anticipation: bo
 
     Args:
         ticks: Ticks to time (after 20 warm-up ticks).
-        config: Config for the builders.
+        config: Config the tree is loaded with.
         anticipation: Which mission variant.
     """
-    root = create_mission(config or Config(), anticipation=anticipation)
+    root = load_builtin("mission", config or Config(), anticipation=anticipation)
     _hollow_leaves(root, ("Project predicted persons", "Carry compliantly"))
     guard = next(n for n in root.iterate() if n.name == "Safety guard")
     # the guard's own check reads the robot: not leaf work, and there is no robot here

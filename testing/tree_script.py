@@ -41,7 +41,7 @@ from anticipate.app.runner import MissionRunner, to_jsonable
 from anticipate.config import Config
 from anticipate.errors import ValidationError
 from anticipate.testing.scripted import ScriptedRobot, lab_world
-from anticipate.trees import TREES
+from anticipate.trees import TREES, load_builtin
 from anticipate.validation import REQUIRED, Invalid, Rule, bounded, choice, from_mapping, mapping_of, ruled, sequence
 from anticipate.yaml_reader import load_yaml_mapping
 
@@ -224,7 +224,7 @@ def run_tree_script(script: TreeScript, root: py_trees.behaviour.Behaviour | Non
     if root is None:
         if script.tree is None:
             raise TreeScriptError(f"{source}: tree: no tree given (a built-in name, or a file on the command line)")
-        root = TREES[script.tree](config, anticipation=script.anticipation)
+        root = load_builtin(script.tree, config, anticipation=script.anticipation)
     nodes = _preorder(root)
     leaves = [n for n in nodes if not n.children and not isinstance(n, py_trees.decorators.Decorator)]
     chosen: dict[int, LeafScript] = {}

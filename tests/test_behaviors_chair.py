@@ -11,7 +11,7 @@ from anticipate.behaviors.perception import scene_model_perception
 from anticipate.config import Config
 from anticipate.scene import Layout
 from anticipate.testing.scripted import lab_world
-from anticipate.trees.chair_task import create_chair_task
+from anticipate.trees import load_builtin
 
 
 def _get(key):
@@ -57,7 +57,7 @@ def _pushing_chair_c1(cfg: Config):
     """
     robot, bb = lab_world(cfg)
     bb[Keys.LAYOUT] = Layout([s for s in bb[Keys.LAYOUT].slots if s.slot_id == "C1"])
-    root = create_chair_task(cfg, perceive=scene_model_perception)
+    root = load_builtin("chair_task", cfg, perceive=scene_model_perception)
     runner = MissionRunner(root, robot, cfg, bb)
     push = [n for n in root.iterate() if n.name == "Push chair to slot"][0]
     runner.tick_until(lambda: push.status is Status.RUNNING, 3000)
@@ -80,7 +80,7 @@ def test_chair_task_pushes_the_chair_onto_its_slot():
 def test_chair_slipping_during_the_push_is_named_and_released():
     cfg = Config()
     robot, bb = lab_world(cfg)
-    root = create_chair_task(cfg, perceive=scene_model_perception)
+    root = load_builtin("chair_task", cfg, perceive=scene_model_perception)
     runner = MissionRunner(root, robot, cfg, bb)
     push = [n for n in root.iterate() if n.name == "Push chair to slot"][0]
     runner.tick_until(lambda: push.status is Status.RUNNING, 3000)
@@ -413,7 +413,7 @@ def test_chair_task_stows_arms_left_out_by_a_failed_task_before_driving():
             robot.joint_positions[name] = float(value)
     robot.grippers_closed = {a: True for a in robot.arms}
     robot.held = ("chair_1", np.array([0.7, 0.0, 0.0]))
-    root = create_chair_task(cfg, perceive=scene_model_perception)
+    root = load_builtin("chair_task", cfg, perceive=scene_model_perception)
     runner = MissionRunner(root, robot, cfg, bb)
     drive = _node(root, "Drive behind the chair")
     stow = _node(root, "Stow the arms")

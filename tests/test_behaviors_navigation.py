@@ -11,7 +11,7 @@ from anticipate.behaviors.navigation import NavigateTo
 from anticipate.config import Config
 from anticipate.robot.interface import ActionState
 from anticipate.testing.scripted import ScriptedRobot
-from anticipate.trees.navigation import create_navigation_subtree
+from anticipate.trees import load_builtin
 
 
 def _runner(root, robot, cfg, goal=(2.0, 0.0, 0.0), **extra):
@@ -126,7 +126,7 @@ def test_subtree_recovers_from_no_progress_and_retries():
     cfg = Config()
     robot = ScriptedRobot(cfg)
     robot.script_failure("navigate", "no_progress", count=2, after=0.5)
-    root = create_navigation_subtree("Navigate", Keys.NAV_GOAL, cfg)
+    root = load_builtin("navigation", cfg)
     runner = _runner(root, robot, cfg)
     runner.tick_until(lambda: False, 600)
     assert root.status is Status.SUCCESS
@@ -139,7 +139,7 @@ def test_subtree_gives_up_with_the_named_failure():
     cfg = Config()
     robot = ScriptedRobot(cfg)
     robot.script_failure("navigate", "no_progress", count=100, after=0.2)
-    root = create_navigation_subtree("Navigate", Keys.NAV_GOAL, cfg)
+    root = load_builtin("navigation", cfg)
     runner = _runner(root, robot, cfg)
     runner.tick_until(lambda: False, 2000)
     assert root.status is Status.FAILURE

@@ -13,7 +13,7 @@ from anticipate.behaviors.person import WaitForPerson
 from anticipate.config import Config
 from anticipate.furniture import TABLE_SIZE
 from anticipate.testing.scripted import lab_world
-from anticipate.trees.table_task import create_grasp_subtree, create_release_subtree, create_table_task
+from anticipate.trees import load_builtin, load_subtree
 
 
 def _get(key):
@@ -152,11 +152,16 @@ def _at_pickup(cfg):
     return robot, bb
 
 
+def _grasp_table(cfg):
+    return load_subtree("table_task", "Grasp", name="Grasp table", cls="table", config=cfg,
+                        perceive=scene_model_perception)
+
+
 def test_grasp_slip_is_retried_with_re_perception():
     cfg = Config()
     robot, bb = _at_pickup(cfg)
     robot.script_grasp_slip(times=1)
-    root = create_grasp_subtree("Grasp table", "table", cfg, scene_model_perception)
+    root = _grasp_table(cfg)
     align = _nodes(root, "Align and perceive")[0]
     starts = []
     original = align.initialise
@@ -174,7 +179,7 @@ def test_grasp_gives_up_after_the_retries():
     cfg = Config()
     robot, bb = _at_pickup(cfg)
     robot.script_grasp_slip(times=10)
-    root = create_grasp_subtree("Grasp table", "table", cfg, scene_model_perception)
+    root = _grasp_table(cfg)
     runner = MissionRunner(root, robot, cfg, bb)
     runner.tick_until(lambda: False, 2000)
     assert root.status is Status.FAILURE
@@ -187,7 +192,7 @@ def test_ik_failure_is_named():
     cfg = Config()
     robot, bb = _at_pickup(cfg)
     robot.script_failure("cartesian", "ik_unreachable", count=10, after=0.0)
-    root = create_grasp_subtree("Grasp table", "table", cfg, scene_model_perception)
+    root = _grasp_table(cfg)
     runner = MissionRunner(root, robot, cfg, bb)
     runner.tick_until(lambda: False, 2000)
     assert runner.result().status == "ik_unreachable"
@@ -195,7 +200,7 @@ def test_ik_failure_is_named():
 
 def _grasped(cfg):
     robot, bb = _at_pickup(cfg)
-    grasp = create_grasp_subtree("Grasp table", "table", cfg, scene_model_perception)
+    grasp = _grasp_table(cfg)
     runner = MissionRunner(grasp, robot, cfg, bb)
     runner.tick_until(lambda: False, 1000)
     assert grasp.status is Status.SUCCESS
@@ -225,7 +230,7 @@ def test_co_carrier_released_is_a_named_failure_and_the_table_is_let_go():
     cfg = Config()
     robot, bb = _grasped(cfg)
     bb[Keys.PERCEIVED] = _get(Keys.PERCEIVED)
-    root = create_table_task(cfg, anticipation=True, perceive=scene_model_perception)
+    root = load_builtin("table_task", cfg, perceive=scene_model_perception)
     # run only the carry part of the task: compliance on, carry or release, place, update
     names = [c.name for c in root.children]
     steps = list(root.children)[names.index("Compliance on"):]
@@ -273,7 +278,7 @@ def test_baseline_carry_follows_the_hands_and_ends_at_rest_near_a_slot():
 def test_table_task_with_anticipation_end_to_end():
     cfg = Config()
     robot, bb = lab_world(cfg, with_chair=False)
-    root = create_table_task(cfg, anticipation=True, perceive=scene_model_perception)
+    root = load_builtin("table_task", cfg, perceive=scene_model_perception)
     events = []
     runner = MissionRunner(root, robot, cfg, bb, on_event=events.append)
     approach = _nodes(root, "Approach while anticipating")[0]
@@ -327,7 +332,7 @@ def test_the_approach_follows_the_person_who_switches_to_the_other_end():
     cfg = Config()
     robot, bb = lab_world(cfg, with_chair=False)
     robot.nav_speed = 0.5
-    root = create_table_task(cfg, anticipation=True, perceive=scene_model_perception)
+    root = load_builtin("table_task", cfg, perceive=scene_model_perception)
     runner = MissionRunner(root, robot, cfg, bb)
     approach = _nodes(root, "Approach while anticipating")[0]
     runner.tick_until(lambda: robot.active_navigation is not None, 100)
@@ -349,7 +354,7 @@ def test_a_new_task_does_not_start_from_the_previous_tasks_goal():
     robot, bb = lab_world(cfg, with_chair=False, person=False)
     bb[Keys.PICKUP_GOAL] = np.array([-5.0, -5.0, 0.0])
     bb[Keys.OBJECT_ID] = "table_0"
-    root = create_table_task(cfg, anticipation=True, perceive=scene_model_perception)
+    root = load_builtin("table_task", cfg, perceive=scene_model_perception)
     runner = MissionRunner(root, robot, cfg, bb)
     runner.step(3)
     assert _get(Keys.PICKUP_GOAL) is None and _get(Keys.OBJECT_ID) is None
@@ -379,7 +384,7 @@ def test_release_retries_an_open_that_timed_out_and_retracts():
     cfg = Config()
     robot, bb = _grasped(cfg)
     robot.script_failure("gripper", "gripper_timeout", count=1, after=0.0)
-    root = create_release_subtree("Place table", cfg, lower=True, arms_home=False)
+    root = load_subtree("table_task", "PlaceTable", config=cfg)
     retract = _nodes(root, "Retract")[0]
     runner = MissionRunner(root, robot, cfg, bb)
     runner.tick_until(lambda: False, 1000)

@@ -14,7 +14,8 @@ from anticipate.app.cli import main
 from anticipate.app.commands.demo import run_demo
 from anticipate.scenario import load_scenario
 
-SMALL = Path(__file__).parent / "data" / "demo_small.yaml"
+DATA = Path(__file__).parent / "data"
+SMALL = DATA / "demo_small.yaml"
 REPORT_FIELDS = ("status", "tables_placed", "chairs_placed", "placements", "min_clearance_m",
                  "collisions", "sim_time_s", "wall_time_s", "rtf")
 
@@ -49,6 +50,30 @@ def test_short_demo_places_a_table_and_a_chair(tmp_path):
     # ground-truth paths were sampled during the whole run
     path = np.asarray(result.monitor.robot_path)
     assert path[-1, 0] - path[0, 0] >= 0.9 * report["sim_time_s"] - 1.0
+
+
+@pytest.mark.timeout(300)
+def test_a_hand_written_tree_file_places_the_chair(tmp_path):
+    """``tests/data/chair_only_mission.xml``, written by hand, runs the demo of one chair."""
+    lines: list[str] = []
+    result = run_demo(load_scenario(DATA / "chair_small.yaml"), seed=0, out=tmp_path, max_time=150.0,
+                      on_event=lines.append, write_files=False, tree=DATA / "chair_only_mission.xml")
+    report = result.report
+    assert report["status"] == "success", (report["status"], report.get("failure"), lines[-5:])
+    assert [p["class"] for p in report["placements"]] == ["chair"]
+    assert report["placements"][0]["trans_error_m"] <= 0.1, report["placements"]
+    header = json.loads((tmp_path / "ticks.jsonl").read_text().splitlines()[0])
+    assert header["tree"]["nodes"][0]["name"] == "Safety guard", "the file's tree ran"
+    assert header["provenance"]["tree"].endswith("chair_only_mission.xml")
+
+
+def test_demo_rejects_a_bad_tree_file_before_the_lab_is_built(tmp_path, capsys):
+    bad = tmp_path / "bad.xml"
+    bad.write_text('<root BTCPP_format="4">\n<BehaviorTree>\n<Wiat/>\n</BehaviorTree>\n</root>\n')
+    assert main(["demo", "--scenario", str(SMALL), "--tree", str(bad), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert f"{bad}:3: unknown node ID 'Wiat'" in err and err.count("\n") == 1
+    assert not (tmp_path / "out" / "ticks.jsonl").exists()
 
 
 def test_demo_command_rejects_a_bad_scenario(tmp_path, capsys):

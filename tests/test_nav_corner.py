@@ -77,15 +77,15 @@ def test_seeded_corner_run_with_anticipation_keeps_clearance(corner):
 def test_goal_inside_a_wall_fails_by_name_without_moving(corner):
     from anticipate.app.runner import MissionRunner
     from anticipate.behaviors.common import Keys
-    from anticipate.experiments.nav_experiment import create_nav_experiment
     from anticipate.sim.lab import build_lab
+    from anticipate.trees import load_builtin
 
     cfg = nav.bench_config(None)
     scenario = nav.scenario_without_people(corner)
     lab = build_lab(scenario, cfg, seed=1, cocarrier=False)
     try:
         start = lab.robot.ground_truth_pose()
-        tree = create_nav_experiment(cfg, anticipation=True)
+        tree = load_builtin("corner_run", cfg)
         goal = np.array([4.0, 0.0, 0.0])          # on the corridor's south wall
         runner = MissionRunner(tree, lab.robot, cfg, {Keys.NAV_GOAL: goal})
         result = runner.run(max_time=30.0)

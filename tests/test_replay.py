@@ -15,14 +15,14 @@ from anticipate.app.runner import MissionRunner, read_recording, read_recording_
 from anticipate.behaviors.perception import scene_model_perception
 from anticipate.config import Config, apply_overrides
 from anticipate.testing.scripted import ScriptedRobot, lab_world
-from anticipate.trees import create_mission
+from anticipate.trees import load_builtin
 from anticipate.trees.ids import assign_ids, tree_structure
 
 _IDS_SCRIPT = """
 import json
-from anticipate.trees import create_mission
+from anticipate.trees import load_builtin
 from anticipate.trees.ids import assign_ids
-print(json.dumps([str(i) for i in assign_ids(create_mission())]))
+print(json.dumps([str(i) for i in assign_ids(load_builtin("mission"))]))
 """
 
 
@@ -39,7 +39,7 @@ def _record(path, ticks, act=None, cfg=None, robot_setup=None):
     robot, bb = lab_world(cfg)
     if robot_setup is not None:
         robot_setup(robot)
-    root = create_mission(cfg, perceive=scene_model_perception)
+    root = load_builtin("mission", cfg, perceive=scene_model_perception)
     live = []
     with MissionRunner(root, robot, cfg, bb, record_path=path) as runner:
         runner.tree.add_post_tick_handler(lambda tree: live.append(_live_state(root)))
@@ -104,7 +104,7 @@ def test_replay_at_a_tick_and_at_a_time(tmp_path):
 
 
 def test_ids_are_derived_from_paths_and_the_same_in_every_process():
-    first, second = create_mission(), create_mission()
+    first, second = load_builtin("mission"), load_builtin("mission")
     ids = list(assign_ids(first))
     assert ids == list(assign_ids(second))
     assert len(set(ids)) == len(list(first.iterate()))
@@ -125,8 +125,8 @@ def test_siblings_of_the_same_name_get_different_ids():
 def test_the_runner_assigns_ids_and_the_header_holds_the_tree(tmp_path):
     cfg = Config()
     robot, bb = lab_world(cfg)
-    root = create_mission(cfg, perceive=scene_model_perception)
-    expected = [str(i) for i in assign_ids(create_mission(cfg, perceive=scene_model_perception))]
+    root = load_builtin("mission", cfg, perceive=scene_model_perception)
+    expected = [str(i) for i in assign_ids(load_builtin("mission", cfg, perceive=scene_model_perception))]
     with MissionRunner(root, robot, cfg, bb, record_path=tmp_path / "t.jsonl") as runner:
         runner.step(5)
     assert {str(n.id) for n in root.iterate()} == set(expected)

@@ -15,7 +15,7 @@ from anticipate.config import Config, ConfigError, apply_overrides
 from anticipate.errors import UserError
 from anticipate.scene import Layout, ObjectClass, Slot
 from anticipate.testing.scripted import ScriptedRobot, lab_world
-from anticipate.trees import create_mission
+from anticipate.trees import load_builtin
 
 
 class _Count(RobotBehaviour):
@@ -59,7 +59,7 @@ def test_recording_of_the_mission_only_lists_changes(tmp_path):
     cfg = Config()
     robot, bb = lab_world(cfg, with_chair=False)
     path = tmp_path / "mission.jsonl"
-    with MissionRunner(create_mission(cfg, perceive=scene_model_perception), robot, cfg, bb,
+    with MissionRunner(load_builtin("mission", cfg, perceive=scene_model_perception), robot, cfg, bb,
                        record_path=path) as runner:
         runner.step(40)
     ticks = read_recording(path)
@@ -123,7 +123,7 @@ def test_a_new_runner_starts_from_a_clean_blackboard():
     robot, bb = lab_world(cfg)
     bb[Keys.LAYOUT] = Layout([Slot("C9", ObjectClass.CHAIR, 1.0, 1.0, 0.0)])
     robot.objects.pop("chair_1")
-    r1 = MissionRunner(create_mission(cfg, perceive=scene_model_perception), robot, cfg, bb).run(5.0)
+    r1 = MissionRunner(load_builtin("mission", cfg, perceive=scene_model_perception), robot, cfg, bb).run(5.0)
     assert r1.status == "no_object_for_slot"
     r2 = MissionRunner(_Count(1), ScriptedRobot(cfg), cfg, {}).run(1.0)
     assert r2.status == "success"

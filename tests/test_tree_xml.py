@@ -22,10 +22,11 @@ from anticipate.behaviors.common import Keys, RobotBehaviour
 from anticipate.behaviors.manipulation import ActionLeaf
 from anticipate.behaviors.ports import port_values
 from anticipate.behaviors.safety import SafetyGuard
-from anticipate.config import Config
+from anticipate.config import Config, apply_overrides
 from anticipate.testing.scripted import ScriptedRobot, lab_world
-from anticipate.trees import TREES
-from anticipate.trees.bt_nodes import Parallel, RetryUntilSuccessful, Timeout
+from anticipate.trees import TREES, load_builtin, load_subtree
+from anticipate.trees.bt_nodes import Parallel, Retry, RetryUntilSuccessful, Timeout
+from anticipate.trees.builtin import TREE_DIR
 from anticipate.trees.node_model import NodeModel
 from anticipate.trees.palette import PALETTE, leaf_models
 from anticipate.trees.palette_doc import BEGIN, END, palette_markdown
@@ -188,10 +189,22 @@ def test_retry_until_successful_ticks_again_in_the_same_tick():
 
 def test_py_retry_is_running_after_a_failure():
     root, n, tick = _ticker('<PyRetry name="r" num_failures="3"><Scripted name="a" statuses="F;F;S"/></PyRetry>')
-    assert type(root) is py_trees.decorators.Retry and root.num_failures == 3
+    assert type(root) is Retry and isinstance(root, py_trees.decorators.Retry) and root.num_failures == 3
     assert [tick(), tick(), tick()] == [Status.RUNNING, Status.RUNNING, Status.SUCCESS]
     root, n, tick = _ticker('<PyRetry name="r" num_failures="2"><Scripted name="a" statuses="F"/></PyRetry>')
     assert [tick(), tick()] == [Status.RUNNING, Status.FAILURE]
+
+
+def test_py_retry_counts_retries_and_may_allow_none():
+    root, n, tick = _ticker('<PyRetry name="r" num_retries="1"><Scripted name="a" statuses="F"/></PyRetry>')
+    assert root.num_failures == 2 and root.num_retries == 1
+    assert [tick(), tick()] == [Status.RUNNING, Status.FAILURE] and n["a"].ticks == 2
+    root, n, tick = _ticker('<PyRetry name="r" num_failures="0"><Scripted name="a" statuses="S"/></PyRetry>')
+    assert tick() is Status.FAILURE and n["a"].ticks == 0, "no attempt: the child never ticks"
+    for attrs, problem in (('num_failures="1" num_retries="1"', "one of them"), ("", "one of them"),
+                           ('num_retries="-1"', "num_retries: -1 is less than 0")):
+        with pytest.raises(TreeFileError, match=problem):
+            _read(f'<PyRetry name="r" {attrs}><Scripted name="a" statuses="S"/></PyRetry>')
 
 
 @pytest.mark.parametrize("decorator, cls, statuses, expected", [
@@ -307,6 +320,10 @@ BAD_FILES = {
     "bad_missing_subtree.xml": "4: SubTree 'Navigation': no BehaviorTree has that ID (did you mean 'Navigate'?)",
     "bad_recursive_subtree.xml": "13: SubTree 'Outer' includes itself (Outer -> Inner -> Outer)",
     "bad_decorator_children.xml": "4: decorator Inverter must have exactly 1 child, it has 2",
+    "bad_config_field.xml": "5: Wait: port duration: {@config.tree.nav_recovery_wai}: config section tree has no "
+                            "field 'nav_recovery_wai' (did you mean 'nav_recovery_wait'?)",
+    "bad_config_type.xml": "5: PyRetry: port num_failures: {@config.tree.nav_recovery_wait} is of type float; "
+                           "the port's type is int",
 }
 
 
@@ -332,8 +349,10 @@ def test_tree_validate_accepts_a_good_file(capsys):
      '</BehaviorTree></root>', "BT.CPP node SequenceWithMemory has no py_trees node of the same semantics"),
     ('<root BTCPP_format="4"><BehaviorTree><StopBase _skipIf="x"/></BehaviorTree></root>',
      "_skipIf (BT.CPP scripting) is not supported"),
-    ('<root BTCPP_format="4"><include path="x.xml"/><BehaviorTree><StopBase/></BehaviorTree></root>',
-     "<include> is not supported"),
+    ('<root BTCPP_format="4"><include ros_pkg="p" path="x.xml"/><BehaviorTree><StopBase/></BehaviorTree></root>',
+     "<include ros_pkg=...> is not supported"),
+    ('<root BTCPP_format="4"><include path="no_such_file.xml"/><BehaviorTree><StopBase/></BehaviorTree></root>',
+     "<include path='no_such_file.xml'>: "),
     ('<root BTCPP_format="4"><BehaviorTree ID="A"><StopBase/></BehaviorTree>'
      '<BehaviorTree ID="B"><StopBase/></BehaviorTree></root>', "main_tree_to_execute is required"),
     ('<root BTCPP_format="4"><BehaviorTree><Action ID="Sequence"><StopBase/></Action></BehaviorTree></root>',
@@ -415,19 +434,145 @@ def _describe(node) -> tuple:
 
 @pytest.mark.parametrize("name", sorted(TREES))
 @pytest.mark.parametrize("anticipation", [True, False])
-def test_builder_to_xml_to_tree_to_xml_is_a_fixed_point(name, anticipation):
+def test_built_in_file_to_tree_to_xml_to_tree_is_a_fixed_point(name, anticipation):
     cfg = Config()
-    built = TREES[name](cfg, anticipation=anticipation)
-    text = tree_to_xml(built, name)
+    loaded = load_builtin(name, cfg, anticipation=anticipation)
+    text = tree_to_xml(loaded, name)
     read = read_tree(text, f"{name}.xml", config=cfg)
     assert tree_to_xml(read, name) == text
-    assert _describe(read) == _describe(built), "the tree read back is the same tree"
+    assert _describe(read) == _describe(loaded), "the tree read back is the same tree"
+    assert "{@config." in text, "the export refers to the config, it does not freeze its values"
     for node in read.iterate():
         if isinstance(node, (RobotBehaviour, SafetyGuard)):
             assert node.config is cfg
         if isinstance(node, ReportCarryFailure):
             carry = [n for n in read.iterate() if isinstance(n, CarryCompliant)]
             assert node.carry is carry[0] and len(carry) == 1
+
+
+def _elements(element: ET.Element) -> tuple:
+    return (element.tag, dict(element.attrib), tuple(_elements(child) for child in element))
+
+
+def test_a_flat_hand_written_file_reads_and_writes_back_the_same_elements():
+    path = DATA / "chair_only_mission.xml"
+    written = tree_to_xml(load_tree(path), "ChairsOnly")
+    assert _elements(ET.fromstring(written)) == _elements(ET.parse(path).getroot())
+
+
+def _named(root, name: str) -> list:
+    return [n for n in root.iterate() if n.name == name]
+
+
+def test_the_run_config_reaches_the_nodes_of_the_built_in_trees():
+    cfg = apply_overrides(Config(), {"tree": {"task_attempts": 4, "nav_recovery_wait": 0.7},
+                                     "grasp": {"grasp_retries": 0}, "nav": {"max_recoveries": 1},
+                                     "chair": {"max_regrasps": 0}})
+    root = load_builtin("mission", cfg)
+    attempts = _named(root, "Table task attempts") + _named(root, "Chair task attempts")
+    assert [n.num_failures for n in attempts] == [4, 4]
+    assert {n.duration for n in _named(root, "Let the cost map clear")} == {0.7}
+    assert [n.num_failures for n in _named(root, "Grasp table") + _named(root, "Grasp backrest")] == [1, 1]
+    assert {n.num_failures for n in _named(root, "Drive to the pickup pose")} == {2}
+    assert [n.num_failures for n in _named(root, "Correct the chair")] == [0], "no re-grasp at all"
+    defaults = load_builtin("mission", Config())
+    assert [n.num_failures for n in _named(defaults, "Correct the chair")] == [Config().chair.max_regrasps]
+    text = tree_to_xml(root)
+    assert 'num_failures="{@config.tree.task_attempts}"' in text
+    assert 'num_retries="{@config.grasp.grasp_retries}"' in text
+    assert tree_to_xml(read_tree(text, "m.xml", config=Config())) == text
+
+
+def test_a_subtree_of_a_built_in_file_loads_alone():
+    grasp = load_subtree("table_task", "Grasp", name="Grasp backrest", cls="chair")
+    assert grasp.name == "Grasp backrest" and grasp.children[0].name == "Grasp backrest: attempt"
+    assert port_values(grasp.children[0].children[1])["cls"].value == "chair"
+    assert sorted(p.name for p in TREE_DIR.glob("*.xml")) == sorted(f"{name}.xml" for name in TREES)
+
+
+# ---- config references, names of SubTree instances, included files ---------------------------------------
+@pytest.mark.parametrize("body, problem", [
+    ('<Wait duration="{@config.trees.nav_recovery_wait}"/>',
+     "the config has no section 'trees' (did you mean 'tree'?)"),
+    ('<Wait duration="{@config.tree.nav_recovery_wai}"/>',
+     "config section tree has no field 'nav_recovery_wai' (did you mean 'nav_recovery_wait'?)"),
+    ('<PyRetry num_failures="{@config.tree.nav_recovery_wait}"><StopBase/></PyRetry>',
+     "{@config.tree.nav_recovery_wait} is of type float; the port's type is int"),
+    ('<Wait duration="{@config.nav.goal_tolerance}"/>', "{@config.nav.goal_tolerance} is in m; the port is in s"),
+    ('<SetGrippers closed="{@config.grasp.grasp_retries}"/>', "is of type int; the port's type is bool"),
+    ('<NavigateTo goal_key="{@config.nav.goal_tolerance}"/>',
+     "port goal_key takes a blackboard entry; {@config.nav.goal_tolerance} is a value of the config"),
+])
+def test_config_references_are_checked_with_file_and_line(body, problem):
+    with pytest.raises(TreeFileError) as err:
+        read_tree(f'<root BTCPP_format="4">\n<BehaviorTree>\n{body}</BehaviorTree></root>', "t.xml")
+    assert str(err.value).startswith("t.xml:3: ") and problem in str(err.value), str(err.value)
+
+
+def test_config_references_pass_through_subtrees_and_follow_the_config():
+    text = ('<BehaviorTree ID="Main"><SubTree ID="Pause" wait="{@config.tree.nav_recovery_wait}"/></BehaviorTree>'
+            '<BehaviorTree ID="Pause"><Wait name="w" duration="{wait}" '
+            'stop_base="{@config.alg1.covariance_inflation}"/></BehaviorTree>')
+    cfg = apply_overrides(Config(), {"tree": {"nav_recovery_wait": 4.5}, "alg1": {"covariance_inflation": True}})
+    root = _tree(text, config=cfg)
+    assert root.duration == 4.5 and root.stop_base is True
+    assert _tree(text).duration == Config().tree.nav_recovery_wait
+    assert 'duration="{@config.tree.nav_recovery_wait}"' in tree_to_xml(root)
+
+
+def test_names_hold_the_subtree_instance_name_and_its_literal_ports():
+    body = ('<BehaviorTree ID="Go"><Sequence name="{name}: attempt"><NavigateTo name="Drive to {target}" '
+            'goal_key="{goal}"/></Sequence></BehaviorTree>')
+    root = _tree('<BehaviorTree ID="Main"><Sequence name="s">'
+                 '<SubTree ID="Go" name="There" goal="{/task/nav_goal}" target="the goal"/>'
+                 f'<SubTree ID="Go" goal="{{/task/nav_goal}}" target="it"/></Sequence></BehaviorTree>{body}')
+    first, second = root.children
+    assert (first.name, first.children[0].name) == ("There", "Drive to the goal")
+    assert (second.name, second.children[0].name) == ("Go: attempt", "Drive to it"), "{name} defaults to the ID"
+    with pytest.raises(TreeFileError, match=r"\{goal\} is no literal given to the SubTree this node is in"):
+        _tree('<BehaviorTree ID="Main"><SubTree ID="Go" goal="{/task/nav_goal}"/></BehaviorTree>'
+              '<BehaviorTree ID="Go"><NavigateTo name="to {goal}" goal_key="{goal}"/></BehaviorTree>')
+    with pytest.raises(TreeFileError, match=r"\{where\} is not a port of the main tree"):
+        _read('<StopBase name="stop {where}"/>')
+
+
+def _write(path: Path, body: str, main: str | None = None) -> Path:
+    attr = f' main_tree_to_execute="{main}"' if main else ""
+    path.write_text(f'<?xml version="1.0"?>\n<root BTCPP_format="4"{attr}>\n{body}\n</root>\n')
+    return path
+
+
+def test_included_files_add_their_trees_relative_to_the_including_file(tmp_path):
+    (tmp_path / "lib").mkdir()
+    _write(tmp_path / "lib" / "stop.xml", '<BehaviorTree ID="Stop"><StopBase name="stop"/></BehaviorTree>')
+    _write(tmp_path / "lib" / "pause.xml", '<include path="stop.xml"/>\n'
+           '<BehaviorTree ID="Pause"><Sequence name="pause"><SubTree ID="Stop"/><Wait name="w" duration="1"/>'
+           '</Sequence></BehaviorTree>', main="Pause")
+    main = _write(tmp_path / "main.xml", '<include path="lib/pause.xml"/>\n<include path="lib/stop.xml"/>\n'
+                  '<BehaviorTree ID="Main"><Sequence name="m"><SubTree ID="Pause"/><SubTree ID="Stop"/></Sequence>'
+                  '</BehaviorTree>', main="Main")
+    root = load_tree(main)
+    assert [c.name for c in root.children] == ["pause", "stop"], "a file included twice is read once"
+    assert load_tree(main, main="Pause").name == "pause"
+
+
+@pytest.mark.parametrize("files, problem", [
+    ({"a.xml": '<include path="b.xml"/>', "b.xml": '<include path="a.xml"/>'},
+     "b.xml:3: <include path='a.xml'> includes itself (a.xml -> b.xml -> a.xml)"),
+    ({"a.xml": '<include path="b.xml"/>', "b.xml": '<BehaviorTree ID="Main"><StopBase/></BehaviorTree>'},
+     "a.xml:4: a second BehaviorTree with ID 'Main' (the first: "),
+    ({"a.xml": '<include path="b.xml"/>', "b.xml": '<BehaviorTree ID="X"><Wiat/></BehaviorTree>'},
+     "b.xml:3: unknown node ID 'Wiat' (did you mean 'Wait'?)"),
+    ({"a.xml": '<include path="b.xml"/>', "b.xml": "<BehaviorTree ID='X'><StopBase></BehaviorTree>"},
+     "b.xml:3: not well-formed XML: mismatched tag"),
+])
+def test_include_problems_name_the_file_and_line(tmp_path, files, problem):
+    for name, body in files.items():
+        extra = '\n<BehaviorTree ID="Main"><StopBase/></BehaviorTree>' if name == "a.xml" else ""
+        _write(tmp_path / name, body + extra, main="Main" if name == "a.xml" else None)
+    with pytest.raises(TreeFileError) as err:
+        load_tree(tmp_path / "a.xml")
+    assert problem in str(err.value) and str(tmp_path) in str(err.value), str(err.value)
 
 
 def test_the_writer_rejects_what_no_file_can_hold():

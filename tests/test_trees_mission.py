@@ -13,7 +13,7 @@ from anticipate.config import Config
 from anticipate.experiments.profiling import bench_tick
 from anticipate.scene import Layout, ObjectClass, Slot
 from anticipate.testing.scripted import lab_world
-from anticipate.trees import TREES, create_mission, mission_blackboard
+from anticipate.trees import TREES, load_builtin, mission_blackboard
 from anticipate.trees.render import tree_dot, write_tree
 
 
@@ -27,7 +27,7 @@ def test_mission_places_the_table_then_the_chair_and_empties_the_layout():
     cfg = Config()
     robot, bb = lab_world(cfg)
     events = []
-    root = create_mission(cfg, anticipation=True, perceive=scene_model_perception)
+    root = load_builtin("mission", cfg, anticipation=True, perceive=scene_model_perception)
     runner = MissionRunner(root, robot, cfg, bb, on_event=events.append)
     result = runner.run(max_time=300.0)
     assert result.status == "success", result
@@ -44,7 +44,7 @@ def test_baseline_mission_uses_the_touchscreen_and_no_alg1():
     cfg = Config()
     robot, bb = lab_world(cfg, with_chair=False)
     robot.script_touchscreen({"table": "table_1", "side": -1}, at=cfg.baseline.touchscreen_delay)
-    root = create_mission(cfg, anticipation=False, perceive=scene_model_perception)
+    root = load_builtin("mission", cfg, anticipation=False, perceive=scene_model_perception)
     names = {n.name for n in root.iterate()}
     assert "Touchscreen input" in names and "Project predicted persons" not in names
     runner = MissionRunner(root, robot, cfg, bb)
@@ -59,7 +59,7 @@ def test_mission_with_an_empty_layout_succeeds_at_once():
     cfg = Config()
     robot, bb = lab_world(cfg)
     bb[Keys.LAYOUT] = Layout([])
-    runner = MissionRunner(create_mission(cfg, perceive=scene_model_perception), robot, cfg, bb)
+    runner = MissionRunner(load_builtin("mission", cfg, perceive=scene_model_perception), robot, cfg, bb)
     assert runner.tick_once() is Status.SUCCESS
 
 
@@ -67,7 +67,7 @@ def test_slot_without_an_object_is_a_named_failure():
     cfg = Config()
     robot, bb = lab_world(cfg, with_chair=False)
     bb[Keys.LAYOUT] = Layout([Slot("C9", ObjectClass.CHAIR, 1.0, 1.0, 0.0)])
-    runner = MissionRunner(create_mission(cfg, perceive=scene_model_perception), robot, cfg, bb)
+    runner = MissionRunner(load_builtin("mission", cfg, perceive=scene_model_perception), robot, cfg, bb)
     result = runner.run(10.0)
     assert result.status == "no_object_for_slot"
 
@@ -75,7 +75,7 @@ def test_slot_without_an_object_is_a_named_failure():
 def test_mission_times_out_with_status_timeout_and_stops():
     cfg = Config()
     robot, bb = lab_world(cfg, person=False)
-    runner = MissionRunner(create_mission(cfg, perceive=scene_model_perception), robot, cfg, bb)
+    runner = MissionRunner(load_builtin("mission", cfg, perceive=scene_model_perception), robot, cfg, bb)
     result = runner.run(max_time=3.0)
     assert result.status == "timeout"
     assert np.allclose(robot.commanded_velocity, 0.0)
@@ -91,7 +91,7 @@ def test_mission_blackboard_copies_the_layout():
 @pytest.mark.parametrize("name", sorted(TREES))
 @pytest.mark.parametrize("anticipation", [True, False])
 def test_every_registered_tree_builds_and_renders(name, anticipation):
-    root = TREES[name](Config(), anticipation=anticipation)
+    root = load_builtin(name, Config(), anticipation=anticipation)
     text = py_trees.display.ascii_tree(root)
     assert root.name in text
     dot = tree_dot(root)
@@ -99,7 +99,7 @@ def test_every_registered_tree_builds_and_renders(name, anticipation):
 
 
 def test_subtrees_are_reused_not_shared_nodes():
-    root = create_mission(Config())
+    root = load_builtin("mission", Config())
     ids = [n.id for n in root.iterate()]
     assert len(ids) == len(set(ids))
     navs = [n for n in root.iterate() if n.name.startswith("Drive to pickup_goal")]
@@ -130,7 +130,7 @@ def test_tree_show_unknown_name_is_a_user_error(capsys):
 def test_write_tree_rejects_an_unknown_format(tmp_path):
     from anticipate.errors import UserError
     with pytest.raises(UserError):
-        write_tree(create_mission(), tmp_path / "x.gif")
+        write_tree(load_builtin("mission"), tmp_path / "x.gif")
 
 
 def test_bench_tick_measures_a_positive_time():
@@ -143,7 +143,7 @@ def test_baseline_mission_with_a_guiding_person_completes():
     robot, bb = lab_world(cfg, with_chair=False)
     robot.script_touchscreen({"table": "table_1", "side": -1}, at=cfg.baseline.touchscreen_delay)
     robot.script_guidance((4.0, 4.0), pull=0.06, stop_radius=0.2)
-    root = create_mission(cfg, anticipation=False, perceive=scene_model_perception)
+    root = load_builtin("mission", cfg, anticipation=False, perceive=scene_model_perception)
     result = MissionRunner(root, robot, cfg, bb).run(max_time=300.0)
     assert result.status == "success", result
     assert result.placements[0]["id"] == "T1"
@@ -158,7 +158,7 @@ def test_anticipation_mission_with_a_guiding_person_is_faster_than_alone():
         robot, bb = lab_world(cfg, with_chair=False)
         if guide:
             robot.script_guidance((4.0, 4.0), pull=0.06, stop_radius=0.8)
-        result = MissionRunner(create_mission(cfg, perceive=scene_model_perception), robot, cfg,
+        result = MissionRunner(load_builtin("mission", cfg, perceive=scene_model_perception), robot, cfg,
                                bb).run(max_time=300.0)
         assert result.status == "success"
         assert result.placements[0]["trans_error_m"] < 0.05, "the robot places precisely on its own"
@@ -172,7 +172,7 @@ def test_a_failed_task_ends_the_mission_with_its_own_reason():
     cfg = Config()
     robot, bb = lab_world(cfg, with_chair=False)
     robot.script_failure("navigate", "goal_in_collision", count=100)
-    runner = MissionRunner(create_mission(cfg, perceive=scene_model_perception), robot, cfg, bb)
+    runner = MissionRunner(load_builtin("mission", cfg, perceive=scene_model_perception), robot, cfg, bb)
     result = runner.run(120.0)
     assert result.status == "goal_in_collision", result
 
@@ -185,7 +185,7 @@ def test_a_failed_task_is_started_again_and_the_mission_goes_on():
     bb[Keys.LAYOUT] = Layout([s for s in bb[Keys.LAYOUT].slots if s.cls is ObjectClass.CHAIR])
     robot.script_failure("cartesian", "ik_unreachable", count=cfg.grasp.grasp_retries + 1, after=0.0)
     events = []
-    root = create_mission(cfg, anticipation=True, perceive=scene_model_perception)
+    root = load_builtin("mission", cfg, anticipation=True, perceive=scene_model_perception)
     runner = MissionRunner(root, robot, cfg, bb, on_event=events.append)
     result = runner.run(max_time=300.0)
     assert result.status == "success", result
@@ -201,7 +201,7 @@ def test_a_task_failing_on_every_attempt_ends_the_mission_with_its_reason():
     bb[Keys.LAYOUT] = Layout([s for s in bb[Keys.LAYOUT].slots if s.cls is ObjectClass.CHAIR])
     robot.script_failure("cartesian", "ik_unreachable", count=100, after=0.0)
     events = []
-    root = create_mission(cfg, anticipation=True, perceive=scene_model_perception)
+    root = load_builtin("mission", cfg, anticipation=True, perceive=scene_model_perception)
     runner = MissionRunner(root, robot, cfg, bb, on_event=events.append)
     result = runner.run(max_time=300.0)
     assert result.status == "ik_unreachable", result

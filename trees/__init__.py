@@ -1,9 +1,8 @@
-"""Mission trees built from the leaves of :mod:`anticipate.behaviors` (one builder per tree)."""
+"""Mission trees: the built-in tree files (:mod:`anticipate.trees.builtin`), the tree file format
+(:mod:`anticipate.trees.xml_reader`, :mod:`anticipate.trees.xml_writer`) and the control nodes it
+maps to."""
 
-from anticipate.trees.chair_task import create_chair_task
-from anticipate.trees.mission import TREES, create_mission, mission_blackboard
-from anticipate.trees.navigation import create_navigation_subtree
-from anticipate.trees.table_task import create_table_task
+from anticipate.trees.builtin import TREES, load_builtin, load_subtree, mission_tree, tree_file
+from anticipate.trees.mission import mission_blackboard
 
-__all__ = ["TREES", "create_chair_task", "create_mission", "create_navigation_subtree",
-           "create_table_task", "mission_blackboard"]
+__all__ = ["TREES", "load_builtin", "load_subtree", "mission_blackboard", "mission_tree", "tree_file"]

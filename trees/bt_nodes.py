@@ -1,6 +1,7 @@
 """Control nodes with BehaviorTree.CPP's semantics where py_trees has none of the same.
 
-Tree files (:mod:`anticipate.trees.xml_reader`) use these for three BT.CPP v4 IDs:
+Tree files (:mod:`anticipate.trees.xml_reader`) use these for three BT.CPP v4 IDs, and for the
+project's ``PyRetry``:
 
 - :class:`Parallel` (``Parallel``): success and failure thresholds; a child that finished is not
   ticked again until the node restarts, and the thresholds are checked after each child, so the
@@ -11,6 +12,9 @@ Tree files (:mod:`anticipate.trees.xml_reader`) use these for three BT.CPP v4 ID
   failure and starts the child again on the next tick.
 - :class:`Timeout` (``Timeout``): fails and stops its child when it has run ``msec`` on the
   robot's clock (simulated time in simulation). py_trees' ``Timeout`` measures wall time.
+- :class:`Retry` (``PyRetry``): py_trees' ``Retry`` (RUNNING after a failure, the child starts
+  again on the next tick), whose count may be 0 (it fails at once) or given as retries after the
+  first attempt (``num_retries``), the form of the config's counts of retries.
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ from typing import Any, Protocol
 import py_trees
 from py_trees.common import Status
 
-__all__ = ["Parallel", "RetryUntilSuccessful", "Timeout", "parallel_threshold"]
+__all__ = ["Parallel", "RetryUntilSuccessful", "Retry", "Timeout", "parallel_threshold"]
 
 
 def parallel_threshold(count: int, children: int) -> int:
@@ -145,6 +149,48 @@ class RetryUntilSuccessful(py_trees.decorators.Decorator):
 
     def update(self) -> Status:
         return self.status
+
+
+class Retry(py_trees.decorators.Retry):
+    """py_trees' ``Retry``: a failed child is started again on the next tick, up to
+    ``num_failures`` failures.
+
+    Beyond py_trees' own: ``num_failures = 0`` fails at once without ticking the child (no attempt
+    at all, as a config's ``chair.max_regrasps: 0`` asks), and the count may be given as
+    ``num_retries``, the retries after the first attempt (``num_failures = num_retries + 1``).
+
+    Status:
+        * RUNNING: the child runs, or failed fewer than ``num_failures`` times.
+        * SUCCESS: the child succeeded.
+        * FAILURE: the child failed ``num_failures`` times (at once for 0).
+
+    Args:
+        name: Node name.
+        child: The decorated child.
+        num_failures: Failures before it fails (None: given as ``num_retries``).
+        num_retries: Retries after the first attempt (None: given as ``num_failures``).
+
+    Raises:
+        ValueError: Both or neither count given, or a negative one.
+    """
+
+    def __init__(self, name: str, child: py_trees.behaviour.Behaviour, num_failures: int | None = None,
+                 num_retries: int | None = None) -> None:
+        if (num_failures is None) == (num_retries is None):
+            raise ValueError("give num_failures or num_retries (one of them)")
+        failures = int(num_retries) + 1 if num_retries is not None else int(num_failures or 0)
+        if failures < 0 or (num_retries is not None and num_retries < 0):
+            raise ValueError(f"{name!r}: a negative count of failures or retries")
+        super().__init__(name, child, failures)
+        self.num_retries = None if num_retries is None else int(num_retries)
+
+    def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:
+        if self.num_failures > 0:
+            yield from super().tick()
+            return
+        self.feedback_message = "no attempt allowed (num_failures 0)"
+        self.stop(Status.FAILURE)
+        yield self
 
 
 class Clock(Protocol):

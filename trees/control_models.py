@@ -16,7 +16,7 @@ import py_trees
 from py_trees.common import ParallelPolicy
 
 from anticipate.behaviors.safety import SafetyGuard
-from anticipate.trees.bt_nodes import Parallel, RetryUntilSuccessful, Timeout, parallel_threshold
+from anticipate.trees.bt_nodes import Parallel, Retry, RetryUntilSuccessful, Timeout, parallel_threshold
 from anticipate.trees.node_model import NodeModel, Runtime
 from anticipate.trees.port_types import NodeNames, PortError, PortModel
 
@@ -104,7 +104,27 @@ _SYNC = PortModel("synchronise", bool, True,
 
 # ---- retries and timeouts ---------------------------------------------------------------------
 _ATTEMPTS = PortModel("num_attempts", int, description="Attempts before it fails (0: fails at once).")
-_FAILURES = PortModel("num_failures", int, description="Failures before it fails (at least 1).")
+_FAILURES = PortModel("num_failures", int, None,
+                      description="Failures before it fails (0: fails at once); or give num_retries.")
+_RETRIES = PortModel("num_retries", int, None,
+                     description="Retries after the first attempt (num_failures = num_retries + 1).")
+
+
+def _py_retry(name: str, v: dict[str, Any], ch: Children, rt: Runtime) -> Behaviour:
+    failures, retries = v["num_failures"], v["num_retries"]
+    if (failures is None) == (retries is None):
+        raise PortError("give num_failures or num_retries (one of them)")
+    if failures is not None:
+        return Retry(name, ch[0], num_failures=_at_least("num_failures", failures, 0))
+    return Retry(name, ch[0], num_retries=_at_least("num_retries", retries, 0))
+
+
+def _py_retry_values(node: Behaviour) -> dict[str, Any]:
+    assert isinstance(node, Retry)
+    if node.num_retries is not None:
+        return {"num_failures": None, "num_retries": node.num_retries}
+    return {"num_failures": node.num_failures, "num_retries": None}
+
 _MSEC = PortModel("msec", int, unit="ms", description="Time limit on the robot's clock (0: none).")
 
 CONTROL_MODELS: tuple[NodeModel, ...] = (
@@ -145,12 +165,9 @@ CONTROL_MODELS: tuple[NodeModel, ...] = (
                   name, ch[0], _at_least("num_attempts", v["num_attempts"], 0)),
               _attrs("num_attempts"), _is(RetryUntilSuccessful),
               "``anticipate.trees.bt_nodes.RetryUntilSuccessful``", builtin=True),
-    NodeModel("PyRetry", "Decorator", (_FAILURES,),
+    NodeModel("PyRetry", "Decorator", (_FAILURES, _RETRIES),
               "py_trees' Retry: RUNNING after a failure, the child starts again on the next tick.",
-              lambda name, v, ch, rt: py_trees.decorators.Retry(
-                  name, ch[0], num_failures=_at_least("num_failures", v["num_failures"], 1)),
-              _attrs("num_failures"), _is(py_trees.decorators.Retry),
-              "``decorators.Retry``"),
+              _py_retry, _py_retry_values, _is(Retry), "``anticipate.trees.bt_nodes.Retry``"),
     _decorator("Inverter", py_trees.decorators.Inverter, "SUCCESS and FAILURE swapped.",
                "``decorators.Inverter``"),
     _decorator("ForceSuccess", py_trees.decorators.FailureIsSuccess, "SUCCESS when the child finished.",

@@ -8,8 +8,10 @@ file and line.
 
 from __future__ import annotations
 
+import difflib
 import math
 import re
+from collections.abc import Iterable
 from dataclasses import dataclass
 from enum import Enum
 from typing import Any
@@ -19,7 +21,7 @@ import py_trees
 from anticipate.behaviors.ports import BlackboardKey
 
 __all__ = ["PortError", "PortModel", "REQUIRED", "NodeNames", "parse_value", "format_value", "type_name",
-           "reference", "is_key_port", "is_node_port"]
+           "reference", "is_key_port", "is_node_port", "did_you_mean"]
 
 
 class PortError(ValueError):
@@ -72,6 +74,12 @@ _FALSE = {"0", "false", "False", "FALSE"}
 _INT = re.compile(r"[+-]?\d+")
 _NUMBER = re.compile(r"([+-]?(?:\d+\.?\d*(?:[eE][+-]?\d+)?|\.\d+(?:[eE][+-]?\d+)?))\s*(\S*)")
 _KEY = re.compile(r"@?/?[A-Za-z0-9_.\-]+(?:/[A-Za-z0-9_.\-]+)*")
+
+
+def did_you_mean(word: str, options: Iterable[str]) -> str:
+    """`` (did you mean 'x'?)`` naming the option closest to ``word``, or empty text."""
+    close = difflib.get_close_matches(word, list(options), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
 
 
 def is_key_port(port: PortModel) -> bool:

@@ -37,6 +37,7 @@ class XmlElement:
         line: Line of its start tag (1-based).
         children: Child elements.
         text: Its text, stripped (a port's description in a TreeNodesModel).
+        source: How messages name the file it is in.
     """
 
     tag: str
@@ -44,6 +45,7 @@ class XmlElement:
     line: int
     children: list[XmlElement] = field(default_factory=list)
     text: str = ""
+    source: str = "<tree>"
 
 
 class _Refused(Exception):
@@ -82,7 +84,7 @@ def parse_xml(text: str, source: str) -> XmlElement:
         if len(stack) >= MAX_DEPTH:
             raise _Refused(parser.CurrentLineNumber, f"nested more than {MAX_DEPTH} levels deep")
         element = XmlElement(tag, dict(zip(attributes[::2], attributes[1::2], strict=True)),
-                             parser.CurrentLineNumber)
+                             parser.CurrentLineNumber, source=source)
         (stack[-1].children if stack else roots).append(element)
         stack.append(element)
 

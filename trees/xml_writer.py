@@ -3,9 +3,11 @@
 :func:`tree_to_xml` writes one ``<BehaviorTree>`` holding the whole tree (no SubTrees): each
 node under the ID of its model in the palette (:meth:`~anticipate.trees.palette.Palette.model_of`),
 its name, and every port whose value differs from the default (required ports always). A leaf's
-values are the ones it was constructed with (:func:`anticipate.behaviors.ports.port_values`), so
-:func:`~anticipate.trees.xml_reader.read_tree` builds the same tree again and writing that gives
-the same text. A node no tree file can hold is a :class:`TreeWriteError`.
+values are the ones it was constructed with (:func:`anticipate.behaviors.ports.port_values`); a
+port that a tree file took from the config is written as that reference again
+(``{@config.section.field}``, :mod:`anticipate.trees.config_refs`), so the file holds no value of
+one config. :func:`~anticipate.trees.xml_reader.read_tree` builds the same tree again and writing
+that gives the same text. A node no tree file can hold is a :class:`TreeWriteError`.
 
 :func:`palette_to_xml` writes the palette's own IDs (not BT.CPP's built-ins, which an editor
 knows) as a ``<TreeNodesModel>`` for an editor such as Groot2.
@@ -19,6 +21,7 @@ from enum import Enum
 import py_trees
 
 from anticipate.errors import UserError
+from anticipate.trees.config_refs import config_ports, config_reference
 from anticipate.trees.palette import PALETTE, Palette
 from anticipate.trees.port_types import PortError, PortModel, format_value, is_node_port, type_name
 
@@ -53,8 +56,12 @@ class _Writer:
         except PortError as exc:
             raise TreeWriteError(f"cannot write {node.name!r}: {exc}") from None
         attrib = {"name": node.name}
+        from_config = config_ports(node)
         for port in model.ports:
             value = values[port.name]
+            if port.name in from_config:
+                attrib[port.name] = config_reference(from_config[port.name])
+                continue
             if is_node_port(port):
                 self._check_reference(node, port, value)
             if not port.required and self._same(port, value, port.default):

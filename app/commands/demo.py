@@ -1,8 +1,9 @@
 """``anticipate demo``: the whole furniture arrangement in the simulated lab (paper Sec. IV-C).
 
-The mission tree (:func:`anticipate.trees.mission.create_mission`) runs on the PyBullet backend of
-:func:`anticipate.sim.lab.build_lab`: four tables carried with the simulated co-carrier, two chairs
-moved alone, people walking about. One progress line per mission step; in ``--out DIR``:
+The mission tree (the built-in ``trees/xml/mission.xml``, or ``--tree FILE``: validated before the
+lab is built, a problem is ``FILE:LINE: problem`` with exit status 2) runs on the PyBullet backend
+of :func:`anticipate.sim.lab.build_lab`: four tables carried with the simulated co-carrier, two
+chairs moved alone, people walking about. One progress line per mission step; in ``--out DIR``:
 
 - ``report.json``: status, tables/chairs placed, per-slot placement errors of the object from
   ground truth, minimum clearance to people while navigating autonomously, collisions, simulated
@@ -42,7 +43,10 @@ def add_parser(subparsers, name: str = "demo") -> argparse.ArgumentParser:
     p.add_argument("--gui", action="store_true", help="open the PyBullet GUI")
     p.add_argument("--out", default="demo_out", help="output directory (default: demo_out)")
     p.add_argument("--baseline", action="store_true",
-                   help="the baseline without anticipation (touchscreen, no Alg. 1, no goal term)")
+                   help="the baseline without anticipation: the co-carrier waits for the touchscreen entry "
+                        "and the mission's baseline tree runs (no Alg. 1, no goal term; a --tree file runs as it is)")
+    p.add_argument("--tree", default=None, metavar="FILE",
+                   help="a tree file (BT.CPP v4 XML) to run instead of the built-in mission")
     p.add_argument("--max-time", type=float, default=None,
                    help="simulated time limit, s (default: the scenario's limits.time_s)")
     p.add_argument("--config", default=None, help="YAML file overriding the config defaults")
@@ -195,7 +199,7 @@ class DemoResult:
 def run_demo(scenario, *, config=None, seed: int | None = None, gui: bool = False,
              out: str | Path | None = "demo_out", baseline: bool = False,
              max_time: float | None = None, on_event=print, write_files: bool = True,
-             on_tick: Callable[[float], None] | None = None) -> DemoResult:
+             on_tick: Callable[[float], None] | None = None, tree: str | Path | None = None) -> DemoResult:
     """Runs the mission in the simulated lab and writes the report and figures.
 
     Args:
@@ -210,17 +214,22 @@ def run_demo(scenario, *, config=None, seed: int | None = None, gui: bool = Fals
         write_files: Write ``topdown.png`` and ``tree.svg`` besides the report.
         on_tick: Called after each tick with the mission's simulated time so far, s
             (:meth:`anticipate.app.runner.MissionRunner.run`).
+        tree: A tree file to run instead of the built-in mission (its main tree, as it is).
+
+    Raises:
+        TreeFileError: ``tree`` is not a valid tree file (before the lab is built).
     """
     from anticipate.app.runner import MissionRunner
     from anticipate.config import Config
     from anticipate.scenario import load_scenario
     from anticipate.scenario_specs import Scenario
     from anticipate.sim.lab import build_lab
-    from anticipate.trees.mission import create_mission, mission_blackboard
+    from anticipate.trees import mission_blackboard, mission_tree
 
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
     config = config or Config()
+    root = mission_tree(config, tree=tree, anticipation=not baseline)
     out_dir = Path(out) if out is not None else None
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -233,11 +242,11 @@ def run_demo(scenario, *, config=None, seed: int | None = None, gui: bool = Fals
 
         def stamp(artifact: str) -> dict:
             return provenance(artifact, scenario=scenario, scenario_name=scenario.name, config=config,
-                              seed=seed_used, extra={"mode": "baseline" if baseline else "anticipation"})
+                              seed=seed_used, extra={"mode": "baseline" if baseline else "anticipation",
+                                                     "tree": "mission" if tree is None else str(tree)})
 
         monitor = DemoMonitor(lab)
         areas = scenario.areas()
-        root = create_mission(config, anticipation=not baseline)
         if out_dir is not None and write_files:
             _write_tree(root, out_dir / "tree.svg", on_event, stamp("anticipate.picture"))
         bb = mission_blackboard(scenario.layout(), areas.get("table_pickup"), areas.get("chair_pickup"))
@@ -352,6 +361,7 @@ def _write_topdown(path: Path, lab, scenario, monitor: DemoMonitor, placements, 
 def run(args) -> int:
     from anticipate.config import load_config
     from anticipate.scenario import MAX_SEED, TIME_LIMIT_RANGE, load_scenario
+    from anticipate.trees.xml_reader import load_tree
     from anticipate.validation import check_number
 
     # every input is read and validated before the lab is built
@@ -361,11 +371,13 @@ def run(args) -> int:
         check_number(args.max_time, *TIME_LIMIT_RANGE, where="--max-time", unit="s")
     if args.seed is not None:
         check_number(args.seed, 0, MAX_SEED, where="--seed")
+    if args.tree is not None:  # checked here too, so that a bad file is the only line printed
+        load_tree(args.tree, config=config)
     # the mission's lines on stdout, the status line on stderr (live on a terminal)
     with Progress(f"demo {scenario.name}", sim_limit=time_limit(scenario, args.max_time)) as progress:
         result = run_demo(scenario, config=config, seed=args.seed, gui=args.gui, out=args.out,
                           baseline=args.baseline, max_time=args.max_time, on_event=progress.print,
-                          on_tick=lambda t: progress.update(sim_time=t))
+                          on_tick=lambda t: progress.update(sim_time=t), tree=args.tree)
     r = result.report
     print(f"{r['status']}: {r['tables_placed']} tables, {r['chairs_placed']} chairs placed; "
           f"min clearance {r['min_clearance_m']} m, {r['collisions']} collisions; "

@@ -12,6 +12,16 @@ and after the last). ``report.json`` has the same keys as ``anticipate demo``'s;
 need ground truth (true placement errors, clearance to people) are filled only when a simulator publishes
 ``/sim/ground_truth`` (``anticipate sim-bridge`` does), else they are null. Exit status: 0 when
 the mission succeeded, 1 when it failed or timed out, 2 on bad input or missing state.
+
+The tree is the built-in mission (``trees/xml/mission.xml``) or ``--tree FILE``, validated before
+DDS starts (``FILE:LINE: problem``, exit status 2). With ``--reload`` a changed file replaces the
+running tree between two ticks once no action is in progress, and an invalid one is a warning
+that keeps the running tree (:mod:`anticipate.app.tree_reload`).
+
+The tree is also published as py_trees_ros publishes it, for its tools:
+``py_trees_ros_interfaces/msg/BehaviourTree`` on ``~/snapshots`` and the streams of the
+``~/snapshot_streams/{open,close,reconfigure}`` services
+(:mod:`anticipate.robot.ros2.snapshot_stream`).
 """
 
 from __future__ import annotations
@@ -60,6 +70,10 @@ def add_parser(subparsers, name: str = "run") -> argparse.ArgumentParser:
                    help="stop the mission after this many seconds of the robot's clock "
                         "(default: the scenario's limit, else 900)")
     p.add_argument("--baseline", action="store_true", help="the baseline without anticipation")
+    p.add_argument("--tree", default=None, metavar="FILE",
+                   help="a tree file (BT.CPP v4 XML) to run instead of the built-in mission")
+    p.add_argument("--reload", action="store_true",
+                   help="with --tree: reload the file when it changes, once no action is in progress")
     p.add_argument("--state-timeout", type=float, default=None,
                    help="seconds to wait for the robot's state (default: ros config "
                         "behaviour.state_timeout)")
@@ -152,10 +166,16 @@ def run(args) -> int:
     from anticipate.app.commands.sim_bridge import prepare_ros2
     from anticipate.config import load_config
     from anticipate.scenario import TIME_LIMIT_RANGE
+    from anticipate.trees import mission_blackboard, mission_tree
     from anticipate.validation import check_number
 
     # every input is read and validated before DDS starts
+    if args.reload and args.tree is None:
+        raise UserError("--reload reloads the file of --tree FILE: give one")
+    if args.tree is not None and args.baseline:
+        raise UserError("--baseline chooses the built-in mission's variant; a --tree file runs as it is")
     config = load_config(args.config)
+    root = mission_tree(config, tree=args.tree, anticipation=not args.baseline)
     ros = resolve_ros_config(args.ros_config)
     layout, areas, scenario = layout_and_areas(args.scenario, args.layout)
     max_time = args.max_time if args.max_time is not None else (
@@ -169,10 +189,11 @@ def run(args) -> int:
 
     from anticipate.app.report import GroundTruthRecorder, build_report, write_report
     from anticipate.app.runner import MissionRunner
+    from anticipate.app.tree_reload import TreeReloader
     from anticipate.robot.ros2.backend import Ros2Robot, Ros2TimeoutError
+    from anticipate.robot.ros2.snapshot_stream import SnapshotStreams
     from anticipate.sim.ros2.camera_feed import SEGMENTATION_TOPIC, SimCameraFeed
     from anticipate.sim.ros2.ground_truth import GROUND_TRUTH_TOPIC, parse_ground_truth
-    from anticipate.trees.mission import create_mission, mission_blackboard
 
     kinematics = _kinematics(args.urdf, ros, config)
     robot = Ros2Robot(config, ros, kinematics=kinematics, domain_id=domain)
@@ -218,13 +239,12 @@ def run(args) -> int:
             print(f"run: warning: no objects from the sensor network on {ros.topics.objects} "
                   f"within {args.scene_timeout:.0f} s", file=sys.stderr, flush=True)
 
-        root = create_mission(config, anticipation=not args.baseline)
-
         def stamp(artifact: str) -> dict:
             return provenance(artifact, scenario=scenario, config=config,
                               scenario_name=None if scenario is None else scenario.name,
                               extra={"backend": "ros2", "layout": args.layout,
-                                     "mode": "baseline" if args.baseline else "anticipation"})
+                                     "mode": "baseline" if args.baseline else "anticipation",
+                                     "tree": args.tree or "mission", "reload": bool(args.reload)})
 
         # the mission's lines on stdout, the status line on stderr (live on a terminal)
         progress = Progress("run" if scenario is None else f"run {scenario.name}", sim_limit=max_time)
@@ -233,14 +253,19 @@ def run(args) -> int:
                                                   areas.get("chair_pickup")),
                                record_path=args.record, on_event=progress.print,
                                record_header=stamp("anticipate.ticks"))
+        if args.reload:  # before the probe's handler: a reload is no tick's latency
+            reloader = TreeReloader(runner, args.tree, config=config, on_event=progress.print)
+            runner.tree.add_pre_tick_handler(reloader.pre_tick)
         probe = LatencyProbe(robot)
         runner.tree.add_pre_tick_handler(probe.pre_tick)
         runner.tree.add_post_tick_handler(probe.post_tick)
         runner.tree.add_post_tick_handler(
             lambda tree: snapshots.publish(String(data=_snapshot(runner, runner.ticks))))
+        tree_streams = SnapshotStreams(robot.node, runner.tree)  # py_trees_ros's, for its tools
         recorder["gt"] = GroundTruthRecorder(config.robot.radius)  # the mission's own span
         progress.print(f"run: mission on {len(layout)} slots ({', '.join(s.slot_id for s in layout.slots)}), "
-                       f"up to {max_time:.0f} s; tree snapshots on {snapshots.topic_name}")
+                       f"up to {max_time:.0f} s; tree snapshots on {snapshots.topic_name} "
+                       f"(py_trees_ros: {tree_streams.default_topic})")
         mission_start = robot.now()
         ticking["now"] = True
         try:

@@ -1,10 +1,11 @@
 """``anticipate tree show|nodes|validate``: the mission trees and tree files.
 
-- ``tree show NAME | --tree FILE [--format ascii|unicode|dot|svg|png|xml] [--out FILE]``: a tree
-  of :data:`anticipate.trees.TREES` (``mission``, ``table_task``, ``chair_task``, ``navigation``;
-  ``--baseline`` for the one without anticipation) or of a tree file: text in the terminal,
-  DOT/SVG/PNG/XML to a file. SVG and PNG use Graphviz's ``dot`` when installed, else a matplotlib
-  drawing of the indented tree. ``xml`` is the tree file format (BT.CPP v4, ``docs/trees.md``).
+- ``tree show NAME | --tree FILE [--format ascii|unicode|dot|svg|png|xml] [--out FILE]``: a
+  built-in tree of :data:`anticipate.trees.TREES` (``mission``, ``table_task``, ``chair_task``,
+  ``navigation``, ``corner_run``, ``carry_experiment``: the files of ``trees/xml/``; ``--baseline``
+  for the one without anticipation) or a tree file: text in the terminal, DOT/SVG/PNG/XML to a
+  file. SVG and PNG use Graphviz's ``dot`` when installed, else a matplotlib drawing of the
+  indented tree. ``xml`` is the tree file format (BT.CPP v4, ``docs/trees.md``).
 - ``tree nodes [--format xml|md] [--out FILE]``: the leaf palette, as a BT.CPP TreeNodesModel
   for an editor (Groot2) or as the Markdown of ``docs/trees.md``.
 - ``tree validate FILE``: checks a tree file as every loader does; a problem prints as
@@ -36,7 +37,8 @@ def add_parser(sub, name: str) -> None:
     actions = p.add_subparsers(dest="action", metavar="ACTION")
     actions.required = True
     show = actions.add_parser("show", help="render a tree (text, dot, svg, png, xml)")
-    show.add_argument("name", nargs="?", default=None, help="mission, table_task, chair_task or navigation")
+    show.add_argument("name", nargs="?", default=None,
+                      help="a built-in tree: mission, table_task, chair_task, navigation, corner_run, carry_experiment")
     show.add_argument("--tree", default=None, metavar="FILE", help="a tree file instead of a built-in tree")
     show.add_argument("--format", choices=_SHOW_FORMATS, default=None,
                       help="output format (default: unicode in the terminal, else from --out's suffix)")
@@ -75,15 +77,13 @@ def _write(text: str, out: str | None) -> None:
 def run_show(args) -> int:
     # Local imports: the CLI imports every command to build its parser; trees load py_trees and the leaves.
     from anticipate.config import load_config
-    from anticipate.trees import TREES
+    from anticipate.trees import load_builtin
     from anticipate.trees.render import tree_dot, tree_text, write_tree
     from anticipate.trees.xml_reader import load_tree
     from anticipate.trees.xml_writer import tree_to_xml
 
     if (args.name is None) == (args.tree is None):
         raise UserError("give a tree NAME or --tree FILE (one of them)")
-    if args.name is not None and args.name not in TREES:
-        raise UserError(f"unknown tree {args.name!r} (known: {', '.join(TREES)})")
     if args.tree is not None and args.baseline:
         raise UserError("--baseline chooses a built-in tree; a tree file is shown as it is")
     config = load_config(args.config)
@@ -91,7 +91,7 @@ def run_show(args) -> int:
         root = load_tree(args.tree, config=config)
         tree_id = re.sub(r"\W", "_", Path(args.tree).stem) or "MainTree"
     else:
-        root = TREES[args.name](config, anticipation=not args.baseline)
+        root = load_builtin(args.name, config, anticipation=not args.baseline)
         tree_id = args.name
     fmt = args.format
     if fmt is None and args.out is not None and Path(args.out).suffix.lower() == ".xml":
