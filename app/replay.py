@@ -15,7 +15,10 @@ the nodes that did not run keep their last status unless their parent stopped or
 (INVALID), as in the live tree. Their feedback stays the last one recorded (what a node's
 ``terminate()`` wrote when it was stopped is not in the recording). The blackboard at a tick is
 every change recorded up to it. A recording without a tree (made before recordings held one)
-gives only timelines by name.
+gives only timelines by name. A tree replaced while the run went on (``anticipate run --tree FILE
+--reload``) is in the first tick line of the new tree (``"reload": {"source", "tree"}``): from that
+tick on the replay, the drawn tree, the timelines and the failure paths are the new tree's (it
+starts with every node INVALID, as the live one does); nodes at unchanged paths keep their ids.
 """
 
 from __future__ import annotations
@@ -50,6 +53,7 @@ class Recording:
         provenance: The run's provenance record, or None.
         nodes: The header's nodes by id, parents before children (``{}`` without a tree).
         root: The root's id (None without a tree).
+        reloads: The trees that replaced it, by the tick they first ran in: ``(nodes, root)``.
     """
 
     path: Path
@@ -57,6 +61,7 @@ class Recording:
     provenance: dict | None = None
     nodes: dict[str, dict] = field(default_factory=dict)
     root: str | None = None
+    reloads: dict[int, tuple[dict[str, dict], str]] = field(default_factory=dict)
 
     def require_tree(self, what: str) -> None:
         """Raises a one-line UserError when the recording has no tree for ``what``."""
@@ -65,23 +70,31 @@ class Recording:
                             f"recordings held the tree): {what} needs the tree's structure; --node NAME "
                             "works by name")
 
-    def path_of(self, node_id: str) -> list[str]:
-        """The names from the root down to the node."""
+    def trees(self) -> list[tuple[dict[str, dict], str]]:
+        """The header's tree, then every tree that replaced it, in order."""
+        assert self.root is not None
+        return [(self.nodes, self.root), *(self.reloads[t] for t in sorted(self.reloads))]
+
+    def path_of(self, node_id: str, nodes: dict[str, dict] | None = None) -> list[str]:
+        """The names from the root down to the node (in ``nodes``, default the header's tree)."""
+        nodes = self.nodes if nodes is None else nodes
         names = []
         current: str | None = node_id
         while current is not None:
-            names.append(self.nodes[current]["name"])
-            current = self.nodes[current]["parent"]
+            names.append(nodes[current]["name"])
+            current = nodes[current]["parent"]
         return names[::-1]
 
-    def depth_first(self) -> Iterator[tuple[str, int]]:
-        """Every node's id with its depth, in the order the tree is drawn."""
+    def depth_first(self, tree: tuple[dict[str, dict], str] | None = None) -> Iterator[tuple[str, int]]:
+        """Every node's id with its depth, in the order the tree is drawn (``tree``: ``(nodes,
+        root)``, default the header's)."""
         assert self.root is not None
-        stack = [(self.root, 0)]
+        nodes, root = tree or (self.nodes, self.root)
+        stack = [(root, 0)]
         while stack:
             node_id, depth = stack.pop()
             yield node_id, depth
-            stack.extend((child, depth + 1) for child in reversed(self.nodes[node_id]["children"]))
+            stack.extend((child, depth + 1) for child in reversed(nodes[node_id]["children"]))
 
 
 def load_recording(path: str | Path) -> Recording:
@@ -102,21 +115,33 @@ def load_recording(path: str | Path) -> Recording:
     rec = Recording(path, ticks, header.get("provenance"))
     tree = header.get("tree")
     if tree is not None:
-        try:
-            rec.nodes = {node["id"]: node for node in tree["nodes"]}
-            rec.root = tree["root"]
-            for node in rec.nodes.values():
-                uuid.UUID(node["id"])
-                if not all(isinstance(node[k], t) for k, t in (("name", str), ("kind", str), ("children", list))):
-                    raise TypeError(node["id"])
-                for child in node["children"]:
-                    if rec.nodes[child]["parent"] != node["id"]:
-                        raise KeyError(child)
-            if rec.root not in rec.nodes or rec.nodes[rec.root]["parent"] is not None:
-                raise KeyError(rec.root)
-        except (KeyError, TypeError, ValueError, AttributeError) as exc:
-            raise UserError(f"{path}: the tree in the first line is malformed ({exc!r})") from None
+        rec.nodes, rec.root = _read_tree(tree, f"{path}: the tree in the first line")
+        for line in ticks:
+            if "reload" in line:
+                where = f"{path}: the tree reloaded at tick {line['tick']}"
+                if not isinstance(line["reload"], dict):
+                    raise UserError(f"{where} is malformed (not a mapping)")
+                rec.reloads[line["tick"]] = _read_tree(line["reload"].get("tree"), where)
     return rec
+
+
+def _read_tree(tree: Any, where: str) -> tuple[dict[str, dict], str]:
+    """A recorded tree structure as ``(nodes by id, root id)``, checked to be one tree."""
+    try:
+        nodes = {node["id"]: node for node in tree["nodes"]}
+        root = tree["root"]
+        for node in nodes.values():
+            uuid.UUID(node["id"])
+            if not all(isinstance(node[k], t) for k, t in (("name", str), ("kind", str), ("children", list))):
+                raise TypeError(node["id"])
+            for child in node["children"]:
+                if nodes[child]["parent"] != node["id"]:
+                    raise KeyError(child)
+        if root not in nodes or nodes[root]["parent"] is not None:
+            raise KeyError(root)
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise UserError(f"{where} is malformed ({exc!r})") from None
+    return nodes, root
 
 
 def tick_names(line: dict) -> list[str]:
@@ -137,6 +162,8 @@ class TickState:
         blackboard: Every recorded key with its value as of this tick.
         agreed: Whether the rebuilt tree ran the recorded nodes and ended them with their recorded
             statuses (the states of the nodes that did not run are inferred from it).
+        tree: The structure the tick ran on, ``(nodes by id, root id)``: the header's, or the
+            tree reloaded last before it.
     """
 
     tick: int
@@ -146,6 +173,7 @@ class TickState:
     ran: frozenset[str]
     blackboard: dict[str, Any]
     agreed: bool = True
+    tree: tuple[dict[str, dict], str] = ({}, "")
 
 
 def replay(rec: Recording) -> Iterator[TickState]:
@@ -157,11 +185,17 @@ def replay(rec: Recording) -> Iterator[TickState]:
     rec.require_tree("replaying the tree")
     assert rec.root is not None
     script = Script()
-    root = build_tree(rec.nodes, rec.root, script)
+    tree = (rec.nodes, rec.root)
+    root = build_tree(*tree, script)
     matcher = NameMatcher(root)
     ids = [str(node.id) for node in matcher.order]
     blackboard: dict[str, Any] = {}
     for line in rec.ticks:
+        if line["tick"] in rec.reloads:  # a new tree from this tick on, every node INVALID
+            tree = rec.reloads[line["tick"]]
+            root = build_tree(*tree, script)
+            matcher = NameMatcher(root)
+            ids = [str(node.id) for node in matcher.order]
         entries = line["nodes"]
         options = matcher.match(tuple(tick_names(line)))
         if not options:
@@ -186,7 +220,7 @@ def replay(rec: Recording) -> Iterator[TickState]:
         blackboard.update(line.get("blackboard", {}))
         nodes = {i: (node.status.value, node.feedback_message) for i, node in zip(ids, matcher.order, strict=True)}
         yield TickState(line["tick"], line["time"], line["status"], nodes, frozenset(ids[i] for i in chosen),
-                        dict(blackboard), agreed)
+                        dict(blackboard), agreed, tree)
 
 
 def _tick(root: py_trees.behaviour.Behaviour, script: Script, ran: list[py_trees.behaviour.Behaviour],
@@ -248,8 +282,8 @@ def render_state(rec: Recording, state: TickState, symbols: dict | None = None) 
     symbols = symbols or py_trees.display.unicode_symbols
     lines = [f"{rec.path}: tick {state.tick} of {rec.ticks[-1]['tick']} at {state.time:.2f} s, "
              f"{state.status} (* ran in this tick)"]
-    for node_id, depth in rec.depth_first():
-        info = rec.nodes[node_id]
+    for node_id, depth in rec.depth_first(state.tree):
+        info = state.tree[0][node_id]
         status, feedback = state.nodes[node_id]
         mark = "* " if node_id in state.ran else "  "
         lines.append(f"{mark}{'    ' * depth}{_symbol(info, symbols)} {info['name'].replace(chr(10), ' ')} "
@@ -277,8 +311,12 @@ def node_timelines(rec: Recording, name: str) -> str:
     """
     if rec.root is None:
         return _timelines_by_name(rec, name)
-    names = set(_matching([node["name"] for node in rec.nodes.values()], name))
-    ids = [i for i in rec.nodes if rec.nodes[i]["name"] in names]
+    home: dict[str, dict[str, dict]] = {}  # each node id's first tree: the path it is listed under
+    for nodes, _ in rec.trees():
+        for i in nodes:
+            home.setdefault(i, nodes)
+    names = set(_matching(sorted({home[i][i]["name"] for i in home}), name))
+    ids = [i for i in home if home[i][i]["name"] in names]
     if not ids:
         raise UserError(f"{rec.path}: no node named {name!r} in the tree")
     changes: dict[str, list[str]] = {i: [] for i in ids}
@@ -286,6 +324,8 @@ def node_timelines(rec: Recording, name: str) -> str:
     last: dict[str, str] = dict.fromkeys(ids, Status.INVALID.value)
     for state in replay(rec):
         for i in ids:
+            if i not in state.nodes:  # not in the tree of this tick (reloaded without it)
+                continue
             status, feedback = state.nodes[i]
             ran = i in state.ran
             ran_ticks[i] += ran
@@ -296,7 +336,7 @@ def node_timelines(rec: Recording, name: str) -> str:
                 last[i] = status
     out = []
     for i in ids:
-        out.append(f"{' / '.join(rec.path_of(i))} (ran in {ran_ticks[i]} ticks)")
+        out.append(f"{' / '.join(rec.path_of(i, home[i]))} (ran in {ran_ticks[i]} ticks)")
         out.extend(changes[i] or ["  never ran"])
     return "\n".join(out)
 
@@ -334,16 +374,19 @@ def failures_text(rec: Recording) -> str:
     for line, state in zip(rec.ticks, replay(rec), strict=True):
         failed = {i for i in state.ran if state.nodes[i][0] == Status.FAILURE.value}
         went = {i for i in failed if previous.get(i) != Status.FAILURE.value}
-        starts = {i for i in failed if not any(c in failed for c in rec.nodes[i]["children"])}
-        for i in sorted(starts, key=list(rec.nodes).index):
+        nodes = state.tree[0]
+        if line["tick"] in rec.reloads:
+            previous = {}
+        starts = {i for i in failed if not any(c in failed for c in nodes[i]["children"])}
+        for i in sorted(starts, key=list(nodes).index):
             chain = [i]
-            while rec.nodes[chain[-1]]["parent"] in failed:
-                chain.append(rec.nodes[chain[-1]]["parent"])
+            while nodes[chain[-1]]["parent"] in failed:
+                chain.append(nodes[chain[-1]]["parent"])
             if not went.intersection(chain):
                 continue  # failing again as it did in the tick before
             feedback = state.nodes[i][1]
-            up = f" (failed up to {rec.nodes[chain[-1]]['name']!r})" if len(chain) > 1 else ""
-            out.append(f"  tick {state.tick:6d} {state.time:9.2f} s  {' / '.join(rec.path_of(i))}"
+            up = f" (failed up to {nodes[chain[-1]]['name']!r})" if len(chain) > 1 else ""
+            out.append(f"  tick {state.tick:6d} {state.time:9.2f} s  {' / '.join(rec.path_of(i, nodes))}"
                        + (f" -- {feedback}" if feedback else "") + up)
         value = line.get("blackboard", {}).get(Keys.FAILURE)
         if value is not None:

@@ -153,3 +153,28 @@ def test_run_checks_tree_and_reload_before_dds_starts(tmp_path, capsys):
     assert main(["run", "--tree", str(bad), "--reload"]) == 2
     err = capsys.readouterr().err
     assert f"{bad}:4: unknown node ID 'Wiat'" in err and err.count("\n") == 1
+
+
+def test_replay_follows_the_reloaded_tree(tmp_path):
+    from anticipate.app.replay import load_recording, node_timelines, render_state, replay, state_at
+
+    path, robot, runner, reloader, lines = _setup(tmp_path, PAUSE)
+    runner.step(3)
+    _write(path, OTHER)
+    runner.step(3)
+    live = {n.id: (n.status.value, n.feedback_message) for n in runner.root.iterate()}
+    runner.close()
+    rec = load_recording(tmp_path)
+    assert list(rec.reloads) == [4]
+    states = list(replay(rec))
+    assert all(s.agreed for s in states)
+    assert [sorted(rec.path_of(i, s.tree[0])[-1] for i in s.ran) for s in states] == \
+        [["Pause", "Work"]] * 3 + [["Other wait", "Work"]] * 3
+    last = states[-1]
+    assert {i: v for i, v in last.nodes.items()} == {str(i): v for i, v in live.items()}
+    drawn = render_state(rec, state_at(rec, tick=5))
+    assert "Other wait" in drawn and "Pause" not in drawn
+    assert "Pause" in render_state(rec, state_at(rec, tick=3))
+    timeline = node_timelines(rec, "Other wait")
+    assert timeline.splitlines()[0] == "Work / Other wait (ran in 3 ticks)"
+    assert "Pause (ran in 3 ticks)" in node_timelines(rec, "Pause")
