@@ -26,6 +26,7 @@ __all__ = [
     "se2_matrix_3d",
     "se2_inverse_matrix_3d",
     "se2_from_matrix",
+    "se2_from_matrix_3d",
     "transform_points",
     "inverse_transform_points",
     "rotate_vectors",
@@ -139,6 +140,12 @@ def se2_inverse_matrix_3d(pose) -> np.ndarray:
 def se2_from_matrix(m: np.ndarray) -> np.ndarray:
     """Pose ``(x, y, theta)`` of a homogeneous 3x3 matrix."""
     return np.array([m[0, 2], m[1, 2], math.atan2(m[1, 0], m[0, 0])])
+
+
+def se2_from_matrix_3d(m: np.ndarray) -> np.ndarray:
+    """Pose ``(x, y, theta)`` of a homogeneous 4x4 matrix on the ground plane (the inverse of
+    :func:`se2_matrix_3d`; of any transform, its translation's x, y and its x axis' heading)."""
+    return np.array([m[0, 3], m[1, 3], math.atan2(m[1, 0], m[0, 0])])
 
 
 def se2_compose(a, b) -> np.ndarray:

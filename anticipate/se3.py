@@ -26,6 +26,8 @@ __all__ = [
     "Matrix",
     "quaternion_matrix",
     "matrix_quaternion",
+    "axis_angle_matrix",
+    "rpy_matrix",
     "pose_matrix",
     "matrix_pose",
     "compose",
@@ -98,6 +100,30 @@ def matrix_quaternion(rotation: Matrix) -> Matrix:
         q = np.array([r[0, 2] + r[2, 0], r[1, 2] + r[2, 1], 0.25 * z4 * z4, r[1, 0] - r[0, 1]]) / z4
     q /= np.linalg.norm(q)
     return -q if q[3] < 0.0 else q
+
+
+def axis_angle_matrix(axis: Sequence[float] | Matrix, angle: float) -> Matrix:
+    r"""``(3, 3)`` rotation by ``angle`` (rad) about ``axis`` (any non-zero length): the
+    quaternion :math:`(\hat a \sin(\theta / 2), \cos(\theta / 2))` through
+    :func:`quaternion_matrix`.
+
+    Raises:
+        ValueError: ``axis`` is the zero vector.
+    """
+    a = np.asarray(axis, dtype=float)
+    norm = float(np.linalg.norm(a))
+    if not norm > 0.0:
+        raise ValueError(f"rotation axis {a.tolist()} has no direction")
+    half = 0.5 * float(angle)
+    return quaternion_matrix([*(a / norm * math.sin(half)), math.cos(half)])
+
+
+def rpy_matrix(rpy: Sequence[float] | Matrix) -> Matrix:
+    r"""``(3, 3)`` rotation of roll, pitch, yaw ``(r, p, y)`` about the fixed axes x, y, z in that
+    order (URDF's ``rpy``, ROS's convention): :math:`R = R_z(y)\,R_y(p)\,R_x(r)`."""
+    r, p, y = (float(v) for v in rpy)
+    return (axis_angle_matrix((0.0, 0.0, 1.0), y) @ axis_angle_matrix((0.0, 1.0, 0.0), p)
+            @ axis_angle_matrix((1.0, 0.0, 0.0), r))
 
 
 def pose_matrix(pos: Sequence[float] | Matrix, quat: Sequence[float] | Matrix) -> Matrix:

@@ -19,6 +19,11 @@ over the runs done since the :class:`Progress` was made; for one mission with a 
 limit it is ``(limit - sim) / RTF``, an upper bound (``<=``) because a mission usually ends before
 its limit.
 
+In simulation the mission's placement lines also show the truth:
+:func:`with_true_placement` wraps the line handler so that ``placed table_1 in slot slot_t3
+(estimate 0.018 m, 0.0 deg, ...)`` ends with ``; true 0.020 m, 0.1 deg`` (the object's true
+pose against its slot).
+
 On a terminal the line stays at the bottom and updates in place (:mod:`rich`), while the lines
 written with :meth:`Progress.print` scroll above it; elsewhere (a log file, a pipe) the line is
 written as plain text, at most once every ``min_interval`` seconds of wall time. It goes to stderr
@@ -28,16 +33,21 @@ by default: stdout carries the result tables.
 from __future__ import annotations
 
 import math
+import re
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import TextIO
 
+from numpy.typing import ArrayLike
 from rich.console import Console
 from rich.live import Live
 from rich.text import Text
 
-__all__ = ["Progress", "format_duration"]
+from anticipate.behaviors.layout import placement_errors
+from anticipate.scene import Layout, Slot
+
+__all__ = ["Progress", "format_duration", "with_true_placement"]
 
 REFRESH_PER_SECOND = 2.0
 """How often the line on a terminal is redrawn (its wall time advances between updates), 1/s."""
@@ -52,6 +62,40 @@ def format_duration(seconds: float) -> str:
     if seconds < 5400.0:
         return f"{seconds / 60.0:.1f} min"
     return f"{seconds / 3600.0:.1f} h"
+
+
+_PLACED = re.compile(r"placed (?P<object>\S+) in slot (?P<slot>\S+) \(estimate ")
+"""A placement line of the mission (:class:`~anticipate.behaviors.layout.UpdateLayout`)."""
+
+
+def with_true_placement(on_event: Callable[[str], None], true_pose: Callable[[str], ArrayLike],
+                        slots: Layout | Sequence[Slot]) -> Callable[[str], None]:
+    """``on_event`` whose placement lines end with the object's true error against its slot,
+    ``; true 0.020 m, 0.1 deg`` (other lines unchanged; an object or slot it does not know:
+    unchanged).
+
+    Args:
+        on_event: The line handler.
+        true_pose: The true ``(x, y, theta)`` of an object by id (the simulator's); KeyError or
+            ValueError for an object it does not know.
+        slots: The mission's layout (its slots by id).
+    """
+    by_id = {s.slot_id: s for s in (slots.slots if isinstance(slots, Layout) else slots)}
+
+    def handle(line: str) -> None:
+        match = _PLACED.search(line)
+        slot = by_id.get(match["slot"]) if match else None
+        if match and slot is not None:
+            try:
+                pose = true_pose(match["object"])
+            except (KeyError, ValueError):
+                pose = None
+            if pose is not None:
+                trans, yaw = placement_errors(pose, slot, slot.cls)
+                line = f"{line}; true {trans:.3f} m, {yaw:.1f} deg"
+        on_event(line)
+
+    return handle
 
 
 def _is_terminal(stream: TextIO) -> bool:

@@ -17,11 +17,15 @@ it are null::
 
 Keys: ``status``, ``failure`` (the sentence, null on success), ``tables_placed``,
 ``chairs_placed``, ``placements`` (per filled slot: ``id``, ``class``, ``object``,
-``trans_error_m`` and ``yaw_error_deg`` of the object's TRUE pose against the slot, null without
-ground truth, and ``estimated_trans_error_m`` / ``estimated_yaw_error_deg``, what the robot's scene
-model said when it placed it), ``min_clearance_m`` (null without ground truth or without anybody
-near), ``collisions``, ``sim_time_s``, ``wall_time_s``, ``rtf``, ``ticks``, ``stalls``,
-``ground_truth`` (whether the metrics came from ground truth), plus ``extra`` merged in.
+``trans_error_m`` and ``yaw_error_deg`` of the object's TRUE pose against the slot and that pose
+``true_pose``, null without ground truth, and ``estimated_trans_error_m`` /
+``estimated_yaw_error_deg`` and ``estimated_pose``, what the robot saw when it placed it,
+``checked_by`` what saw it there after the release (``sensor network``, ``head camera``, null:
+not checked), ``warnings`` the trouble the task got past, e.g. a gripper open that timed out
+with nothing held), ``warnings`` (every placement's, ``slot: warning``), ``min_clearance_m``
+(null without ground truth or without anybody near), ``collisions``, ``sim_time_s``,
+``wall_time_s``, ``rtf``, ``ticks``, ``stalls``, ``ground_truth`` (whether the metrics came from
+ground truth), plus ``extra`` merged in.
 """
 
 from __future__ import annotations
@@ -53,6 +57,16 @@ def _number(value: Any, digits: int = 4) -> float | None:
     except (TypeError, ValueError):
         return None
     return round(v, digits) if math.isfinite(v) else None
+
+
+def _pose(value: Any) -> list[float | None] | None:
+    """An ``(x, y, theta)`` pose for the report (4 decimals, NaN as null), None without one."""
+    if value is None:
+        return None
+    arr = np.asarray(value, dtype=float).reshape(-1)
+    if arr.size < 3:
+        return None
+    return [_number(v) for v in arr[:3]]
 
 
 def _slots_by_id(slots: Layout | Sequence[Slot] | None) -> dict[str, Slot]:
@@ -105,9 +119,9 @@ def build_report(result, lab=None, *, slots: Layout | Sequence[Slot] | None = No
         counts[cls] = counts.get(cls, 0) + 1
         object_id = record.get("object")
         trans = yaw = None
+        pose = None
         slot = by_id.get(slot_id)
         if slot is not None and object_id is not None:
-            pose = None
             if ground_truth is not None:
                 pose = ground_truth.get(str(object_id))
             elif lab is not None:
@@ -117,10 +131,14 @@ def build_report(result, lab=None, *, slots: Layout | Sequence[Slot] | None = No
                     pose = None
             if pose is not None:
                 trans, yaw = _true_error(pose, slot, cls)
+        warnings = [str(w) for w in record.get("warnings") or []]
         placements.append({"id": slot_id, "class": cls, "object": object_id,
                            "trans_error_m": _number(trans), "yaw_error_deg": _number(yaw, 2),
+                           "true_pose": _pose(pose),
                            "estimated_trans_error_m": _number(record.get("trans_error_m")),
                            "estimated_yaw_error_deg": _number(record.get("yaw_error_deg"), 2),
+                           "estimated_pose": _pose(record.get("estimate")),
+                           "checked_by": record.get("checked_by"), "warnings": warnings,
                            "time_s": _number(record.get("time"), 2)})
     sim = float(result.sim_time if sim_time is None else sim_time)
     wall = float(result.wall_time if wall_time is None else wall_time)
@@ -131,6 +149,7 @@ def build_report(result, lab=None, *, slots: Layout | Sequence[Slot] | None = No
         "tables_placed": counts.get("table", 0),
         "chairs_placed": counts.get("chair", 0),
         "placements": placements,
+        "warnings": [f"{p['id']}: {w}" for p in placements for w in p["warnings"]],
         "min_clearance_m": _number(clearance.min_clearance) if clearance is not None and has_clearance else None,
         "collisions": int(clearance.collisions) if clearance is not None and has_clearance else None,
         "sim_time_s": _number(sim, 3),

@@ -8,7 +8,7 @@ import numpy as np
 from py_trees.common import Access, Status
 
 from anticipate.behaviors.common import Keys, RobotBehaviour
-from anticipate.behaviors.layout import placed_object_ids
+from anticipate.behaviors.layout import placed_object_ids, task_pickup_area
 from anticipate.behaviors.ports import ports
 from anticipate.config import Config
 from anticipate.control.anticipation import anticipatory_cost_points
@@ -65,10 +65,13 @@ class AnticipatePickupPose(RobotBehaviour):
     Calls :func:`anticipate.control.pickup.anticipate_pickup_pose` on the scene model's persons
     and the tables in the area that the mission has not placed yet. The goal is rewritten on every
     tick, so it follows the person who switches side or table; while no person is near the area
-    the last goal stays.
+    the last goal stays. A table a task set down before its slot is the one table, and the ground
+    around it the area (:func:`~anticipate.behaviors.layout.task_pickup_area`): it is fetched
+    again.
 
-    Blackboard: reads ``/mission/table_pickup_area``, ``/mission/placements``; writes
-    ``/task/pickup_goal``, ``/task/object_id``, ``/task/side``, ``/task/person_id``.
+    Blackboard: reads ``/mission/table_pickup_area``, ``/mission/placements``,
+    ``/mission/dropped``; writes ``/task/pickup_goal``, ``/task/object_id``, ``/task/side``,
+    ``/task/person_id``.
 
     Robot: ``scene_model()``, ``state().pose`` and ``.velocity``.
 
@@ -83,7 +86,8 @@ class AnticipatePickupPose(RobotBehaviour):
         super().__init__(name, config)
         self._bb = self.bb((Keys.TABLE_AREA, Access.READ), (Keys.PICKUP_GOAL, Access.WRITE),
                            (Keys.OBJECT_ID, Access.WRITE), (Keys.SIDE, Access.WRITE),
-                           (Keys.PERSON_ID, Access.WRITE), (Keys.PLACEMENTS, Access.READ))
+                           (Keys.PERSON_ID, Access.WRITE), (Keys.PLACEMENTS, Access.READ),
+                           (Keys.DROPPED, Access.READ))
         self._lost_since: float | None = None
 
     def initialise(self) -> None:
@@ -96,8 +100,12 @@ class AnticipatePickupPose(RobotBehaviour):
             return self.fail("no_pickup_area", f"{Keys.TABLE_AREA} is not set")
         scene = self.robot.scene_model()
         state = self.robot.state()
-        placed = placed_object_ids(self.get(self._bb, Keys.PLACEMENTS))
-        tables = [t for t in scene.objects_of_class(ObjectClass.TABLE) if t.object_id not in placed]
+        placements = self.get(self._bb, Keys.PLACEMENTS)
+        placed = placed_object_ids(placements)
+        area, dropped = task_pickup_area(area, self.get(self._bb, Keys.DROPPED), placements, scene)
+        assert area is not None  # the mission's area was given
+        tables = [t for t in scene.objects_of_class(ObjectClass.TABLE)
+                  if t.object_id not in placed and (dropped is None or t.object_id == dropped)]
         decision = anticipate_pickup_pose(scene.persons, tables, area, state.pose, state.velocity,
                                           self.config.pickup)
         if decision is None:

@@ -87,11 +87,15 @@ class CarryCompliant(RobotBehaviour):
         self._partner_seen = False
         self._unheld_since: float | None = None
         self._length: float | None = None
+        self.last_object_pose: NDArray[np.float64] | None = None
+        """Where the carried object was at the last tick, ``map`` (the robot pose and the held
+        offset)."""
 
     def initialise(self) -> None:
         super().initialise()
         self.controller = CarryController(self.config.carry, use_goal=self.anticipation)
         self.controller.start(ee_positions(self.robot), self.now())
+        self.last_object_pose = None
         perceived = self.get(self._bb, Keys.PERCEIVED)
         obj = self.robot.scene_model().object(self.get(self._bb, Keys.OBJECT_ID) or "")
         if perceived is not None:
@@ -200,6 +204,7 @@ class CarryCompliant(RobotBehaviour):
         self._bb.set(Keys.PLACE_GOAL, np.asarray(goal, dtype=float).copy())
         grasp_ok = all(self.robot.grasp_detected(arm) for arm in self.robot.arms)
         obj = se2_compose(state.pose, offset)
+        self.last_object_pose = obj
         near = float(np.hypot(obj[0] - slot.x, obj[1] - slot.y)) < self.config.tree.baseline_slot_radius
         holding = self._partner_holding(obj, state.pose)
         if holding:
@@ -260,8 +265,13 @@ class ReportCarryFailure(RobotBehaviour):
 
     The release after a failed carry may itself fail (the partner's let-go left the arms where
     a retract cannot plan): the run still ends with the carry's reason (``co_carrier_released``).
+    A table the partner let go of before its slot was set down there: the next table task
+    fetches it again (``/mission/dropped``, with where the carry last had it, else where the
+    scene model has it).
 
-    Blackboard: writes ``/mission/failure`` and ``/mission/failure_message`` (the carry's).
+    Blackboard: reads ``/task/object_id``; writes ``/mission/failure`` and
+    ``/mission/failure_message`` (the carry's), ``/mission/dropped`` (after
+    ``co_carrier_released``).
 
     Status:
         * FAILURE: always; with the carry's failure when it had one, else passing the pending
@@ -276,6 +286,7 @@ class ReportCarryFailure(RobotBehaviour):
     def __init__(self, name: str, carry: CarryCompliant, config: Config | None = None) -> None:
         super().__init__(name, config)
         self.carry = carry
+        self._bb = self.bb((Keys.OBJECT_ID, Access.READ), (Keys.DROPPED, Access.WRITE))
 
     def initialise(self) -> None:
         pass
@@ -285,4 +296,14 @@ class ReportCarryFailure(RobotBehaviour):
         if failure is None:
             self.feedback_message = "passing the failure on"
             return Status.FAILURE
+        object_id = self.get(self._bb, Keys.OBJECT_ID)
+        if failure[0] == "co_carrier_released" and object_id and self.carry.cls is ObjectClass.TABLE:
+            pose = self.carry.last_object_pose
+            seen = self.robot.scene_model().object(object_id)
+            if pose is None and seen is not None:
+                pose = np.asarray(seen.pose, dtype=float)
+            dropped = dict(self.get(self._bb, Keys.DROPPED) or {})
+            dropped[str(object_id)] = np.full(3, np.nan) if pose is None else np.asarray(pose, float).copy()
+            self._bb.set(Keys.DROPPED, dropped)
+            self.emit(f"{object_id} set down before its slot: the next table task fetches it again")
         return self.fail(*failure)

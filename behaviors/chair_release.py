@@ -6,13 +6,12 @@ import numpy as np
 from numpy.typing import NDArray
 from py_trees.common import Access, Status
 
-from anticipate.behaviors.chair import mean_pose
 from anticipate.behaviors.common import Keys, RobotBehaviour
 from anticipate.behaviors.layout import placement_errors
+from anticipate.behaviors.placement import FreshEstimates
 from anticipate.behaviors.ports import Port, ports
 from anticipate.config import Config
 from anticipate.control.chair import chair_approach_pose
-from anticipate.geometry import angle_diff
 from anticipate.scene import ObjectClass
 
 __all__ = ["BackAway", "VerifyChairOnSlot"]
@@ -23,7 +22,8 @@ class BackAway(RobotBehaviour):
     """Drives the base straight back ``distance`` (odometry of the localization estimate).
 
     After letting go of a chair's backrest from above, the hands sit right over the backrest: the
-    arms would sweep through it on their way home, so the base backs off first.
+    arms would sweep through it on their way home, so the base backs off first. After placing a
+    table it backs off so that the external views see the table where it rests.
 
     Robot: ``state().pose``, ``set_base_velocity``, ``stop_base`` (also when stopped before
     SUCCESS).
@@ -86,7 +86,8 @@ class VerifyChairOnSlot(RobotBehaviour):
 
     Blackboard: reads ``/task/slot``, ``/task/object_id``; on FAILURE writes
     ``/task/pickup_goal`` (the approach pose behind the chair where it now stands, for a
-    re-grasp) and ``/task/perceived`` (None).
+    re-grasp) and ``/task/perceived`` (None); on SUCCESS within the tolerance
+    ``/task/placed_pose`` and ``/task/placed_by`` (the estimate it judged by).
 
     Robot: ``scene_model().object``.
 
@@ -105,36 +106,31 @@ class VerifyChairOnSlot(RobotBehaviour):
     def __init__(self, name: str = "Chair on its slot?", config: Config | None = None) -> None:
         super().__init__(name, config)
         self._bb = self.bb((Keys.SLOT, Access.READ), (Keys.OBJECT_ID, Access.READ),
-                           (Keys.PICKUP_GOAL, Access.WRITE), (Keys.PERCEIVED, Access.WRITE))
+                           (Keys.PICKUP_GOAL, Access.WRITE), (Keys.PERCEIVED, Access.WRITE),
+                           (Keys.PLACED_POSE, Access.WRITE), (Keys.PLACED_BY, Access.WRITE))
         self._start = 0.0
-        self._estimates: list[tuple[float, NDArray[np.float64]]] = []
+        cfg = self.config.chair
+        self._estimates = FreshEstimates(cfg.perception_agreement, cfg.perception_yaw_agreement,
+                                         cfg.perception_fallback_spread, cfg.perception_fallback_yaw_spread)
         self.errors: tuple[float, float] | None = None
 
     def initialise(self) -> None:
         super().initialise()
         self._start = self.now()
-        self._estimates = []
+        self._estimates.reset(self._start)
         self.errors = None
 
     def _estimate(self) -> NDArray[np.float64] | None:
-        """The estimate to judge by, or None while waiting (see the class docstring)."""
-        cfg = self.config.chair
+        """The estimate to judge by, or None while waiting (NaN: scattered, no judgement; see
+        the class docstring)."""
         object_id = self.get(self._bb, Keys.OBJECT_ID)
-        obj = self.robot.scene_model().object(object_id) if object_id else None
-        if obj is not None and np.all(np.isfinite(obj.pose)) and obj.stamp >= self._start and (
-                not self._estimates or obj.stamp > self._estimates[-1][0]):
-            self._estimates.append((float(obj.stamp), np.asarray(obj.pose, float).copy()))
-            if len(self._estimates) >= 2:
-                a, b = self._estimates[-2][1], self._estimates[-1][1]
-                if (float(np.hypot(*(a[:2] - b[:2]))) <= cfg.perception_agreement
-                        and abs(angle_diff(a[2], b[2])) <= cfg.perception_yaw_agreement):
-                    return b
-        if self.now() - self._start < cfg.verify_timeout or not self._estimates:
+        self._estimates.add(self.robot.scene_model().object(object_id) if object_id else None)
+        settled = self._estimates.settled()
+        if settled is not None:
+            return settled
+        if self.now() - self._start < self.config.chair.verify_timeout:
             return None
-        mean, spread, yaw_spread = mean_pose([e[1] for e in self._estimates])
-        if spread > cfg.perception_fallback_spread or yaw_spread > cfg.perception_fallback_yaw_spread:
-            return np.full(3, np.nan)  # scattered: no judgement
-        return mean
+        return self._estimates.mean()
 
     def update(self) -> Status:
         cfg = self.config.chair
@@ -155,6 +151,8 @@ class VerifyChairOnSlot(RobotBehaviour):
         self.errors = (trans, yaw)
         if trans <= cfg.verify_tolerance and yaw <= np.degrees(cfg.verify_yaw_tolerance):
             self.feedback_message = f"chair on its slot ({trans:.3f} m, {yaw:.1f} deg)"
+            self._bb.set(Keys.PLACED_POSE, np.asarray(estimate, dtype=float).copy())
+            self._bb.set(Keys.PLACED_BY, "sensor network")
             return Status.SUCCESS
         if trans > cfg.verify_max_error or yaw > np.degrees(cfg.verify_max_yaw_error):
             self.feedback_message = (f"chair seen {trans:.2f} m, {yaw:.0f} deg off after the release: "

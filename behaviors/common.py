@@ -57,7 +57,15 @@ class Keys:
     """:class:`anticipate.scene.Area` ``A_pick^chair`` (or None). Set by the blackboard init."""
     PLACEMENTS = "/mission/placements"
     """``list[dict]``: placements so far, each ``{id, object, class, trans_error_m,
-    yaw_error_deg, time}``; appended by :class:`~anticipate.behaviors.layout.UpdateLayout`."""
+    yaw_error_deg, time, estimate, checked_by, warnings}``; appended by
+    :class:`~anticipate.behaviors.layout.UpdateLayout`."""
+    DROPPED = "/mission/dropped"
+    """``dict[str, ndarray (3,)] | None``: tables a task set down before their slot (the person
+    let go mid-carry, or the placement check found it off its slot), by id, with the pose they
+    were last known at; the next table task fetches such a table again from where it stands.
+    Written by :class:`~anticipate.behaviors.carry.ReportCarryFailure` and
+    :class:`~anticipate.behaviors.placement.VerifyPlacement`; an id is removed when its object is
+    placed (:class:`~anticipate.behaviors.layout.UpdateLayout`)."""
     OBJECT_ID = "/task/object_id"
     """``str``: id of the object the current task handles. Written by
     :class:`~anticipate.behaviors.anticipation.AnticipatePickupPose`,
@@ -85,13 +93,26 @@ class Keys:
     PLACE_GOAL = "/task/place_goal"
     """``ndarray (3,)``: robot pose in ``map`` that puts the object on the slot. Written by
     ``CarryCompliant`` and :class:`~anticipate.behaviors.chair.PushChairToSlot`."""
+    PLACED_POSE = "/task/placed_pose"
+    """``ndarray (3,) | None``: where the check after the release saw the object, in ``map``;
+    written by :class:`~anticipate.behaviors.placement.VerifyPlacement` and
+    :class:`~anticipate.behaviors.chair_release.VerifyChairOnSlot`, recorded by ``UpdateLayout``."""
+    PLACED_BY = "/task/placed_by"
+    """``str | None``: what saw the object there: ``sensor network`` or ``head camera``; written
+    with :attr:`PLACED_POSE`."""
+    WARNINGS = "/task/warnings"
+    """``list[str] | None``: trouble the task got past without failing (a gripper whose open
+    timed out with nothing held); appended by
+    :class:`~anticipate.behaviors.manipulation.SetGrippers`, recorded with the placement by
+    ``UpdateLayout``."""
     NAV_GOAL = "/task/nav_goal"
     """``ndarray (3,)``: goal of a generic navigation subtree; set by the blackboard init of
     whoever runs that tree (the navigation experiment)."""
 
 
 TASK_KEYS: tuple[str, ...] = (Keys.OBJECT_ID, Keys.SIDE, Keys.PERSON_ID, Keys.PICKUP_GOAL,
-                              Keys.PERCEIVED, Keys.SLOT, Keys.PLACE_GOAL)
+                              Keys.PERCEIVED, Keys.SLOT, Keys.PLACE_GOAL, Keys.PLACED_POSE,
+                              Keys.PLACED_BY, Keys.WARNINGS)
 """The per-task keys a new task starts without (nothing of the previous object carries over)."""
 
 

@@ -1,4 +1,5 @@
-"""Layout leaves: conditions on the layout L, and removing a filled slot."""
+"""Layout leaves: conditions on the layout L, and removing a filled slot; the tables set down
+before their slot (the mission's dropped state) and where the next table task fetches them."""
 
 from __future__ import annotations
 
@@ -13,11 +14,15 @@ from py_trees.common import Access, Status
 from anticipate.behaviors.common import Keys, RobotBehaviour
 from anticipate.behaviors.ports import BlackboardKey, Port, ports
 from anticipate.config import Config
+from anticipate.furniture import TABLE_SIZE
 from anticipate.geometry import yaw_error_symmetric
-from anticipate.scene import Area, ObjectClass, Slot
+from anticipate.scene import Area, ObjectClass, SceneModel, Slot
 
 __all__ = ["LayoutEmpty", "SlotAndObjectAvailable", "UpdateLayout", "placement_errors",
-           "placed_object_ids"]
+           "placed_object_ids", "DROPPED_AREA_MARGIN", "dropped_tables", "task_pickup_area"]
+
+DROPPED_AREA_MARGIN = 0.5
+"""The pickup area of a table set down before its slot reaches this far beyond its ends, m."""
 
 
 def placed_object_ids(placements: Iterable[Mapping[str, Any]] | None) -> set[str]:
@@ -26,6 +31,44 @@ def placed_object_ids(placements: Iterable[Mapping[str, Any]] | None) -> set[str
     They are on their slots, whatever a lagging scene model still shows in a pickup area: the
     tasks never pick them again."""
     return {str(p.get("object")) for p in (placements or []) if p.get("object")}
+
+
+def dropped_tables(dropped: Mapping[str, ArrayLike] | None,
+                   placements: Iterable[Mapping[str, Any]] | None) -> dict[str, np.ndarray]:
+    """The tables set down before their slot (``/mission/dropped``) that were not placed since,
+    with the pose each was last known at."""
+    placed = placed_object_ids(placements)
+    return {str(k): np.asarray(v, dtype=float) for k, v in (dropped or {}).items() if str(k) not in placed}
+
+
+def task_pickup_area(area: Area | None, dropped: Mapping[str, ArrayLike] | None,
+                     placements: Iterable[Mapping[str, Any]] | None,
+                     scene: SceneModel) -> tuple[Area | None, str | None]:
+    """Where the next table task picks its table up, and which table it must take.
+
+    A table set down before its slot is fetched again from where it stands (the scene model's
+    pose, else the one recorded when it was set down): the task's pickup area is the ground
+    around it (its footprint grown by :data:`DROPPED_AREA_MARGIN`, centred on it) and the table
+    is that one. Otherwise the mission's pickup area and any table in it (None).
+
+    Args:
+        area: The mission's table pickup area.
+        dropped: ``/mission/dropped``.
+        placements: ``/mission/placements``.
+        scene: The scene model.
+    """
+    for object_id, recorded in sorted(dropped_tables(dropped, placements).items()):
+        obj = scene.object(object_id)
+        pose = np.asarray(obj.pose, dtype=float) if obj is not None and np.all(np.isfinite(obj.pose)) \
+            else recorded
+        if not np.all(np.isfinite(pose[:2])):
+            continue
+        length = float(obj.size[0]) if obj is not None and obj.size else TABLE_SIZE[0]
+        half = 0.5 * length + DROPPED_AREA_MARGIN
+        x, y = float(pose[0]), float(pose[1])
+        square = ((x - half, y - half), (x + half, y - half), (x + half, y + half), (x - half, y + half))
+        return Area(f"spot where {object_id} was set down", square), object_id
+    return area, None
 
 
 @ports(condition=True)
@@ -57,15 +100,17 @@ class LayoutEmpty(RobotBehaviour):
 class SlotAndObjectAvailable(RobotBehaviour):
     """Condition: is there work of class ``cls``, a free slot and an object in the pickup area?
 
-    Objects the mission already placed do not count (:func:`placed_object_ids`).
+    Objects the mission already placed do not count (:func:`placed_object_ids`); a table set
+    down before its slot counts wherever it stands (:func:`task_pickup_area`).
 
-    Blackboard: reads ``/mission/layout``, ``area_key``, ``/mission/placements``.
+    Blackboard: reads ``/mission/layout``, ``area_key``, ``/mission/placements`` and, for
+    tables, ``/mission/dropped``.
 
     Robot: ``scene_model().objects_of_class``.
 
     Status:
         * SUCCESS: a slot of ``cls`` is left and an object of ``cls`` with a finite pose is in
-          the area (anywhere when the area is None).
+          the area (anywhere when the area is None), or a table was set down before its slot.
         * FAILURE: otherwise (no named failure).
 
     Args:
@@ -82,6 +127,8 @@ class SlotAndObjectAvailable(RobotBehaviour):
         self.area_key = area_key
         self._bb = self.bb((Keys.LAYOUT, Access.READ), (area_key, Access.READ),
                            (Keys.PLACEMENTS, Access.READ))
+        if self.cls is ObjectClass.TABLE:  # (only tables are carried, and set down mid-carry)
+            self._bb.register_key(Keys.DROPPED, access=Access.READ)
 
     def update(self) -> Status:
         layout = self.get(self._bb, Keys.LAYOUT)
@@ -89,7 +136,13 @@ class SlotAndObjectAvailable(RobotBehaviour):
             self.feedback_message = f"no {self.cls.value} slot left"
             return Status.FAILURE
         area: Area | None = self.get(self._bb, self.area_key)
-        placed = placed_object_ids(self.get(self._bb, Keys.PLACEMENTS))
+        placements = self.get(self._bb, Keys.PLACEMENTS)
+        if self.cls is ObjectClass.TABLE:
+            dropped = dropped_tables(self.get(self._bb, Keys.DROPPED), placements)
+            if dropped:
+                self.feedback_message = f"{', '.join(sorted(dropped))} set down before its slot: fetch it again"
+                return Status.SUCCESS
+        placed = placed_object_ids(placements)
         objects = [o for o in self.robot.scene_model().objects_of_class(self.cls)
                    if np.all(np.isfinite(o.pose)) and (area is None or area.contains(o.pose[:2]))
                    and o.object_id not in placed]
@@ -112,14 +165,18 @@ def placement_errors(object_pose: ArrayLike, slot: Slot, cls: ObjectClass | str)
 class UpdateLayout(RobotBehaviour):
     """Removes the filled slot ``/task/slot`` from the layout and records the placement.
 
-    The record ``{id, object, class, trans_error_m, yaw_error_deg, time}`` holds the errors of
-    the object's pose in the scene model against the slot (NaN without a finite pose); the
-    leaf emits it as a progress event. The task succeeded, so the failures it recovered from are
-    no longer pending.
+    The record ``{id, object, class, trans_error_m, yaw_error_deg, time, estimate, checked_by,
+    warnings}`` holds the errors against the slot of the pose the check after the release saw
+    the object at (``/task/placed_pose``, ``checked_by`` what saw it), else of the object's
+    pose in the scene model (``checked_by`` None; NaN without a finite pose), that pose as
+    ``estimate`` and the task's warnings; the leaf emits it as a progress event. The task
+    succeeded, so the failures it recovered from are no longer pending, and the object is no
+    longer one set down before its slot.
 
-    Blackboard: reads ``/task/object_id``; writes ``/mission/layout`` (the slot removed),
-    ``/mission/placements`` (the record appended), ``/task/slot`` (None), and None to
-    ``/mission/failure`` and ``/mission/failure_message``.
+    Blackboard: reads ``/task/object_id``, ``/task/placed_pose``, ``/task/placed_by``,
+    ``/task/warnings``; writes ``/mission/layout`` (the slot removed), ``/mission/placements``
+    (the record appended), ``/mission/dropped`` (the object removed), ``/task/slot`` (None), and
+    None to ``/mission/failure`` and ``/mission/failure_message``.
 
     Robot: ``scene_model().object``.
 
@@ -131,7 +188,9 @@ class UpdateLayout(RobotBehaviour):
     def __init__(self, name: str = "Update layout", config: Config | None = None) -> None:
         super().__init__(name, config)
         self._bb = self.bb((Keys.LAYOUT, Access.WRITE), (Keys.SLOT, Access.WRITE),
-                           (Keys.OBJECT_ID, Access.READ), (Keys.PLACEMENTS, Access.WRITE))
+                           (Keys.OBJECT_ID, Access.READ), (Keys.PLACEMENTS, Access.WRITE),
+                           (Keys.PLACED_POSE, Access.READ), (Keys.PLACED_BY, Access.READ),
+                           (Keys.WARNINGS, Access.READ), (Keys.DROPPED, Access.WRITE))
 
     def update(self) -> Status:
         layout = self.get(self._bb, Keys.LAYOUT)
@@ -143,22 +202,37 @@ class UpdateLayout(RobotBehaviour):
         except KeyError:
             return self.fail("no_slot", f"slot {slot.slot_id} is not in the layout")
         object_id = self.get(self._bb, Keys.OBJECT_ID)
-        obj = self.robot.scene_model().object(object_id) if object_id else None
+        checked = self.get(self._bb, Keys.PLACED_POSE)
+        checked_by = self.get(self._bb, Keys.PLACED_BY) if checked is not None else None
+        if checked is not None:
+            pose = np.asarray(checked, dtype=float)
+        else:
+            obj = self.robot.scene_model().object(object_id) if object_id else None
+            pose = np.asarray(obj.pose, dtype=float) if obj is not None else np.full(3, np.nan)
+        warnings = list(self.get(self._bb, Keys.WARNINGS) or [])
         record = {"id": slot.slot_id, "object": object_id, "class": ObjectClass(slot.cls).value,
-                  "trans_error_m": float("nan"), "yaw_error_deg": float("nan"), "time": self.now()}
-        if obj is not None and np.all(np.isfinite(obj.pose)):
-            trans, yaw = placement_errors(obj.pose, slot, ObjectClass(slot.cls))
+                  "trans_error_m": float("nan"), "yaw_error_deg": float("nan"), "time": self.now(),
+                  "estimate": [float(v) for v in pose[:3]], "checked_by": checked_by,
+                  "warnings": warnings}
+        if np.all(np.isfinite(pose[:3])):
+            trans, yaw = placement_errors(pose, slot, ObjectClass(slot.cls))
             record["trans_error_m"], record["yaw_error_deg"] = trans, yaw
         placements = list(self.get(self._bb, Keys.PLACEMENTS) or [])
         placements.append(record)
         self._bb.set(Keys.PLACEMENTS, placements)
         self._bb.set(Keys.LAYOUT, layout)
         self._bb.set(Keys.SLOT, None)
+        dropped = dict(self.get(self._bb, Keys.DROPPED) or {})
+        if dropped.pop(str(object_id), None) is not None:
+            self._bb.set(Keys.DROPPED, dropped)
         # The task succeeded: failures it recovered from are no longer pending.
         self._mission.set(Keys.FAILURE, None)
         self._mission.set(Keys.FAILURE_MESSAGE, None)
-        text = (f"placed {object_id} in slot {slot.slot_id} (error {record['trans_error_m']:.3f} m, "
-                f"{record['yaw_error_deg']:.1f} deg); {len(layout)} slots left")
+        seen = f", seen by the {checked_by}" if checked_by else ""
+        text = (f"placed {object_id} in slot {slot.slot_id} (estimate {record['trans_error_m']:.3f} m, "
+                f"{record['yaw_error_deg']:.1f} deg{seen}); {len(layout)} slots left")
+        if warnings:
+            text += f"; warnings: {'; '.join(warnings)}"
         self.emit(text)
         self.feedback_message = text
         return Status.SUCCESS

@@ -281,9 +281,17 @@ class RetractFromGrasp(ActionLeaf):
 class SetGrippers(ActionLeaf):
     """Opens or closes every gripper.
 
-    Robot: ``set_grippers``.
+    An open is for letting go: one whose action fails (``gripper_timeout``: fingers that do not
+    come to rest, jittering on the edge of the object they let go) while no gripper holds
+    anything has done its job. It succeeds, and the trouble is a warning of the task
+    (``/task/warnings``, recorded with the placement) and a progress line, not a failure.
 
-    Status: as :class:`ActionLeaf`; FAILURE with the robot's failure or ``gripper_failed``.
+    Blackboard: appends to ``/task/warnings`` (an open that failed with nothing held).
+
+    Robot: ``set_grippers``, ``grasp_detected`` (an open that failed).
+
+    Status: as :class:`ActionLeaf`; FAILURE with the robot's failure or ``gripper_failed``
+    (an open: only while a gripper still holds something).
 
     Args:
         name: Node name.
@@ -296,9 +304,24 @@ class SetGrippers(ActionLeaf):
     def __init__(self, name: str, closed: bool, config: Config | None = None) -> None:
         super().__init__(name, config)
         self.closed = closed
+        self._task = self.bb((Keys.WARNINGS, Access.WRITE))
 
     def start(self) -> ActionHandle | str:
         return self.robot.set_grippers(list(self.robot.arms), self.closed)
+
+    def update(self) -> Status:
+        handle = self.handle
+        status = handle.status() if handle is not None and self._reason is None else None
+        if (status is None or self.closed or status.state is not ActionState.FAILED
+                or any(self.robot.grasp_detected(arm) for arm in self.robot.arms)):
+            return super().update()
+        warning = f"{self.name}: {status.failure or self.failure} with nothing held ({status.message or 'failed'})"
+        warnings = list(self.get(self._task, Keys.WARNINGS) or [])
+        warnings.append(warning)
+        self._task.set(Keys.WARNINGS, warnings)
+        self.emit(f"warning: {warning}: let go")
+        self.feedback_message = f"let go ({status.failure or self.failure})"
+        return Status.SUCCESS
 
 
 @ports(condition=True)

@@ -1,4 +1,5 @@
-"""Person leaves: wait for the co-worker to come to the pickup area."""
+"""Person leaves: wait for the co-worker to come to the pickup area (or to the table a task set
+down before its slot)."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ import numpy as np
 from py_trees.common import Access, Status
 
 from anticipate.behaviors.common import Keys, RobotBehaviour
+from anticipate.behaviors.layout import task_pickup_area
 from anticipate.behaviors.ports import BlackboardKey, Port, ports
 from anticipate.config import Config
 from anticipate.control.pickup import select_person
@@ -18,9 +20,12 @@ class WaitForPerson(RobotBehaviour):
     """Waits until a tracked person stands within ``pickup.tau_p`` of the area's centre.
 
     The same selection as Algorithm 2, line 3 (the person closest to the area's centre,
-    :func:`anticipate.control.pickup.select_person`).
+    :func:`anticipate.control.pickup.select_person`). When a table was set down before its slot
+    the area is the ground around it (:func:`~anticipate.behaviors.layout.task_pickup_area`):
+    the task fetches it again.
 
-    Blackboard: reads ``area_key``; writes ``/task/person_id``.
+    Blackboard: reads ``area_key``, ``/mission/dropped``, ``/mission/placements``; writes
+    ``/task/person_id``.
 
     Robot: ``scene_model().persons``.
 
@@ -42,7 +47,8 @@ class WaitForPerson(RobotBehaviour):
         super().__init__(name, config)
         self.area_key = area_key
         self.timeout = timeout
-        self._bb = self.bb((area_key, Access.READ), (Keys.PERSON_ID, Access.WRITE))
+        self._bb = self.bb((area_key, Access.READ), (Keys.PERSON_ID, Access.WRITE),
+                           (Keys.DROPPED, Access.READ), (Keys.PLACEMENTS, Access.READ))
         self._start = 0.0
 
     def initialise(self) -> None:
@@ -55,7 +61,11 @@ class WaitForPerson(RobotBehaviour):
             return self.fail("no_pickup_area", f"{self.area_key} is not set")
         timeout = self.config.tree.person_wait_timeout if self.timeout is None else self.timeout
         waited = self.now() - self._start
-        person = select_person(self.robot.scene_model().persons, area, self.config.pickup.tau_p)
+        scene = self.robot.scene_model()
+        area, _ = task_pickup_area(area, self.get(self._bb, Keys.DROPPED),
+                                   self.get(self._bb, Keys.PLACEMENTS), scene)
+        assert area is not None  # the mission's area was given
+        person = select_person(scene.persons, area, self.config.pickup.tau_p)
         if person is not None:
             self._bb.set(Keys.PERSON_ID, int(person.track_id))
             d = float(np.hypot(*(np.asarray(person.root)[:2] - area.centre[:2])))

@@ -7,8 +7,13 @@ table on the anticipated layout slot (see :mod:`anticipate.control.placement` fo
 
 :func:`compliant_carry_velocity` is one pass of the loop body (lines 4-23), a pure function.
 :class:`CarryController` wraps it with the state a behavior needs: the look-at target (line 3),
-the partner who lets go, latching of the reached state, and acceleration-limited smoothing of the
-command. Where the held object sits and whether the partner holds it:
+the partner who lets go, latching of the reached state, acceleration-limited smoothing of the
+command, and (beyond the paper) a passive partner's drag taken for load, not guidance: the
+guided branch (line 21) stands still where the hands, held back by a partner who only follows,
+cancel the goal term (``k_e,lin |dx| = k_a,lin ||dx_goal||``, 1-1.5 m from the goal for a drag of
+4-6 cm); a deflection against the goal that has held the base still for
+:data:`PASSIVE_DRAG_TIME` is the partner's drag, and the displacement is measured from it from
+then on. Where the held object sits and whether the partner holds it:
 :mod:`anticipate.control.carried_object`. Pure: numpy and :mod:`anticipate` core types.
 """
 
@@ -24,6 +29,9 @@ from anticipate.config import CarryConfig
 from anticipate.geometry import angle_diff, clip_planar_velocity, rotate_vectors
 
 __all__ = [
+    "PASSIVE_DRAG_TIME",
+    "PASSIVE_DRAG_MAX",
+    "PASSIVE_DRAG_SPEED",
     "ArmPositions",
     "CarryCommand",
     "CarryStep",
@@ -31,6 +39,16 @@ __all__ = [
     "ee_displacement",
     "compliant_carry_velocity",
 ]
+
+PASSIVE_DRAG_TIME = 1.0
+"""A hand deflection against the goal that holds the base still this long is the partner's drag, s."""
+
+PASSIVE_DRAG_MAX = 0.1
+"""Deflections against the goal up to this are taken for drag; a partner holding the table back
+harder holds the robot, m."""
+
+PASSIVE_DRAG_SPEED = 0.02
+"""A guided command slower than this (linear) holds the base still, m/s."""
 
 ArmPositions = (Mapping[str, NDArray[np.float64] | Sequence[float]] | Sequence[Sequence[float]]
                 | NDArray[np.float64])
@@ -244,6 +262,9 @@ class CarryController:
     _last_t: float | None = field(default=None, init=False)
     _last_v: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3), init=False)
     _unloaded_since: float | None = field(default=None, init=False)
+    drag: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3), init=False)
+    """The partner's passive drag: the hand displacement Algorithm 3 measures from, ``base_link``."""
+    _stalled_since: float | None = field(default=None, init=False)
 
     def start(self, ee_init: ArmPositions, t: float) -> None:
         """Begins a carry: ``ee_init`` are the end-effector positions in ``base_link`` now."""
@@ -253,6 +274,44 @@ class CarryController:
         self._last_t = float(t)
         self._last_v = np.zeros(3)
         self._unloaded_since = None
+        self.drag = np.zeros(3)
+        self._stalled_since = None
+
+    def _hands_less_drag(self, ee_now: ArmPositions) -> ArmPositions:
+        """The hand positions less :attr:`drag` (Algorithm 3 measures the displacement from it)."""
+        if not np.any(self.drag):
+            return ee_now
+        if isinstance(ee_now, Mapping):
+            return {k: np.asarray(v, dtype=float)[:3] - self.drag for k, v in ee_now.items()}
+        arr = np.asarray(ee_now, dtype=float)
+        return arr - self.drag[:arr.shape[-1]]
+
+    def _passive_drag(self, t: float, cmd: CarryCommand) -> None:
+        """Takes the hands' deflection for the partner's drag once it has held the base still on
+        the guided branch, against the goal, for :data:`PASSIVE_DRAG_TIME` (see the module
+        docstring); forgets it once the hands are no longer held back."""
+        dist = float(np.hypot(*cmd.dx_goal))
+        if np.any(self.drag) and (dist == 0.0 or float((cmd.dx_ee + self.drag[:2]) @ cmd.dx_goal) >= 0.0):
+            self.drag = np.zeros(3)  # the hands no longer held back: the partner let the drag go
+        against = dist > 0.0 and float(cmd.dx_ee @ cmd.dx_goal) < 0.0
+        still = float(np.hypot(*cmd.velocity[:2])) < PASSIVE_DRAG_SPEED
+        if not (cmd.branch == "guided" and against and still):
+            self._stalled_since = None
+            return
+        if self._stalled_since is None:
+            self._stalled_since = t
+            return
+        if t - self._stalled_since < PASSIVE_DRAG_TIME - 1e-9:
+            return
+        # the deflection along the goal direction (at most PASSIVE_DRAG_MAX in all) is drag
+        u = cmd.dx_goal / dist
+        along = float(cmd.dx_ee @ u)
+        total = self.drag[:2] + along * u
+        norm = float(np.hypot(*total))
+        if norm > PASSIVE_DRAG_MAX:
+            total *= PASSIVE_DRAG_MAX / norm
+        self.drag[:2] = total
+        self._stalled_since = None
 
     def _smooth(self, target: NDArray[np.float64], t: float) -> NDArray[np.float64]:
         r"""The command moved from the last one toward ``target`` by at most the acceleration
@@ -315,8 +374,10 @@ class CarryController:
         self._unloaded_since = None
 
         use_goal = self.use_goal and goal_pose is not None
-        cmd = compliant_carry_velocity(self.ee_init, ee_now, robot_pose, goal_pose, self.cfg,
-                                       use_goal=use_goal)
+        cmd = compliant_carry_velocity(self.ee_init, self._hands_less_drag(ee_now), robot_pose, goal_pose,
+                                       self.cfg, use_goal=use_goal)
+        if use_goal:
+            self._passive_drag(t, cmd)
         if cmd.reached:
             self.state = "reached"
             return CarryStep(self._stop(t), "reached", cmd, look_at)

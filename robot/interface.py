@@ -145,7 +145,8 @@ class RGBDFrame:
 
     Attributes:
         rgb: ``(H, W, 3)`` uint8.
-        depth: ``(H, W)`` float32 metres along the optical axis; 0 or NaN where invalid.
+        depth: ``(H, W)`` float32 metres along the optical axis; NaN where invalid (REP-118;
+            readers treat 0 as invalid too, as some drivers still write it).
         intrinsics: Pinhole model.
         camera_pose: ``(4, 4)`` pose of the optical frame (z forward, x right, y down) in
             ``frame_id``.

@@ -189,7 +189,8 @@ def render_rgbd(client: int, camera_pose_optical_4x4: np.ndarray, intrinsics: Ca
         camera_pose_optical_4x4: Optical-frame pose in the *world* (PyBullet) frame.
         intrinsics: Pinhole intrinsics (image size included).
         near: Near clipping plane, m.
-        far: Far clipping plane, m (beyond it depth reads ``far``; the frame marks it 0 = invalid).
+        far: Far clipping plane, m (beyond it depth reads ``far``; the frame marks it NaN =
+            invalid, REP-118).
         label_fn: Maps ``(body, link)`` to ``(class, object_id)``. When None (or a callable
             without arguments), the labels registered for ``client`` by the world are used
             (:func:`register_labeler`); with none registered the mask is all zero.
@@ -213,7 +214,7 @@ def render_rgbd(client: int, camera_pose_optical_4x4: np.ndarray, intrinsics: Ca
     rgb = _as_array(rgba, np.uint8).reshape(h, w, 4)[:, :, :3].copy()
     zb = _as_array(zbuf, np.float32).reshape(h, w)
     depth = linearise_depth(zb, near, far)
-    depth[zb >= 1.0 - 1e-7] = 0.0
+    depth[zb >= 1.0 - 1e-7] = np.nan
     raw_seg = _as_array(raw, np.int64).reshape(h, w)
     seg, labels = _compact_segmentation(raw_seg, label_fn, label_id)
     pose_out = camera_pose_optical_4x4 if camera_pose_out is None else camera_pose_out
@@ -233,7 +234,7 @@ class ExternalCamera:
         width: Image width, pixels.
         height: Image height, pixels.
         near: Near plane, m.
-        far: Far plane, m (depth beyond reads 0 = invalid).
+        far: Far plane, m (depth beyond reads NaN = invalid).
     """
 
     def __init__(self, name: str, position: ArrayLike, look_at: ArrayLike, fov: float,

@@ -5,7 +5,10 @@ Each gripper has two prismatic fingers under force- and speed-limited position c
 :meth:`Grippers.update`:
 
 * marks a gripper *settled* once its fingers have been still for ``GRIPPER_SETTLE_TIME`` after
-  a command;
+  a command; fingers commanded open count as still once they are open (at least
+  ``2 * FINGER_OPEN_POSITION - OPEN_TOLERANCE`` apart) whatever their speed: the edge of a
+  released table resting on a finger keeps pushing it a little past its open position, and the
+  contact makes it jitter there for seconds;
 * detects a grasp when a closing gripper's fingers both touch the same body, have been still for
   ``GRASP_STILL_TIME`` and stopped wider than ``2 * grasp_min_opening``; the grasp is a fixed
   constraint, force-limited (``grasp_max_force``), between the grasp frame and the touched link,
@@ -35,6 +38,7 @@ __all__ = [
     "GRIPPER_STILL_SPEED",
     "GRIPPER_SETTLE_TIME",
     "GRASP_STILL_TIME",
+    "OPEN_TOLERANCE",
     "FINGER_POSITION_GAIN",
     "Grasp",
     "Grippers",
@@ -58,6 +62,9 @@ GRASP_STILL_TIME = 6.0 / 240.0
 
 FINGER_POSITION_GAIN = 0.5
 """POSITION_CONTROL position gain of the finger motors per 1/240 s (converted per step)."""
+
+OPEN_TOLERANCE = 1e-3
+"""Fingers commanded open this close to fully open (or wider) are open, m."""
 
 _SETTLE_MIN_DELAY = 0.05
 """A gripper settles no sooner than this after a command, s."""
@@ -200,7 +207,9 @@ class Grippers:
             if not self._settled[arm]:
                 idx = [body.joint_index[n] for n in self._finger_names[arm]]
                 vel = max(abs(s[1]) for s in p.getJointStates(body.body, idx, **body.cid))
-                self._still_time[arm] = self._still_time[arm] + dt if vel < GRIPPER_STILL_SPEED else 0.0
+                still = vel < GRIPPER_STILL_SPEED or (
+                    not self._closed[arm] and self.opening(arm) >= 2 * FINGER_OPEN_POSITION - OPEN_TOLERANCE)
+                self._still_time[arm] = self._still_time[arm] + dt if still else 0.0
                 if (self._still_time[arm] >= GRIPPER_SETTLE_TIME - slack
                         and time - self._change_time[arm] > _SETTLE_MIN_DELAY):
                     self._settled[arm] = True

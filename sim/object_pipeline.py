@@ -4,7 +4,10 @@ Per rendered view, :class:`ObjectPipeline` runs the instance detector (default: 
 segmentation), drops the detections a window cuts (:func:`cut_by_window`), and estimates tables
 (:func:`~anticipate.perception.tables.detect_tables`) and chairs
 (:func:`~anticipate.perception.chairs.detect_chairs`); the observations of all views of an update
-are fused across views and fed to the :class:`~anticipate.perception.fusion.ObjectTracker`.
+are fused across views and fed to the :class:`~anticipate.perception.fusion.ObjectTracker`. An
+object update is :meth:`ObjectPipeline.plan` (the views the render-scheduling policy asks for, the
+carried tracks moved with their carriers), the renders and :meth:`~ObjectPipeline.observe` of each,
+then :meth:`ObjectPipeline.finish` (tracks updated, the policy told).
 
 A track is dropped only after ``track_lost_after`` seconds in which rendered views that should see
 it found nothing and no person or robot stood at it (they hide it while carrying).
@@ -21,7 +24,7 @@ the identity back from a track of it not seen for :data:`GHOST_AGE` (a ghost lef
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -32,6 +35,7 @@ from anticipate.perception.fusion import ObjectObservation, ObjectTrack, ObjectT
 from anticipate.perception.tables import detect_tables
 from anticipate.robot.interface import CameraIntrinsics, RGBDFrame
 from anticipate.scene import SceneObject
+from anticipate.sim.render_scheduling import RenderJob, RenderScheduler, TrackedObject
 from anticipate.sim.view_geometry import MIN_OBJECT_AREA_PX, CameraModel, Window, expected_area
 
 __all__ = ["GHOST_AGE", "OCCLUDER_RADIUS", "ObjectPipeline", "cut_by_window"]
@@ -78,6 +82,49 @@ class ObjectPipeline:
         self.detector = detector or SegmentationDetector(classes=("table", "chair"))
         self.sizes = sizes
         self._scene_objects_cache: tuple[tuple, list[SceneObject]] | None = None
+
+    def tracked_objects(self) -> list[TrackedObject]:
+        """The object tracks as the render-scheduling policy sees them."""
+        return [TrackedObject(t.track_id, t.object_id, t.cls, t.pose, t.size, t.confirmed,
+                              t.last_update, t.hints) for t in self.tracker.tracks]
+
+    def plan(self, scheduler: RenderScheduler, now: float, movers: Mapping[str, np.ndarray],
+             cameras: Mapping[str, CameraModel]) -> list[RenderJob]:
+        """The views ``scheduler`` asks for at the object update at ``now``; the tracks of objects
+        carried between their movers are moved with them (the plan's ``shifts``).
+
+        Args:
+            scheduler: The render-scheduling policy.
+            now: Time of the update.
+            movers: Poses ``(x, y, yaw)`` of the movers by key, as perceived.
+            cameras: The camera models by name.
+        """
+        plan = scheduler.plan(now, movers, self.tracked_objects(), cameras)
+        tracks = {t.track_id: t for t in self.tracker.tracks}
+        for tid, (dx, dy) in plan.shifts.items():
+            tracks[tid].kf.x[0, 0] += dx
+            tracks[tid].kf.x[1, 0] += dy
+        return plan.jobs
+
+    def finish(self, scheduler: RenderScheduler, observations: list[ObjectObservation], now: float,
+               views: Sequence[tuple[CameraModel, float, Window | None]],
+               movers: Sequence[np.ndarray]) -> None:
+        """The tracks updated with the observations of the views rendered for ``scheduler``'s plan
+        (:meth:`update`, :meth:`restore_identities`), and the policy told of the result.
+
+        Args:
+            scheduler: The render-scheduling policy whose plan was rendered.
+            observations: The observations of every view rendered in the update.
+            now: Time of the update.
+            views: ``(camera, scale, window)`` of each view rendered.
+            movers: Ground positions ``(x, y)`` of the tracked persons and the robot.
+        """
+        self.update(observations, now, views, movers,
+                    relocatable=lambda track: scheduler.relocatable(track.track_id))
+        self.restore_identities(now)
+        # a moved object seen again in its settle view at full resolution is settled
+        full_views = {c.name for c, sc, _ in views if sc >= 0.999}
+        scheduler.after_update(now, self.tracked_objects(), full_views)
 
     def observe(self, frame: RGBDFrame, image: CameraIntrinsics, window: Window | None, scale: float,
                 now: float) -> tuple[list[ObjectObservation], list[float]]:

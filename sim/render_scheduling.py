@@ -25,7 +25,9 @@ lags behind (the robot pulling a chair backwards). Which views are rendered at a
    movers are. Between updates the track moves with the mean displacement of two or more movers
    that stayed in contact and moved alike (:func:`carry_shift`: a table carried between a person
    and the robot goes where they go), so it stays in the association gate when a view misses it
-   (hidden by its carriers); a table gets its motion views only every
+   (hidden by its carriers, or where no camera sees it well) for as long as they carry it; each
+   mover carries one object, the nearest (not the neighbour a table is lifted away from); a
+   table gets its motion views only every
    ``table_motion_render_period`` (tables move only when carried, and then their track goes with
    the carriers), a chair (pushed by the robot alone: its track cannot follow it) at every object
    update;
@@ -36,10 +38,10 @@ lags behind (the robot pulling a chair backwards). Which views are rendered at a
    mover is still in contact verified again after the next (backed-off) period, up to
    ``render_settle_checks`` settle views in all (lowering it or letting go may nudge it), so the
    scene model holds an accurate pose of moved furniture;
-4. search, full resolution: when the track of a moved object is dropped, the view nearest to
-   each mover last in contact with it (where the object went), every ``render_settle_period``
-   until a track of that object in contact with them is confirmed anew (at most
-   :data:`SEARCH_TIME`).
+4. search, full resolution: when the track of a moved object is dropped, or is left where no
+   camera can verify it while the movers last in contact with it went on, the view nearest to
+   each of those movers (where the object went), every ``render_settle_period`` until a track of
+   that object in contact with them is confirmed anew (at most :data:`SEARCH_TIME`).
 
 Windows: a view rendered for particular objects (the tentative tracks of rule 1, rules 2 and 3)
 renders only the window of its image in which those objects can be
@@ -240,6 +242,8 @@ class RenderScheduler:
         self._searches: list[_Search] = []
         self._track_names: dict[int, str] = {}
         self._table_motion_render: dict[int, float] = {}
+        self._carriers: dict[int, frozenset[str]] = {}
+        """The movers carrying each carried track (see :meth:`_carry_shifts`)."""
 
     def _area(self, cam: CameraModel, obj: Footprint) -> float:
         return expected_area(cam, obj, self.cfg.table_top_thickness)
@@ -310,18 +314,16 @@ class RenderScheduler:
         self._table_motion_render = {tid: s for tid, s in self._table_motion_render.items()
                                      if tid in by_id}
         for tid, keys in contacts.items():
-            t = by_id[tid]
             if any(mover_motion(previous.get(k), movers[k]) > cfg.render_moved_distance for k in keys):
                 self.moved_tracks.add(tid)
                 self._settle_tries.pop(tid, None)  # moving again: settle promptly when it stops
-            if t.confirmed and now - t.last_update <= cfg.track_lost_after:
-                # (a track not seen for long may be a ghost left by its object: not carried)
-                stayed = [k for k in keys if k in previous and k in previous_contacts.get(tid, ())]
-                shift = carry_shift(stayed, previous, movers, cfg.render_moved_distance)
-                if shift is not None:
-                    t.pose[0] += shift[0]
-                    t.pose[1] += shift[1]
-                    shifts[tid] = shift
+        for tid, shift in self._carry_shifts(now, movers, previous, contacts, previous_contacts, by_id).items():
+            t = by_id[tid]
+            t.pose[0] += shift[0]
+            t.pose[1] += shift[1]
+            shifts[tid] = shift
+        for tid, keys in contacts.items():
+            t = by_id[tid]
             if (t.cls == "table" and now - self._table_motion_render.get(tid, -math.inf)
                     < cfg.table_motion_render_period - 1e-9):
                 continue  # a table's motion views: one per period (see the module docstring)
@@ -361,6 +363,53 @@ class RenderScheduler:
             counted = None if window is None else frozenset(keys_of.get(n, ()))
             jobs.append(RenderJob(n, sc, window, counted))
         return RenderPlan(jobs, shifts)
+
+    def _carry_shifts(self, now: float, movers: Mapping[str, np.ndarray], previous: Mapping[str, np.ndarray],
+                      contacts: Mapping[int, list[str]], previous_contacts: Mapping[int, list[str]],
+                      by_id: Mapping[int, TrackedObject]) -> dict[int, tuple[float, float]]:
+        """The shifts of the tracks carried between their movers since the previous update (rule 2).
+
+        A confirmed track is carried by the movers in contact with it at both updates
+        (:func:`carry_shift`) when it was seen within ``track_lost_after``, or when it is being
+        carried already: shifted at an update since by movers that have stood still or moved it
+        alike ever since (its views may all miss it for long while its carriers hide it, or where
+        no camera sees it well; a track not seen for long and not being carried may be a ghost left
+        by its object: not carried). Each mover carries one object: movers in contact with several
+        tracks (a table carried away from its neighbour standing a few centimetres off) carry the
+        one nearest to them (mean distance to its footprint), and only that one is shifted.
+        """
+        cfg = self.cfg
+        limit = cfg.render_moved_distance
+        candidates: list[tuple[float, int, list[str], tuple[float, float]]] = []
+        for tid, keys in contacts.items():
+            t = by_id[tid]
+            stayed = [k for k in keys if k in previous and k in previous_contacts.get(tid, ())]
+            carriers = self._carriers.get(tid)
+            carrying = carriers is not None and len(carriers & set(stayed)) >= 2
+            if not t.confirmed or not (carrying or now - t.last_update <= cfg.track_lost_after):
+                continue
+            if carrying and carriers is not None:
+                stayed = [k for k in stayed if k in carriers]
+            shift = carry_shift(stayed, previous, movers, limit)
+            if shift is None:
+                if carrying and any(mover_motion(previous[k], movers[k]) > limit for k in stayed):
+                    self._carriers.pop(tid, None)  # its carriers went apart: no longer carried
+                continue
+            spread = float(np.mean([footprint_distance(t, movers[k]) for k in stayed]))
+            candidates.append((spread, tid, stayed, shift))
+        out: dict[int, tuple[float, float]] = {}
+        busy: set[str] = set()
+        for _, tid, stayed, shift in sorted(candidates, key=lambda c: (c[0], c[1])):
+            if busy.intersection(stayed):
+                continue  # these movers carry a nearer object
+            busy.update(stayed)
+            out[tid] = shift
+            self._carriers[tid] = frozenset(stayed)
+        # carried tracks whose carriers no longer hold them together are no longer carried
+        self._carriers = {tid: keys for tid, keys in self._carriers.items()
+                          if tid in by_id and len(keys.intersection(contacts.get(tid, ()))) >= 2
+                          and not (tid not in out and busy.intersection(keys))}
+        return out
 
     def _motion_views(self, cameras: Mapping[str, CameraModel], obj: Footprint,
                       scale: float) -> list[tuple[str, float, float]]:
@@ -404,8 +453,11 @@ class RenderScheduler:
                     keys_of.setdefault(best[1], set()).update(keys)
                 else:
                     whole.add(best[1])
-            else:  # no camera sees where it is tracked: nothing to verify
+            else:  # no camera sees where it is tracked: nothing to verify there; if its movers
+                # went on without it, it may have gone with them (rule 4)
                 self.moved_tracks.discard(tid)
+                if not keys:
+                    self._lost_while_moved(tid, now)
 
     def rendered(self, camera: str, stamp: float, movers: Mapping[str, np.ndarray],
                  keys: frozenset[str] | None) -> None:
@@ -451,8 +503,9 @@ class RenderScheduler:
                 self._settle_tries.pop(tid, None)
 
     def _lost_while_moved(self, track_id: int, now: float) -> None:
-        """A moved object's track is gone: the movers last in contact with it know where the
-        object went; the views nearest to them are searched (see :meth:`_search_views`)."""
+        """A moved object's track is gone (or left where no camera verifies it): the movers last
+        in contact with it know where the object went; the views nearest to them are searched
+        (see :meth:`_search_views`)."""
         keys = list(self.last_contacts.get(track_id, []))
         if keys:
             self._searches.append(_Search(keys, now, now, now + SEARCH_TIME,

@@ -27,10 +27,12 @@ from anticipate.sim.cameras import render_rgbd
 from anticipate.sim.robot_arms import JointControl
 from anticipate.sim.robot_body import BulletBody
 
-__all__ = ["HEAD_JOINTS", "Head"]
+__all__ = ["HEAD_JOINTS", "CAMERA_FRAME", "Head"]
 
 HEAD_JOINTS: tuple[str, str] = ("head_1_joint", "head_2_joint")
 """The pan and the tilt joint."""
+CAMERA_FRAME = "head_camera_optical_frame"
+"""The camera's optical frame: the URDF link its images are taken in (z forward, x right, y down)."""
 
 
 class Head:
@@ -56,7 +58,7 @@ class Head:
         self._config = config
         self._label_fn = label_fn
         self._label_id = label_id
-        self._camera_link = body.link_index["head_camera_optical_frame"]
+        self._camera_link = body.link_index[CAMERA_FRAME]
         lim = config.robot
         self.intrinsics = CameraIntrinsics.from_fov(lim.head_camera_width, lim.head_camera_height,
                                                     lim.head_camera_vfov_deg)

@@ -43,7 +43,7 @@ from anticipate.scene import SceneModel
 from anticipate.sim.cameras import ExternalCamera, crop_intrinsics, render_rgbd
 from anticipate.sim.keypoint_detector import ROBOT_BASE_KEYPOINTS, ROBOT_LINK_KEYPOINTS, KeypointDetector
 from anticipate.sim.object_pipeline import ObjectPipeline
-from anticipate.sim.render_scheduling import RenderJob, RenderScheduler, TrackedObject
+from anticipate.sim.render_scheduling import RenderJob, RenderScheduler
 from anticipate.sim.robot import SimRobot
 from anticipate.sim.view_geometry import Window, scaled_image
 from anticipate.sim.world import SimWorld
@@ -207,11 +207,6 @@ class SensorNetwork:
         self._movers_cache = (now, pts)
         return pts
 
-    def _tracked_objects(self) -> list[TrackedObject]:
-        """The object tracks as the render-scheduling policy sees them."""
-        return [TrackedObject(t.track_id, t.object_id, t.cls, t.pose, t.size, t.confirmed,
-                              t.last_update, t.hints) for t in self.object_tracker.tracks]
-
     def _render(self, name: str, image: CameraIntrinsics, window: Window | None = None,
                 movers: frozenset[str] | None = None) -> RGBDFrame:
         """Renders view ``name`` as an image of intrinsics ``image`` (see
@@ -243,13 +238,8 @@ class SensorNetwork:
             cameras: Render exactly these (full resolution, whole images) instead of the due ones.
         """
         if cameras is None:
-            plan = self.render_scheduler.plan(now, self._keyed_movers(now), self._tracked_objects(),
-                                              self.world.cameras)
-            tracks = {t.track_id: t for t in self.object_tracker.tracks}
-            for tid, (dx, dy) in plan.shifts.items():  # carried between their movers
-                tracks[tid].kf.x[0, 0] += dx
-                tracks[tid].kf.x[1, 0] += dy
-            jobs = plan.jobs
+            jobs = self.object_pipeline.plan(self.render_scheduler, now, self._keyed_movers(now),
+                                             self.world.cameras)
         else:
             jobs = [RenderJob(n, 1.0, None, None) for n in cameras if n in self.world.cameras]
         observations: list[ObjectObservation] = []
@@ -265,14 +255,8 @@ class SensorNetwork:
         if not rendered:
             return
         movers = [m[:2] for m in self._keyed_movers(now).values()]
-        self.object_pipeline.update(
-            observations, now, rendered, movers,
-            relocatable=lambda track: self.render_scheduler.relocatable(track.track_id))
+        self.object_pipeline.finish(self.render_scheduler, observations, now, rendered, movers)
         self.stats.object_updates += 1
-        self.object_pipeline.restore_identities(now)
-        # a moved object seen again in its settle view at full resolution is settled
-        full_views = {c.name for c, sc, _ in rendered if sc >= 0.999}
-        self.render_scheduler.after_update(now, self._tracked_objects(), full_views)
 
     # ---- output --------------------------------------------------------------------------------
     def scene_model(self, now: float | None = None) -> SceneModel:

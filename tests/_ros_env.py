@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import os
 import threading
-from collections.abc import Iterator
+import time
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
+from typing import Any
 
 EVENT_TIMEOUT = 30.0
 """Longest wait for an event over DDS (a message, a service, a state), s. A wait ends at its event;
@@ -29,3 +31,20 @@ def loopback_domain(domain_id: int) -> Iterator[None]:
             os.environ[k] = v
     # every robot and peer is closed: no spin threads left behind
     assert threading.active_count() <= threads_before
+
+
+def spin_until(nodes: Iterable[Any], until: Callable[[], bool],
+               every: Callable[[], None] | None = None) -> bool:
+    """Spins each of ``nodes`` (anything with ``spin(duration)``) in turn until ``until()``, at
+    most :data:`EVENT_TIMEOUT`; ``every()`` runs each round (a driver's loop, so that volatile
+    topics reach subscriptions that discovery connects late). Returns ``until()``."""
+    nodes = list(nodes)
+    end = time.monotonic() + EVENT_TIMEOUT
+    while time.monotonic() < end:
+        if every is not None:
+            every()
+        for node in nodes:
+            node.spin(0.005)
+        if until():
+            return True
+    return until()

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from anticipate.config import CarryConfig
+from anticipate.control import carry
 from anticipate.control.carry import CarryController, compliant_carry_velocity, ee_displacement
 
 CFG = CarryConfig()
@@ -225,3 +226,46 @@ def test_partner_with_hidden_wrists_at_the_far_end_still_holds():
     kp2[10] = [3.0, 2.4, 1.0]
     assert not partner_holds_table([Person(1, kp2, np.zeros(3), 0.0)], table, 1.6, robot_xy, 0.5,
                                    occluded_within=0.8)
+
+
+def _carry_with_a_passive_partner(drag: float, seconds: float = 60.0) -> tuple[float, str]:
+    """A kinematic carry toward a goal 3 m ahead; the partner only follows, holding the robot's
+    compliant hands ``drag`` back against the goal, moving or standing. The distance left and the
+    last state."""
+    ctl = CarryController(CFG)
+    ctl.start(INIT, 0.0)
+    pose = ROBOT.copy()
+    goal = goal_at_base(3.0, 0.0)
+    ahead = np.array([math.cos(ROBOT[2]), math.sin(ROBOT[2])])
+    dt, t, state = 0.05, 0.0, "carrying"
+    for _ in range(int(seconds / dt)):
+        t += dt
+        s = ctl.step(t, moved(dx=-drag), pose, goal)
+        state = s.state
+        if state == "reached":
+            break
+        pose = pose + dt * np.array([*(s.velocity[0] * ahead), 0.0])
+    return float(np.hypot(*(goal[:2] - pose[:2]))), state
+
+
+def test_a_passive_partner_s_drag_no_longer_holds_the_guided_branch_short_of_the_goal(monkeypatch):
+    """The guided branch (line 21) alone stands still where the drag cancels the goal term,
+    k_e,lin * drag = k_a,lin * distance: 1.33 m short of the goal for a 5 cm drag. A deflection
+    against the goal that holds the base still for PASSIVE_DRAG_TIME is the partner's drag."""
+    drag = 0.05
+    stall = CFG.k_e_lin * drag / CFG.k_a_lin
+    assert 1.0 < stall < 1.5
+    cmd = compliant_carry_velocity(INIT, moved(dx=-drag), ROBOT, goal_at_base(stall, 0.0), CFG)
+    assert cmd.branch == "guided" and np.hypot(*cmd.velocity[:2]) < 1e-9  # Alg. 3 as the paper has it
+    monkeypatch.setattr(carry, "PASSIVE_DRAG_TIME", math.inf)  # the drag taken for guidance
+    left, state = _carry_with_a_passive_partner(drag)
+    assert state == "carrying" and left == pytest.approx(stall, abs=0.02)  # stood still there
+    monkeypatch.undo()
+    left, state = _carry_with_a_passive_partner(drag)
+    assert state == "reached" and left < CFG.tau_goal
+
+
+def test_a_partner_pulling_back_harder_than_a_drag_still_guides_the_robot():
+    """Guidance, not drag: the base follows the hands away from the goal (it never stood still)."""
+    left, state = _carry_with_a_passive_partner(0.16, seconds=10.0)
+    assert state == "carrying" and left > 3.5

@@ -195,3 +195,20 @@ def test_not_a_terminal_means_plain_lines():
     assert not progress.interactive
     progress.close()
     assert stream.getvalue() == "demo lab: wall 0 s\n"
+
+
+def test_placement_lines_show_the_true_error_in_simulation():
+    from anticipate.app.progress import with_true_placement
+    from anticipate.scene import ObjectClass, Slot
+
+    lines = []
+    truth = {"table_1": (10.22, 2.1, 1.5708)}
+    handle = with_true_placement(lines.append, lambda oid: truth[oid],
+                                 [Slot("slot_t3", ObjectClass.TABLE, 10.2, 2.1, 1.5708)])
+    handle("[  246.4 s] placed table_1 in slot slot_t3 (estimate 0.018 m, 0.0 deg, seen by the "
+           "sensor network); 2 slots left")
+    handle("[  246.4 s] placed table_9 in slot slot_t3 (estimate 0.018 m, 0.0 deg); 2 slots left")
+    handle("[  250.0 s] chair task: chair_2 -> slot slot_c2")
+    assert lines[0].endswith("2 slots left; true 0.020 m, 0.0 deg")
+    assert lines[1:] == ["[  246.4 s] placed table_9 in slot slot_t3 (estimate 0.018 m, 0.0 deg); 2 slots left",
+                         "[  250.0 s] chair task: chair_2 -> slot slot_c2"]

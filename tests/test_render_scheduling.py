@@ -285,3 +285,21 @@ def test_a_table_carried_between_two_movers_moves_its_track():
     plan = scheduler.plan(1.0, carried, [table], CAMERAS)
     assert plan.shifts == {1: pytest.approx((0.3, 0.0))}
     assert table.pose[0] == pytest.approx(5.3)
+
+
+def test_a_moved_track_no_camera_verifies_is_searched_for_at_its_movers():
+    """Its movers went on and no camera sees where it is tracked (a gap in the coverage): the
+    object may have gone with them; the views at them are searched (it was dropped from the
+    moved tracks without a render before: nothing ever looked for it again)."""
+    gap = _table(pose=(5.0, 4.5, 0.0))  # beyond both views' sides
+    assert all(expected_area(cam, gap, CFG.table_top_thickness) < 1500.0 for cam in CAMERAS.values())
+    scheduler = _started()
+    at_gap = _person(5.0, 5.2)
+    scheduler.plan(0.5, at_gap, [gap], CAMERAS)
+    scheduler.plan(1.0, _person(5.2, 5.3), [gap], CAMERAS)  # moves it: a moved track
+    assert scheduler.moved_tracks == {1}
+    went_on = _person(8.0, 0.5)  # far from the track, in the east view
+    jobs = scheduler.plan(1.5, went_on, [gap], CAMERAS).jobs
+    assert scheduler.moved_tracks == set() and jobs == []
+    searched = scheduler.plan(2.0, went_on, [gap], CAMERAS).jobs
+    assert [(j.camera, j.scale, j.window) for j in searched] == [("east", 1.0, None)]

@@ -1,4 +1,6 @@
-"""``Ros2Robot`` over real DDS on loopback (domain 71): a peer node plays the robot's drivers."""
+"""``Ros2Robot`` over real DDS on loopback (domain 71): a peer node plays the robot's drivers, its
+controllers' ``FollowJointTrajectory`` servers and Nav2's ``NavigateToPose`` server (ending goals
+as each test tells it), and the stacks without the actions (``goal_pose``, ``joint_trajectory``)."""
 
 from __future__ import annotations
 
@@ -8,8 +10,12 @@ import time
 import numpy as np
 import pytest
 import rclpy
+from action_msgs.msg import GoalStatus
+from control_msgs.action import FollowJointTrajectory
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, TwistStamped
+from nav2_msgs.action import NavigateToPose
 from nav_msgs.msg import OccupancyGrid, Odometry
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -23,10 +29,13 @@ from anticipate.config import Config, apply_overrides
 from anticipate.robot.interface import ActionState, CameraIntrinsics
 from anticipate.robot.interface import LaserScan as ScanData
 from anticipate.robot.ros2 import messages as m
+from anticipate.robot.ros2 import qos
 from anticipate.robot.ros2 import sensor_messages as sm
 from anticipate.robot.ros2.backend import Ros2Robot, Ros2TimeoutError
 from anticipate.robot.ros2.config import Ros2Config, apply_ros2_overrides
+from anticipate.robot.ros2.tf_broadcast import TfBroadcaster
 from anticipate.scene import StaticMap
+from anticipate.sim.ros2.action_goals import end_goal, unexpected_execute
 
 pytestmark = pytest.mark.ros2
 
@@ -42,10 +51,16 @@ def ros_env():
 
 ROS = Ros2Config()
 T = ROS.topics
+GOAL_POSE = {"ros": {"navigation": {"interface": "goal_pose"}}}
+"""A stack without Nav2's action: goals on ``goal_pose``."""
+TOPICS = {"controllers": {"interface": "topic"}}
+"""A stack without the controllers' actions: trajectories on ``joint_trajectory`` topics."""
 
 
 class Peer:
-    """The robot's side: drivers, controllers, Nav2, AMCL, a compliance service."""
+    """The robot's side: drivers, controllers, Nav2, AMCL, a compliance service. The action
+    servers keep every goal accepted (``nav_goals``, ``traj_goals``: ``(controller key, handle)``)
+    for the test to give feedback and end it (:func:`end_goal`); ``reject`` refuses goals."""
 
     def __init__(self, compliance_ok: bool | None = True) -> None:
         self.context = Context()
@@ -57,7 +72,7 @@ class Peer:
         self.pub = {
             "odom": n.create_publisher(Odometry, T.odom, 10),
             "joints": n.create_publisher(JointState, T.joint_states, 10),
-            "amcl": n.create_publisher(PoseWithCovarianceStamped, T.map_pose, 10),
+            "amcl": n.create_publisher(PoseWithCovarianceStamped, T.map_pose, qos.latched()),
             "rgb": n.create_publisher(Image, T.rgb, 10),
             "depth": n.create_publisher(Image, T.depth, 10),
             "info": n.create_publisher(CameraInfo, T.camera_info, 10),
@@ -75,6 +90,25 @@ class Peer:
         for topic in [*T.arm_trajectory.values(), T.head_trajectory, *T.gripper_trajectory.values()]:
             n.create_subscription(JointTrajectory, topic,
                                   lambda msg, topic=topic: self.got["traj"].append((topic, msg)), 10)
+        self.reject = False
+        self.nav_goals: list = []
+        self.traj_goals: list = []
+        self.cancels: list = []
+
+        def cancel(handle):
+            self.cancels.append(handle)
+            return CancelResponse.ACCEPT
+
+        def decide(_goal):
+            return GoalResponse.REJECT if self.reject else GoalResponse.ACCEPT
+        ActionServer(n, NavigateToPose, ROS.navigation.action, unexpected_execute, goal_callback=decide,
+                     handle_accepted_callback=self.nav_goals.append, cancel_callback=cancel)
+        for key, action in [*((f"arm_{a}", x) for a, x in ROS.controllers.arm.items()),
+                            ("head", ROS.controllers.head),
+                            *((f"gripper_{a}", x) for a, x in ROS.controllers.gripper.items())]:
+            ActionServer(n, FollowJointTrajectory, action, unexpected_execute, goal_callback=decide,
+                         handle_accepted_callback=lambda h, key=key: self.traj_goals.append((key, h)),
+                         cancel_callback=cancel)
         self.service_calls: list[bool] = []
         if compliance_ok is not None:
             def serve(req, res):
@@ -162,7 +196,7 @@ def test_missing_topics_time_out_clearly_and_nothing_moves(pair):
     pump(robot, peer, 0.5, until=lambda: len(peer.got["cmd"]) >= 3)
     assert peer.got["cmd"] and all(c.twist.linear.x == 0.0 and c.twist.angular.z == 0.0
                                    for c in peer.got["cmd"])
-    assert peer.got["goal"] == []
+    assert peer.got["goal"] == [] and peer.nav_goals == []
     with pytest.raises(Ros2TimeoutError, match="/map"):
         robot.static_map()
 
@@ -291,8 +325,9 @@ def test_virtual_cloud_goes_empty_when_the_producer_stops(pair):
     assert peer.got["cloud"][-1].width == 0
 
 
-@pytest.mark.parametrize("pair", [{"config": {"nav": {"progress_timeout": 0.6}}}], indirect=True)
-def test_navigation_goal_arrival_no_progress_and_cancel(pair):
+@pytest.mark.parametrize("pair", [{"config": {"nav": {"progress_timeout": 0.6}}, **GOAL_POSE}],
+                         indirect=True)
+def test_navigation_over_goal_pose_arrival_no_progress_and_cancel(pair):
     robot, peer = pair
     feed_state(robot, peer, pose=(0.0, 0.0, 0.0))
     nav = robot.navigate_to((2.0, 1.0, 0.5))
@@ -336,9 +371,9 @@ def test_navigation_goal_arrival_no_progress_and_cancel(pair):
     assert bad.status().failure == "bad_goal"
 
 
-@pytest.mark.parametrize("pair", [{"ros": {"behaviour": {"trajectory_time_tolerance": 0.3}}}],
+@pytest.mark.parametrize("pair", [{"ros": {"behaviour": {"trajectory_time_tolerance": 0.3}, **TOPICS}}],
                          indirect=True)
-def test_arm_head_gripper_trajectories_and_their_handles(pair):
+def test_arm_head_gripper_trajectories_over_topics_and_their_handles(pair):
     robot, peer = pair
     feed_state(robot, peer, pose=(0.0, 0.0, 0.0))
     target = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7]
@@ -412,7 +447,7 @@ class _GantryKinematics:
         return q
 
 
-@pytest.mark.parametrize("pair", [{"kinematics": _GantryKinematics()}], indirect=True)
+@pytest.mark.parametrize("pair", [{"kinematics": _GantryKinematics(), "ros": TOPICS}], indirect=True)
 def test_cartesian_path_through_kinematics(pair):
     robot, peer = pair
     feed_state(robot, peer)
@@ -458,6 +493,9 @@ def test_sensors_rgbd_laser_and_latched_map(pair):
     occ = np.zeros((20, 30), dtype=bool)
     occ[0, :] = True
     peer.pub["map"].publish(sm.static_map_to_grid(StaticMap(occ, 0.1, (-1.0, -1.0)), "map", 0.0))
+    optical = np.array([[0.0, 0.0, 1.0, 0.2], [-1.0, 0.0, 0.0, 0.0], [0.0, -1.0, 0.0, 1.3],
+                        [0.0, 0.0, 0.0, 1.0]])
+    TfBroadcaster(peer.node, ROS).send_static([("base_link", "cam", 0.0, optical)])
     intr = CameraIntrinsics.from_fov(8, 6, 45.0)
     rgb = np.random.default_rng(7).integers(0, 255, size=(6, 8, 3), dtype=np.uint8)
     depth = np.full((6, 8), 2.0, dtype=np.float32)
@@ -479,8 +517,7 @@ def test_sensors_rgbd_laser_and_latched_map(pair):
     assert pump(robot, peer, 2.0, until=lambda: robot.rgbd() is None)
     assert any("not of the same instant" in w for w in robot.warnings)
     assert pump(robot, peer, 2.0, every=sensors, until=lambda: robot.rgbd() is not None)
-    # head at zero: the optical axis (z) points along base_link x
-    assert np.allclose(frame.camera_pose[:3, 2], (1.0, 0.0, 0.0))
+    assert np.allclose(frame.camera_pose, optical, atol=1e-9)  # from TF at the image's stamp
     assert np.allclose(robot.laser_scan().points(), np.array([[1.202, 0.0], [2.202, 0.0]])
                        + np.array([[np.cos(-0.1) - 1, np.sin(-0.1)], [0, 0]]), atol=1e-6)
     smap = robot.static_map()
@@ -512,7 +549,8 @@ def test_background_spin_thread_and_clean_close():
     robot.close()  # idempotent
 
 
-def test_navigation_stops_on_stale_odometry_and_on_stalled_ticks(pair):
+@pytest.mark.parametrize("pair", [GOAL_POSE], indirect=True)
+def test_navigation_over_goal_pose_stops_on_stale_odometry_and_on_stalled_ticks(pair):
     robot, peer = pair
     feed_state(robot, peer, pose=(0.0, 0.0, 0.0))
     # odometry stops while the tree keeps polling: stale_state, the goal is reset to the pose
@@ -530,6 +568,7 @@ def test_navigation_stops_on_stale_odometry_and_on_stalled_ticks(pair):
     assert any("not polled" in w for w in robot.warnings)
 
 
+@pytest.mark.parametrize("pair", [GOAL_POSE], indirect=True)
 def test_update_goal_resends_only_moved_goals(pair):
     robot, peer = pair
     feed_state(robot, peer, pose=(0.0, 0.0, 0.0))
@@ -593,3 +632,184 @@ def test_touchscreen_entry_comes_from_its_latched_topic(pair):
     assert robot.touchscreen_input() == {"table": "table_2", "side": 1}  # the bad one is ignored
     pub.publish(String(data="null"))
     assert pump(robot, peer, 3.0, until=lambda: robot.touchscreen_input() is None)
+
+
+# ---- the actions --------------------------------------------------------------------------
+def _cancel_all(robot, peer, action: str, every=None) -> None:
+    """Cancels every goal of ``action`` from another client (as ``ros2 action`` could);
+    ``every()`` runs each round (the tree's ticks)."""
+    from action_msgs.srv import CancelGoal
+
+    client = peer.node.create_client(CancelGoal, f"{action}/_action/cancel_goal")
+    assert pump(robot, peer, 0.1, every=every, until=client.service_is_ready)
+    future = client.call_async(CancelGoal.Request())  # a zero goal id and stamp: all goals
+    assert pump(robot, peer, 0.1, every=every, until=future.done)
+    peer.node.destroy_client(client)
+
+
+def _feedback(handle, distance: float) -> None:
+    handle.publish_feedback(NavigateToPose.Feedback(distance_remaining=distance))
+
+
+def test_navigation_action_goal_feedback_result_codes_and_preemption(pair):
+    robot, peer = pair
+    feed_state(robot, peer, pose=(0.0, 0.0, 0.0))
+    nav = None
+
+    def tick():  # the robot stands (its state stays fresh) and the tree polls the navigation
+        peer.odom((0.0, 0.0, 0.0))
+        if nav is not None:
+            nav.status()
+    assert pump(robot, peer, 0.1, every=tick, until=robot._nav_client.server_is_ready)
+    nav = robot.navigate_to((2.0, 1.0, 0.5))
+    assert pump(robot, peer, 0.1, every=tick, until=lambda: peer.nav_goals)
+    goal = peer.nav_goals[0].request
+    assert goal.pose.header.frame_id == "map" and goal.behavior_tree == ""
+    assert np.allclose(m.pose_to_pose2d(goal.pose.pose), (2.0, 1.0, 0.5))
+    # Nav2 knows no path yet (0 m), then 4 m along its path, then 1 m: the progress follows
+    _feedback(peer.nav_goals[0], 0.0)
+    _feedback(peer.nav_goals[0], 4.0)
+    assert pump(robot, peer, 0.1, every=tick, until=lambda: nav._remaining == pytest.approx(4.0))
+    _feedback(peer.nav_goals[0], 1.0)
+    assert pump(robot, peer, 0.1, every=tick, until=lambda: nav.status().progress == pytest.approx(0.75))
+    assert nav.status().state is ActionState.RUNNING and nav.status().message == "1.00 m to go"
+    # a moved goal is a new goal; Nav2 ends the old one aborted, which does not end this navigation
+    nav.update_goal((3.0, 1.0, 0.0))
+    assert pump(robot, peer, 0.1, every=tick, until=lambda: len(peer.nav_goals) == 2)
+    assert np.allclose(m.pose_to_pose2d(peer.nav_goals[1].request.pose.pose), (3.0, 1.0, 0.0))
+    end_goal(peer.nav_goals[0], "aborted", NavigateToPose.Result())
+    pump(robot, peer, 0.3, every=tick)
+    assert nav.status().state is ActionState.RUNNING
+    # Nav2 aborts with a code: a named failure as soon as the result arrives
+    end_goal(peer.nav_goals[1], "aborted", NavigateToPose.Result(error_code=208, error_msg="no valid path"))
+    assert pump(robot, peer, 0.1, every=tick, until=lambda: nav.status().state.done)
+    assert nav.status().failure == "nav_aborted" and "error 208: no valid path" in nav.status().message
+    # someone else cancels the goal
+    nav = robot.navigate_to((1.0, 0.0, 0.0))
+    assert pump(robot, peer, 0.1, every=tick, until=lambda: len(peer.nav_goals) == 3)
+    _cancel_all(robot, peer, ROS.navigation.action, every=tick)
+    assert pump(robot, peer, 0.1, every=tick,
+                until=lambda: peer.nav_goals[2].status == GoalStatus.STATUS_CANCELING)
+    end_goal(peer.nav_goals[2], "canceled", NavigateToPose.Result())
+    assert pump(robot, peer, 0.1, every=tick, until=lambda: nav.status().state.done)
+    assert nav.status().failure == "nav_canceled", nav.status()
+    # Nav2 succeeds while the robot stands 5 m away: not at the handle's goal
+    nav = robot.navigate_to((5.0, 0.0, 0.0))
+    assert pump(robot, peer, 0.1, every=tick, until=lambda: len(peer.nav_goals) == 4)
+    end_goal(peer.nav_goals[3], "succeeded", NavigateToPose.Result())
+    assert pump(robot, peer, 0.1, every=tick, until=lambda: nav.status().message == "Nav2 reached its goal")
+    assert pump(robot, peer, 0.1, every=tick, until=lambda: nav.status().state.done)
+    assert nav.status().failure == "not_at_goal" and "5.000 m" in nav.status().message
+    # ... and at the goal
+    nav = robot.navigate_to((0.0, 0.0, 0.0))
+    assert pump(robot, peer, 0.1, every=tick, until=lambda: len(peer.nav_goals) == 5)
+    end_goal(peer.nav_goals[4], "succeeded", NavigateToPose.Result())
+    assert pump(robot, peer, 0.1, every=tick, until=lambda: nav.status().state.done)
+    assert nav.status().state is ActionState.SUCCEEDED
+    # cancel: a cancel request reaches Nav2
+    nav = robot.navigate_to((4.0, 0.0, 0.0))
+    assert pump(robot, peer, 0.1, every=tick, until=lambda: len(peer.nav_goals) == 6)
+    nav.cancel()
+    assert nav.status().state is ActionState.CANCELLED
+    assert pump(robot, peer, 0.1, every=tick, until=lambda: peer.cancels and peer.cancels[-1] == peer.nav_goals[5])
+    # a refused goal
+    peer.reject = True
+    nav = robot.navigate_to((4.0, 0.0, 0.0))
+    assert pump(robot, peer, 0.1, every=tick, until=lambda: nav.status().state.done)
+    assert nav.status().failure == "nav_rejected"
+
+
+def test_navigation_action_cancelled_on_stale_odometry_and_on_stalled_ticks(pair):
+    robot, peer = pair
+    feed_state(robot, peer, pose=(0.0, 0.0, 0.0))
+    assert pump(robot, peer, 2.0, until=robot._nav_client.server_is_ready)
+    # odometry stops while the tree keeps polling: stale_state, and Nav2's goal is cancelled
+    nav = robot.navigate_to((3.0, 0.0, 0.0))
+    assert pump(robot, peer, 0.1, until=lambda: nav.status().state.done)
+    assert nav.status().failure == "stale_state"
+    assert pump(robot, peer, 0.1, until=lambda: len(peer.cancels) == 1 and peer.nav_goals)
+    assert peer.cancels[0] == peer.nav_goals[0]
+    # odometry flows but the tree stops polling: tick_stall, Nav2's goal cancelled unasked
+    pump(robot, peer, 0.2, every=lambda: peer.odom((0.0, 0.0, 0.0)))
+    nav = robot.navigate_to((3.0, 0.0, 0.0))
+    assert pump(robot, peer, 0.1, every=lambda: peer.odom((0.0, 0.0, 0.0)),
+                until=lambda: len(peer.cancels) == 2)
+    assert nav.status().failure == "tick_stall" and peer.cancels[1] == peer.nav_goals[1]
+
+
+@pytest.mark.parametrize("pair", [{"ros": {"controllers": {
+    "path_tolerance": {"arm_left_2_joint": 0.05}, "goal_tolerance": {"arm_left_1_joint": 0.01}}}}],
+    indirect=True)
+def test_trajectory_actions_carry_tolerances_and_their_results_name_the_failure(pair):
+    robot, peer = pair
+    feed_state(robot, peer, pose=(0.0, 0.0, 0.0))
+    def joints():  # the driver's loop
+        peer.joints(ALL_JOINTS)
+    assert pump(robot, peer, 0.1, every=joints,
+                until=lambda: all(c.server_is_ready() for c in robot.trajectories.clients.values()))
+    target = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7]
+    h = robot.move_arm_joints({"left": target, "right": target}, duration=0.4)
+    assert pump(robot, peer, 0.1, every=joints, until=lambda: len(peer.traj_goals) == 2)
+    goals = dict(peer.traj_goals)
+    left = goals["arm_left"].request
+    assert list(left.trajectory.joint_names) == robot.arm_joint_names("left")
+    assert np.allclose(left.trajectory.points[-1].positions, target)
+    tol = {t.name: t.position for t in left.goal_tolerance}
+    assert tol["arm_left_1_joint"] == 0.01 and tol["arm_left_3_joint"] == ROS.behaviour.joint_tolerance
+    assert [(t.name, t.position) for t in left.path_tolerance] == [("arm_left_2_joint", 0.05)]
+    assert m.duration_to_sec(left.goal_time_tolerance) == ROS.behaviour.trajectory_time_tolerance
+    assert goals["arm_right"].request.path_tolerance == []
+    # one arm succeeds, the other violates its path tolerance: the motion fails with that
+    end_goal(goals["arm_left"], "succeeded", FollowJointTrajectory.Result())
+    pump(robot, peer, 0.2, every=joints)
+    assert h.status().state is ActionState.RUNNING
+    R = FollowJointTrajectory.Result
+    end_goal(goals["arm_right"], "aborted", R(error_code=R.PATH_TOLERANCE_VIOLATED,
+                                              error_string="arm_right_4_joint off its path"))
+    assert pump(robot, peer, 0.1, every=joints, until=lambda: h.status().state.done)
+    assert h.status().failure == "path_tolerance_violated"
+    assert "arm_right" in h.status().message and "arm_right_4_joint off its path" in h.status().message
+    # the head misses its goal
+    head = robot.look_at((3.0, 0.0, 1.2))
+    assert pump(robot, peer, 0.1, every=joints, until=lambda: len(peer.traj_goals) == 3)
+    assert peer.traj_goals[2][0] == "head"
+    end_goal(peer.traj_goals[2][1], "aborted", R(error_code=R.GOAL_TOLERANCE_VIOLATED))
+    assert pump(robot, peer, 0.1, every=joints, until=lambda: head.status().state.done)
+    assert head.status().failure == "goal_tolerance_violated"
+    # a gripper closing on an object: the fingers stop at 2 cm, which is success, whatever the
+    # controller then says of its goal tolerance
+    held = dict(ALL_JOINTS)
+    held.update({n: 0.02 for n in ROS.joints.grippers["left"]})
+    g = robot.set_grippers(["left"], closed=True)
+    assert pump(robot, peer, 0.1, every=lambda: peer.joints(held), until=lambda: len(peer.traj_goals) == 4)
+    key, handle = peer.traj_goals[3]
+    assert key == "gripper_left"
+    assert {t.position for t in handle.request.goal_tolerance} == {ROS.behaviour.gripper_tolerance}
+    pump(robot, peer, 0.4, every=lambda: peer.joints(held))
+    end_goal(handle, "aborted", R(error_code=R.GOAL_TOLERANCE_VIOLATED))
+    assert pump(robot, peer, 0.1, every=lambda: peer.joints(held), until=lambda: g.status().state.done)
+    assert g.status().state is ActionState.SUCCEEDED and "stopped" in g.status().message
+    # cancel reaches the controller; a refused goal is named
+    h = robot.move_arm_joints({"left": [0.0] * 7}, duration=0.4)
+    assert pump(robot, peer, 0.1, every=joints, until=lambda: len(peer.traj_goals) == 5)
+    h.cancel()
+    assert h.status().state is ActionState.CANCELLED
+    assert pump(robot, peer, 0.1, every=joints, until=lambda: peer.cancels
+                and peer.cancels[-1] == peer.traj_goals[4][1])
+    peer.reject = True
+    h = robot.move_arm_joints({"left": target}, duration=0.4)
+    assert pump(robot, peer, 0.1, every=joints, until=lambda: h.status().state.done)
+    assert h.status().failure == "trajectory_rejected"
+
+
+@pytest.mark.parametrize("pair", [{"ros": {"controllers": {"head": "/nobody/follow_joint_trajectory",
+                                                           "server_timeout": 0.3}}}], indirect=True)
+def test_a_controller_without_an_action_server_is_a_named_failure(pair):
+    robot, peer = pair
+    feed_state(robot, peer, pose=(0.0, 0.0, 0.0))
+    head = robot.look_at((3.0, 0.0, 1.2))
+    assert head.status().state is ActionState.RUNNING  # waiting for the server
+    assert pump(robot, peer, 0.1, every=lambda: peer.joints(ALL_JOINTS),
+                until=lambda: head.status().state.done)
+    assert head.status().failure == "controller_unavailable"
+    assert "/nobody/follow_joint_trajectory" in head.status().message

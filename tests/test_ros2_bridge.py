@@ -2,12 +2,14 @@
 
 A bridge subprocess serves a small simulated lab (one chair, no people); the test drives it through
 :class:`~anticipate.robot.ros2.backend.Ros2Robot` (simulated time from ``/clock``): navigation through
-``goal_pose`` to the lab's cost-map navigator, arm / gripper / head trajectories and the compliance
-service; ``anticipate run --backend ros2`` runs the one-chair mission through the bridge and must
-place the chair as the same mission does in process, writing the demo's ``report.json`` keys; a
-second bridge (domain 83) serves one table with the simulated co-carrier, and the table mission
-over ROS (grasp, compliant carry with the person, placing) must place it and keep its clearance to
-the person within 10 % of the same mission in process;
+the ``NavigateToPose`` action to the lab's cost-map navigator, arm / gripper / head trajectories
+through the controllers' ``FollowJointTrajectory`` actions and the compliance service;
+``anticipate run --backend ros2`` runs the one-chair mission through the bridge and must place the
+chair as the same mission does in process, writing the demo's ``report.json`` keys; a second
+bridge (domain 83) serves one table with the simulated co-carrier, and the table mission over ROS
+(grasp, compliant carry with the person, placing), started at a fixed simulated instant, must
+place it and keep its clearance to the person within 10 % of the same mission in process from
+that instant;
 ``run`` without a robot exits 2 naming the topic and never commands the base. The pure parts
 (trajectory playback, ground truth codec, report builder, layout files) are tested without DDS.
 """
@@ -18,7 +20,6 @@ import json
 import math
 import os
 import subprocess
-import sys
 import time
 from pathlib import Path
 from types import SimpleNamespace
@@ -26,32 +27,16 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from _ros_env import EVENT_TIMEOUT
+from _ros_procs import PYTHON, ROOT, start_bridge, start_run, stop_bridge, subprocess_env
+from _ros_scenarios import room
+
 DOMAIN_ID = 81
 TABLE_DOMAIN_ID = 83
 EMPTY_DOMAIN_ID = 89
-ROOT = Path(__file__).resolve().parents[1]
-PYTHON = sys.executable
-
-def _room(comment: str, name: str, width: float, depth: float) -> str:
-    """The scenario header the bridge tests share: name, seed, time limit, a walled room."""
-    return f"""\
-# {comment}
-name: {name}
-seed: 3
-limits:
-  time_s: 120
-room:
-  thickness: 0.2
-  height: 2.2
-  walls:
-    - [[0.0, 0.0], [{width}, 0.0]]
-    - [[{width}, 0.0], [{width}, {depth}]]
-    - [[{width}, {depth}], [0.0, {depth}]]
-    - [[0.0, {depth}], [0.0, 0.0]]
-"""
 
 
-SCENARIO = _room("One chair, one chair slot, two cameras, no people (sim-bridge test).",
+SCENARIO = room("One chair, one chair slot, two cameras, no people (sim-bridge test).",
                  "bridge_test", 9.0, 6.0) + """\
 cameras:
   - {name: cam_1, position: [0.3, 0.3, 2.5], look_at: [4.5, 3.0, 0.3], fov: 70}
@@ -69,7 +54,7 @@ slots:
 """
 
 
-TABLE_SCENARIO = _room("One table with the co-carrier, one table slot 2.5 m away, three cameras "
+TABLE_SCENARIO = room("One table with the co-carrier, one table slot 2.5 m away, three cameras "
                        "(sim-bridge test).", "bridge_table_test", 8.0, 6.0) + """\
 cameras:
   - {name: cam_1, position: [0.3, 0.3, 2.5], look_at: [3.5, 3.0, 0.3], fov: 70}
@@ -91,13 +76,6 @@ people:
     start: [0.8, 3.0, 0.0]
     params: {p_switch: 0.0, hesitation_rate: 0.0}  # steady: no change of mind, no hesitation
 """
-
-
-def _env(domain: int) -> dict:
-    env = dict(os.environ)
-    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain),
-               PYTHONUNBUFFERED="1")
-    return env
 
 
 # ---- pure parts ---------------------------------------------------------------------------
@@ -284,63 +262,15 @@ def scenario_file(tmp_path_factory) -> Path:
     return path
 
 
-def _start_bridge(scenario: Path, domain: int) -> SimpleNamespace:
-    """``anticipate sim-bridge`` in a subprocess: simulated /clock, as fast as it goes, in lockstep
-    with the ticks published on the snapshot topic (by ``run``, and by this test's polls)."""
-    log = scenario.parent / f"bridge_{domain}.log"
-    with log.open("w") as out:
-        proc = subprocess.Popen([PYTHON, "-m", "anticipate.app.cli", "sim-bridge", "--scenario",
-                                 str(scenario), "--rtf-limit", "0", "--lockstep", "--report-every", "5",
-                                 "--duration", "600"],
-                                cwd=ROOT, env=_env(domain), stdout=out, stderr=subprocess.STDOUT)
-    return SimpleNamespace(proc=proc, log=log, scenario=scenario, domain=domain)
-
-
-def _stop_bridge(bridge: SimpleNamespace) -> None:
-    bridge.proc.terminate()
-    try:
-        bridge.proc.wait(timeout=10)
-    except subprocess.TimeoutExpired:
-        bridge.proc.kill()
-        bridge.proc.wait()
-    print(bridge.log.read_text()[-2000:])
+LOCKSTEP = ("--rtf-limit", "0", "--lockstep")
+"""The bridges' pacing here: simulated /clock, as fast as it goes, in lockstep with the ticks
+published on the snapshot topic (by ``run``, and by this test's polls)."""
 
 
 TABLE_WARM_UP = 2.0
-"""Simulated seconds the table lab runs before the mission (the sensor network's person track
-settles first: at 0.2 s one in-process run took the person's side wrong)."""
-
-
-def _advance_lockstep(bridge: SimpleNamespace, until: float, timeout: float = 60.0) -> None:
-    """Lets a lockstep bridge run to ``until`` simulated seconds (one tick snapshot of that time)."""
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
-    from rosgraph_msgs.msg import Clock
-    from std_msgs.msg import String
-
-    from anticipate.app.commands.sim_bridge import LOCKSTEP_TOPIC
-
-    context = Context()
-    rclpy.init(context=context, domain_id=bridge.domain)
-    node = rclpy.create_node("bridge_test_warm_up", context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    clock = {"t": 0.0}
-    node.create_subscription(Clock, "/clock", lambda m: clock.__setitem__(
-        "t", m.clock.sec + 1e-9 * m.clock.nanosec), 10)
-    pub = node.create_publisher(String, LOCKSTEP_TOPIC, 10)
-    end = time.monotonic() + timeout
-    try:
-        while clock["t"] < until and time.monotonic() < end:
-            pub.publish(String(data=json.dumps({"time": until})))
-            executor.spin_once(timeout_sec=0.1)
-    finally:
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        context.try_shutdown()
-    assert clock["t"] >= until, (clock, bridge.log.read_text()[-2000:])
+"""Simulated instant the table mission starts at, over ROS (the bridge holds there until the
+first tick, ``--lockstep-start``) and in process: the sensor network's person track settles
+first (at 0.2 s one in-process run took the person's side wrong)."""
 
 
 @pytest.fixture(scope="module")
@@ -351,22 +281,21 @@ def table_run(tmp_path_factory):
     simulated course independent of the wall time it gets)."""
     path = tmp_path_factory.mktemp("table") / "bridge_table_test.yaml"
     path.write_text(TABLE_SCENARIO)
-    b = _start_bridge(path, TABLE_DOMAIN_ID)
-    _advance_lockstep(b, TABLE_WARM_UP)
-    run = _start_mission_over_ros(b, path.parent / "out", 90.0)
+    b = start_bridge(path, TABLE_DOMAIN_ID, *LOCKSTEP, "--lockstep-start", str(TABLE_WARM_UP))
+    run = start_run(b, path.parent / "out", 90.0)
     yield run
     if run.proc.poll() is None:
         run.proc.kill()
         run.proc.wait()
-    _stop_bridge(b)
+    stop_bridge(b)
 
 
 @pytest.fixture(scope="module")
 def bridge(scenario_file, table_run):  # table_run: started first, see there
     """The bridge of the one-chair scenario (domain 81)."""
-    b = _start_bridge(scenario_file, DOMAIN_ID)
+    b = start_bridge(scenario_file, DOMAIN_ID, *LOCKSTEP)
     yield b
-    _stop_bridge(b)
+    stop_bridge(b)
 
 
 @pytest.fixture
@@ -439,7 +368,7 @@ def _ground_truth(robot, timeout: float = 5.0) -> dict:
     return box["gt"]
 
 
-def test_navigation_through_goal_pose(robot):
+def test_navigation_through_navigate_to_pose(robot):
     from anticipate.robot.interface import ActionState
 
     static_map = None
@@ -509,7 +438,7 @@ def _in_process_mission(scenario_file: Path, start_time: float, max_time: float)
     from anticipate.config import Config
     from anticipate.sim.lab import build_lab
     from anticipate.sim.ros2.ground_truth import ground_truth_message
-    from anticipate.trees.mission import create_mission, mission_blackboard
+    from anticipate.trees import load_builtin, mission_blackboard
 
     config = Config()
     with build_lab(str(scenario_file), config) as lab:
@@ -517,28 +446,14 @@ def _in_process_mission(scenario_file: Path, start_time: float, max_time: float)
         truth = GroundTruthRecorder(config.robot.radius)
         lab.world.add_step_hook(lambda dt: truth.update(ground_truth_message(lab)), rate=10.0)
         areas = lab.scenario.areas()
-        runner = MissionRunner(create_mission(config), lab.robot, config,
+        runner = MissionRunner(load_builtin("mission", config), lab.robot, config,
                                mission_blackboard(lab.scenario.layout(), areas.get("table_pickup"),
                                                   areas.get("chair_pickup")))
         return build_report(runner.run(max_time), lab, clearance=truth.clearance)
 
 
-def _start_mission_over_ros(bridge, out: Path, max_time: float) -> SimpleNamespace:
-    """Starts ``anticipate run --backend ros2`` through ``bridge`` (see :func:`_finish_mission`)."""
-    assert bridge.proc.poll() is None, bridge.log.read_text()
-    out.mkdir(parents=True, exist_ok=True)
-    # files, not pipes: nobody reads a pipe while the mission runs in the background
-    logs = (out / "run.stdout", out / "run.stderr")
-    with logs[0].open("w") as stdout, logs[1].open("w") as stderr:
-        proc = subprocess.Popen([PYTHON, "-m", "anticipate.app.cli", "run", "--backend", "ros2",
-                                 "--scenario", str(bridge.scenario), "--ros-config", "sim", "--out",
-                                 str(out), "--max-time", str(max_time), "--state-timeout", "40"],
-                                cwd=ROOT, env=_env(bridge.domain), stdout=stdout, stderr=stderr)
-    return SimpleNamespace(proc=proc, out=out, bridge=bridge, logs=logs)
-
-
 def _finish_mission(run: SimpleNamespace, timeout: float = 420.0) -> tuple[dict, str]:
-    """Waits for a mission over ROS: its report and its stdout, checked."""
+    """Waits for a mission over ROS (:func:`start_run`): its report and its stdout, checked."""
     from anticipate.app.report import REPORT_KEYS
 
     try:
@@ -588,12 +503,13 @@ def test_chair_mission_over_ros_matches_in_process(bridge, scenario_file, tmp_pa
     """``run --backend ros2`` through the bridge places the chair like the in-process mission, and
     writes the demo's report keys with ground-truth metrics and latency figures.
 
-    Through the bridge: navigation (goal_pose), pre-grasp arms, head, onboard perception of the
+    Through the bridge: navigation (NavigateToPose), pre-grasp arms (FollowJointTrajectory), head,
+    onboard perception of the
     rendered head camera, base alignment, Cartesian reach and both grippers holding the backrest,
     then the push, the re-perception from the sensor network's scene model and the release."""
     # the scenario's own time limit: a chair that slid in the grasp is corrected, and one found
     # off its slot after the release is grasped again, which takes up to a minute more
-    report, stdout = _finish_mission(_start_mission_over_ros(bridge, tmp_path / "out", 120.0))
+    report, stdout = _finish_mission(start_run(bridge, tmp_path / "out", 120.0))
     assert "] grasped" in stdout and report["chairs_placed"] == 1
     assert report["latency"]["goal"]["n"] >= 1
     local = _in_process_mission(scenario_file, report["mission_start_s"], 120.0)
@@ -618,7 +534,10 @@ def test_table_mission_over_ros_matches_in_process(table_run):
     and clear of the person within 10 % of the same mission in process."""
     report, stdout = _finish_mission(table_run)
     assert "] grasped" in stdout and "carried to slot" in stdout and report["tables_placed"] == 1
-    local = _in_process_mission(table_run.bridge.scenario, report["mission_start_s"], 90.0)
+    # both start at the same simulated instant (the bridge held there for the first tick), so
+    # the in-process reference is the same mission from the same world
+    assert report["mission_start_s"] == pytest.approx(TABLE_WARM_UP, abs=1e-3)
+    local = _in_process_mission(table_run.bridge.scenario, TABLE_WARM_UP, 90.0)
     assert local["status"] == "success", local
     ros_p, local_p = report["placements"][0], local["placements"][0]
     for p in (ros_p, local_p):  # the carry test's own bounds (test_carry_sim.py)
@@ -641,7 +560,7 @@ def test_run_without_a_robot_names_the_topic_and_never_moves(tmp_path):
         proc = subprocess.Popen([PYTHON, "-m", "anticipate.app.cli", "run", "--backend", "ros2",
                                  "--scenario", "carry", "--out", str(tmp_path / "o"),
                                  "--state-timeout", "1.5"],
-                                cwd=ROOT, env=_env(EMPTY_DOMAIN_ID), stdout=subprocess.PIPE,
+                                cwd=ROOT, env=subprocess_env(EMPTY_DOMAIN_ID), stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True)
         end = time.monotonic() + 60
         while proc.poll() is None and time.monotonic() < end:
@@ -653,5 +572,66 @@ def test_run_without_a_robot_names_the_topic_and_never_moves(tmp_path):
     assert proc.returncode == 2, stdout + stderr
     assert "/mobile_base_controller/odom" in stderr and "Traceback" not in stderr
     assert len(stderr.strip().splitlines()) == 1
+    assert commands == []
+    assert not (tmp_path / "o" / "report.json").exists()
+
+
+def test_run_preflight_lists_what_the_bridge_serves(bridge, tmp_path):
+    """``run --preflight`` on the bridge: every topic, action, service, frame and the clock
+    served, one table, exit 0, nothing moved (no mission, no report)."""
+    proc = subprocess.run([PYTHON, "-m", "anticipate.app.cli", "run", "--backend", "ros2",
+                           "--scenario", str(bridge.scenario), "--ros-config", "sim", "--out",
+                           str(tmp_path / "o"), "--state-timeout", "40", "--use-sim-time",
+                           "--preflight", "--preflight-timeout", str(EVENT_TIMEOUT)],
+                          cwd=ROOT, env=subprocess_env(bridge.domain), capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    rows = [line.split() for line in proc.stdout.splitlines()
+            if line.split()[:1] and line.split()[0] in ("topic", "command", "service", "action",
+                                                         "frame", "clock")]
+    kinds = {row[0] for row in rows}
+    assert kinds == {"topic", "command", "service", "action", "frame", "clock"}
+    assert all("ok" in row for row in rows), proc.stdout
+    names = {row[1] for row in rows}
+    assert {"/navigate_to_pose", "/arm_left_controller/follow_joint_trajectory",
+            "/mobile_base_controller/cmd_vel", "base_link", "/clock"} <= names
+    assert "ready; nothing moved" in proc.stdout
+    assert not (tmp_path / "o" / "report.json").exists()
+
+
+def test_run_refuses_a_robot_without_its_action_servers(tmp_path):
+    """A robot that publishes its state but serves no actions, no TF and no compliance: ``run``
+    names what is missing in one line, exits 2 and never commands the base."""
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    from anticipate.robot.ros2.config import Ros2Config
+    from anticipate.sim.ros2.robot_side_node import RobotSideNode
+
+    ros = Ros2Config()
+    joints = {n: 0.0 for names in ros.joints.arms.values() for n in names}
+    commands: list = []
+    side = RobotSideNode(ros, node_name="bridge_test_state_only", domain_id=EMPTY_DOMAIN_ID,
+                         on_cmd_vel=commands.append)
+    try:
+        proc = subprocess.Popen([PYTHON, "-m", "anticipate.app.cli", "run", "--backend", "ros2",
+                                 "--scenario", "carry", "--out", str(tmp_path / "o"),
+                                 "--state-timeout", "40", "--preflight-timeout", "3"],
+                                cwd=ROOT, env=subprocess_env(EMPTY_DOMAIN_ID), stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+        end = time.monotonic() + 120
+        while proc.poll() is None and time.monotonic() < end:
+            side.publish_joint_states(joints)
+            side.publish_odometry((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+            side.publish_map_pose((0.0, 0.0, 0.0))
+            side.spin(0.05)
+        stdout, stderr = proc.communicate(timeout=10)
+    finally:
+        side.close()
+    assert proc.returncode == 2, stdout + stderr
+    last = stderr.strip().splitlines()[-1]  # after the node's own log lines, if any
+    assert last.startswith("anticipate run: error: preflight:") and "Traceback" not in stderr, stderr
+    for missing in ("action /navigate_to_pose missing",
+                    "action /arm_left_controller/follow_joint_trajectory missing",
+                    "service /arm_compliance/set_enabled missing", "frame base_link missing"):
+        assert missing in last
     assert commands == []
     assert not (tmp_path / "o" / "report.json").exists()

@@ -116,6 +116,20 @@ def test_images_and_camera_info():
     mm = (depth * 1000).astype(np.uint16)
     assert np.allclose(sm.image_to_depth(sm.numpy_to_image(mm, "16UC1", "cam", 0.0)), mm / 1000.0)
     bad = sm.numpy_to_image(rgb, "rgb8", "cam", 0.0)
+    # REP-118: invalid depth is NaN, written so and read so; the 0 of 16UC1 (and of 32FC1
+    # drivers that still write it) and the infinities are read as NaN too
+    holes = depth.copy()
+    holes[0, :4] = (np.nan, 0.0, np.inf, -1.0)
+    msg = sm.depth_to_image(holes, "cam", 0.0)
+    assert msg.encoding == "32FC1"
+    raw = sm.image_to_numpy(msg)
+    assert np.isnan(raw[0, :4]).all() and np.array_equal(raw[1:], depth[1:])
+    for image in (msg, sm.numpy_to_image(holes, "32FC1", "cam", 0.0)):
+        back = sm.image_to_depth(image)
+        assert back.dtype == np.float32 and np.isnan(back[0, :4]).all()
+        assert np.array_equal(back[0, 4:], depth[0, 4:]) and np.array_equal(back[1:], depth[1:])
+    mm[0, 0] = 0
+    assert np.isnan(sm.image_to_depth(sm.numpy_to_image(mm, "16UC1", "cam", 0.0))[0, 0])
     bad.encoding = "yuv422"
     with pytest.raises(m.MalformedMessage, match="encoding"):
         sm.image_to_numpy(bad)

@@ -1,7 +1,8 @@
 """``Ros2Robot`` against ``RobotSideNode`` (domain 73): a closed loop through DDS on loopback.
 
-The robot side integrates the base commands into odometry and echoes trajectories as joint
-states, as a simulator bridge would.
+The robot side integrates the base commands into odometry, serves ``NavigateToPose`` (recording
+the goals) and ``FollowJointTrajectory`` (joints jump to the last point) and echoes the joints as
+joint states, as a simulator bridge would.
 """
 
 from __future__ import annotations
@@ -15,9 +16,10 @@ import pytest
 from _ros_env import EVENT_TIMEOUT, loopback_domain
 from anticipate.config import Config
 from anticipate.geometry import se2_compose
-from anticipate.robot.interface import ActionState, CameraIntrinsics, LaserScan, RGBDFrame
+from anticipate.robot.interface import ActionState, ActionStatus, CameraIntrinsics, LaserScan, RGBDFrame
 from anticipate.robot.ros2.backend import Ros2Robot
 from anticipate.robot.ros2.config import Ros2Config, apply_ros2_overrides
+from anticipate.robot.ros2.tf_broadcast import TfBroadcaster
 from anticipate.scene import StaticMap
 from anticipate.sim.ros2.robot_side_node import RobotSideNode
 
@@ -37,7 +39,8 @@ ROS = apply_ros2_overrides(Ros2Config(), {"behaviour": {"use_odom_as_map": True}
 
 
 class KinematicRobot:
-    """A base that integrates its velocity command and joints that jump to their targets."""
+    """A base that integrates its velocity command and joints that jump to their targets; the
+    target of the robot side's action servers (a navigation that runs until cancelled)."""
 
     def __init__(self) -> None:
         self.pose = np.zeros(3)
@@ -51,10 +54,40 @@ class KinematicRobot:
         self.trajectories: list[tuple[str, list[str], np.ndarray, np.ndarray]] = []
         self.compliance: list[tuple[bool, float]] = []
         self.cloud = np.zeros((0, 3))
+        self.navigating = False
         self.side = RobotSideNode(ROS, domain_id=DOMAIN_ID, on_cmd_vel=self._on_cmd,
-                                  on_goal=self.goals.append, on_trajectory=self._on_traj,
                                   on_compliance=self._on_compliance,
-                                  on_virtual_cloud=self._on_cloud)
+                                  on_virtual_cloud=self._on_cloud, navigation=self, joints=self)
+
+    # ---- the NavigateToPose server's target ---------------------------------------------
+    def start_navigation(self, goal: np.ndarray, stamp: float) -> None:
+        self.goals.append(np.asarray(goal, dtype=float))
+        self.navigating = True
+
+    def cancel_navigation(self) -> None:
+        self.navigating = False
+
+    def navigation_status(self) -> ActionStatus | None:
+        return ActionStatus(ActionState.RUNNING if self.navigating else ActionState.CANCELLED)
+
+    def navigation_feedback(self) -> tuple[np.ndarray, float, float]:
+        return self.pose.copy(), float(np.hypot(*(self.goals[-1][:2] - self.pose[:2]))), 0.0
+
+    # ---- the FollowJointTrajectory servers' target --------------------------------------
+    def has_joints(self, names) -> bool:
+        return all(n in self.joints for n in names)
+
+    def joint_states(self) -> tuple[dict[str, float], dict[str, float]]:
+        return dict(self.joints), {}
+
+    def play(self, controller, names, positions, times, start) -> None:
+        self._on_traj(controller.key, list(names), positions, times)
+
+    def hold(self, controller, names) -> None:
+        pass
+
+    def tracks(self, name: str) -> bool:
+        return True
 
     def _on_cmd(self, v: np.ndarray) -> None:
         self.cmd = v
@@ -75,6 +108,7 @@ class KinematicRobot:
         self.pose = se2_compose(self.pose, self.cmd * dt)
         self.side.publish_odometry(self.pose, self.cmd)
         self.side.publish_joint_states(self.joints)
+        self.side.update()
 
 
 def run(robot: Ros2Robot, sim: KinematicRobot, seconds: float, tick=None, until=None) -> bool:
@@ -130,11 +164,15 @@ def test_goal_trajectories_compliance_cloud_and_sensors(loop):
     assert run(robot, sim, 1.0, tick=nav.status, until=lambda: sim.goals)
     assert np.allclose(sim.goals[-1], (1.0, 0.0, 0.0))
     nav.cancel()
+    assert run(robot, sim, 1.0, tick=nav.status, until=lambda: not sim.navigating)
+    assert sim.side.navigation_server.outcomes[-1][1] == "canceled"
     h = robot.move_arm_joints({"left": [0.1] * 7, "right": [-0.1] * 7}, duration=0.3)
     assert run(robot, sim, 2.0, until=lambda: h.done)
-    assert h.status().state is ActionState.SUCCEEDED
-    assert {tr[0] for tr in sim.trajectories} >= {"/arm_left_controller/joint_trajectory",
-                                                  "/arm_right_controller/joint_trajectory"}
+    assert h.status().state is ActionState.SUCCEEDED, h.status()
+    assert {tr[0] for tr in sim.trajectories} >= {"arm_left", "arm_right"}
+    assert [o[1:3] for o in sim.side.trajectory_servers.outcomes[-2:]] in (
+        [("arm_left", "succeeded"), ("arm_right", "succeeded")],
+        [("arm_right", "succeeded"), ("arm_left", "succeeded")])
     head = robot.look_at((3.0, 0.0, 1.25), frame="map")
     assert run(robot, sim, 2.0, until=lambda: head.done)
     assert head.status().state is ActionState.SUCCEEDED
@@ -155,6 +193,9 @@ def test_goal_trajectories_compliance_cloud_and_sensors(loop):
     scan = LaserScan(ranges=np.full(10, 3.0), angle_min=-1.0, angle_increment=0.2,
                      range_min=0.05, range_max=10.0, stamp=2.0)
     sim.side.publish_map(StaticMap(np.eye(5, dtype=bool), 0.5, (0.0, 0.0)))
+    camera = np.array([[0.0, 0.0, 1.0, 0.1], [-1.0, 0.0, 0.0, 0.0], [0.0, -1.0, 0.0, 1.2],
+                       [0.0, 0.0, 0.0, 1.0]])
+    TfBroadcaster(sim.side.node, ROS).send_static([(ROS.frames.base, ROS.frames.camera, 0.0, camera)])
 
     def sensors():
         sim.side.publish_rgbd(frame)
@@ -164,6 +205,7 @@ def test_goal_trajectories_compliance_cloud_and_sensors(loop):
     got = robot.rgbd()
     assert np.array_equal(got.rgb, frame.rgb) and np.allclose(got.depth, 1.5)
     assert got.intrinsics == intr
+    assert np.allclose(got.camera_pose, camera, atol=1e-9)
     assert np.allclose(robot.laser_scan().ranges, 3.0)
     assert np.array_equal(robot.static_map().occupancy, np.eye(5, dtype=bool))
 
@@ -188,8 +230,8 @@ def test_cartesian_path_with_the_projects_pinocchio_kinematics(loop):
     h = robot.move_arm_cartesian({"left": [target]}, speed=0.2)
     assert h.status().state is ActionState.RUNNING
     assert run(robot, sim, 3.0, until=lambda: h.done) and h.status().state is ActionState.SUCCEEDED
-    topic, names, q, t = sim.trajectories[-1]
-    assert topic == "/arm_left_controller/joint_trajectory" and len(t) > 3  # dense, timed chain
+    controller, names, q, t = sim.trajectories[-1]
+    assert controller == "arm_left" and len(t) > 3  # dense, timed chain
     along = np.array([solvers["left"].fk(qi)[:3, 3] for qi in q])
     line = target[:3, 3] - ee[:3, 3]
     off_line = np.cross(along - ee[:3, 3], line / np.linalg.norm(line))

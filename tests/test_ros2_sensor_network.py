@@ -7,13 +7,13 @@ import time
 import numpy as np
 import pytest
 import rclpy
-from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
+from geometry_msgs.msg import PoseStamped
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import PointCloud2
 from visualization_msgs.msg import MarkerArray
 
-from _ros_env import EVENT_TIMEOUT, loopback_domain
+from _ros_env import EVENT_TIMEOUT, loopback_domain, spin_until
 from anticipate.config import Config
 from anticipate.robot.ros2 import messages as m
 from anticipate.robot.ros2 import sensor_messages as sm
@@ -67,11 +67,9 @@ def test_scene_model_round_trip_and_rviz_topics():
     viewer = rclpy.create_node("rviz_like", context=ctx)
     viewer_exec = SingleThreadedExecutor(context=ctx)
     viewer_exec.add_node(viewer)
-    got: dict[str, list] = {"markers": [], "goal": [], "initialpose": [], "cloud": []}
+    got: dict[str, list] = {"markers": [], "goal": [], "cloud": []}
     viewer.create_subscription(MarkerArray, ROS.topics.markers, got["markers"].append, 10)
     viewer.create_subscription(PoseStamped, ROS.topics.anticipated_goal, got["goal"].append, 10)
-    viewer.create_subscription(PoseWithCovarianceStamped, "/initialpose",
-                               got["initialpose"].append, 10)
     viewer.create_subscription(PointCloud2, ROS.topics.virtual_cloud, got["cloud"].append, 10)
     try:
         expected = make_scene(0.0)
@@ -108,6 +106,12 @@ def test_scene_model_round_trip_and_rviz_topics():
         assert got["cloud"][-1].header.frame_id == "base_link"
         assert np.allclose(sm.cloud_to_xyz(got["cloud"][-1]), [[1.0, 0.0, 0.1]], atol=1e-6)
         assert sensor.published[ROS.topics.persons] >= 1
+        # the estimate (the scene model's robot above) has a topic of its own; with no AMCL pose
+        # the relay judges nothing and re-seeds nothing
+        assert ROS.topics.robot_estimate == "/sensor_network/robot_pose"
+        assert sensor.relay is not None
+        assert spin_until([sensor], lambda: sensor.relay.unjudged >= 1)
+        assert sensor.relay.sent == 0 and not sensor.relay.judged
     finally:
         viewer_exec.shutdown(timeout_sec=1.0)
         viewer.destroy_node()

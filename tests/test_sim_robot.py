@@ -8,6 +8,7 @@ import pytest
 
 from anticipate.config import Config, apply_overrides
 from anticipate.control.trajectory import JointTrajectory, MotionLimits
+from anticipate.sim.grippers import FINGER_OPEN_POSITION, OPEN_TOLERANCE
 from anticipate.sim.physics_rate import physics_dt, step_fraction
 from anticipate.sim.robot import SimRobot
 from anticipate.sim.robot_arms import ArmMotion
@@ -360,3 +361,27 @@ def test_compliance_takes_over_the_urdf_joint_damping_and_gives_it_back(rig, mon
         Config().robot.compliance_damping + urdf[robot.arm_joints["left"][1]])
     robot.set_compliance(False)
     assert set_to == {robot.joint_index[n]: urdf[n] for n in names}
+
+
+def test_an_open_gripper_settles_though_a_released_edge_makes_its_finger_jitter(rig):
+    """The edge of a released table resting on a finger pushes it a little past its open
+    position and the contact makes it jitter there (the finger's speed stayed ~3 cm/s for over
+    3 s: the release timed out with the table on its slot). Open is open: it settles."""
+    robot = rig.robot
+    robot.set_gripper("left", True)
+    rig.run(1.0)
+    robot.set_gripper("left", False)
+    finger = robot.joint_index["gripper_left_left_finger_joint"]
+    kick = [0]
+
+    def jitter():  # a finger at (or past) its open position pushed outward at 3 cm/s
+        q = p.getJointState(robot.body, finger, physicsClientId=rig.client)[0]
+        if q >= FINGER_OPEN_POSITION - 1e-3:
+            kick[0] += 1
+            p.resetJointState(robot.body, finger, q, targetVelocity=0.03, physicsClientId=rig.client)
+
+    rig.hooks.append(jitter)
+    rig.run(2.0)
+    assert kick[0] > 1.0 / rig.dt  # it jittered for the last second at least
+    assert robot.gripper_opening("left") >= 2 * FINGER_OPEN_POSITION - OPEN_TOLERANCE
+    assert robot.gripper_settled("left")

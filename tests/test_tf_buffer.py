@@ -156,6 +156,11 @@ def test_unknown_frames_and_disconnected_trees_are_named():
     with pytest.raises(UnknownFrameError):
         buf.parent("gripper")
     assert buf.parent("base_link") == "odom" and buf.parent("map") is None
+    for k in range(20):  # a robot's many frames: the message names a few and the count
+        buf.set_transform("base_link", f"link_{k:02d}", 0.0, np.eye(4), static=True)
+    with pytest.raises(UnknownFrameError, match=r"\(known: base_link, head_camera, lab_camera_1, link_00, "
+                                                r"link_01, link_02, link_03, link_04, \.\.\. \(26 in all\)\)"):
+        buf.lookup("map", "gripper", 1.0)
 
 
 def test_cycles_second_parents_and_dynamic_on_static_are_refused_when_set():
@@ -297,3 +302,117 @@ def test_a_slightly_denormalised_quaternion_is_accepted_and_normalised():
     r = tfm.transform_to_matrix(ts.transform)[:3, :3]
     assert np.allclose(r.T @ r, np.eye(3), atol=1e-12)
     assert _yaw(tfm.transform_to_matrix(ts.transform)) == pytest.approx(1.0)
+
+
+# ---- the URDF as a frame tree (what robot_state_publisher publishes) ----------------------------
+_MINI = """<robot name="mini">
+  <link name="base_link"/><link name="torso"/><link name="pan"/><link name="tilt"/>
+  <link name="cam"/><link name="cam_optical"/><link name="finger_a"/><link name="finger_b"/>
+  <link name="free"/>
+  <joint name="lift" type="prismatic"><parent link="base_link"/><child link="torso"/>
+    <origin xyz="0 0 0.5"/><axis xyz="0 0 2"/></joint>
+  <joint name="pan_joint" type="revolute"><parent link="torso"/><child link="pan"/>
+    <origin xyz="0.1 0 0.3" rpy="0 0 0"/><axis xyz="0 0 1"/></joint>
+  <joint name="tilt_joint" type="continuous"><parent link="pan"/><child link="tilt"/>
+    <origin xyz="0 0 0.1"/><axis xyz="0 1 0"/></joint>
+  <joint name="cam_joint" type="fixed"><parent link="tilt"/><child link="cam"/>
+    <origin xyz="0.05 0 0.02"/></joint>
+  <joint name="optical" type="fixed"><parent link="cam"/><child link="cam_optical"/>
+    <origin rpy="-1.5708 0 -1.5708"/></joint>
+  <joint name="finger_a_joint" type="prismatic"><parent link="tilt"/><child link="finger_a"/>
+    <axis xyz="0 1 0"/></joint>
+  <joint name="finger_b_joint" type="prismatic"><parent link="tilt"/><child link="finger_b"/>
+    <axis xyz="0 -1 0"/><mimic joint="finger_a_joint" multiplier="2" offset="0.01"/></joint>
+  <joint name="float" type="floating"><parent link="base_link"/><child link="free"/></joint>
+</robot>"""
+
+
+def _rot(axis: str, angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return {"y": np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]),
+            "z": np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])}[axis]
+
+
+def test_urdf_forward_kinematics_composes_origins_and_motions():
+    from anticipate.robot.ros2.urdf_tree import UrdfTree
+
+    tree = UrdfTree.from_xml(_MINI)
+    assert tree.root == "base_link" and tree.name == "mini"
+    q = {"lift": 0.2, "pan_joint": 0.4, "tilt_joint": -0.3}
+    pose = tree.pose("base_link", "cam_optical", q)
+    r_tilt = _rot("z", 0.4) @ _rot("y", -0.3)
+    expected = np.array([0.1, 0.0, 0.5 + 0.2 + 0.3]) + _rot("z", 0.4) @ np.array([0.0, 0.0, 0.1]) \
+        + r_tilt @ np.array([0.05, 0.0, 0.02])  # the axis (0 0 2) is a unit axis: 0.2 m, not 0.4
+    assert np.allclose(pose[:3, 3], expected, atol=1e-12)
+    optical = r_tilt @ np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+    assert np.allclose(pose[:3, :3], optical, atol=1e-4)  # z forward, x right, y down
+    # a chain between two links of one branch; the inverse direction is not a chain
+    assert np.allclose(tree.pose("pan", "cam_optical", q), np.linalg.inv(tree.pose("base_link", "pan", q)) @ pose)
+    from anticipate.robot.ros2.urdf_tree import UrdfError
+    with pytest.raises(UrdfError, match="not an ancestor"):
+        tree.pose("cam_optical", "base_link", q)
+    with pytest.raises(UrdfError, match="no position of the joint 'tilt_joint'"):
+        tree.pose("base_link", "cam", {"lift": 0.0, "pan_joint": 0.0})
+    with pytest.raises(UrdfError, match="no link 'nose'"):
+        tree.pose("base_link", "nose", q)
+    with pytest.raises(UrdfError, match="floating"):
+        tree.pose("base_link", "free", q)
+
+
+def test_urdf_static_and_joint_transforms_as_robot_state_publisher_gives_them():
+    from anticipate.robot.ros2.urdf_tree import UrdfTree
+
+    tree = UrdfTree.from_xml(_MINI)
+    assert {(p, c) for p, c, _ in tree.static_transforms()} == {("tilt", "cam"), ("cam", "cam_optical")}
+    q = {"lift": 0.2, "pan_joint": 0.4, "tilt_joint": -0.3, "finger_a_joint": 0.02}
+    moving = {c: m for _, c, m in tree.joint_transforms(q)}
+    assert set(moving) == {"torso", "pan", "tilt", "finger_a", "finger_b"}  # not the floating one
+    assert np.allclose(moving["finger_b"][:3, 3], (0.0, -(2 * 0.02 + 0.01), 0.0))  # the mimic
+    assert set(c for _, c, _ in tree.joint_transforms({"pan_joint": 0.1})) == {"pan"}
+    # published into a buffer, TF's chain is the forward kinematics
+    buf = TfBuffer()
+    for parent, child, m in tree.static_transforms():
+        buf.set_transform(parent, child, 0.0, m, static=True)
+    for parent, child, m in tree.joint_transforms(q):
+        buf.set_transform(parent, child, 5.0, m)
+    assert np.allclose(buf.lookup("base_link", "cam_optical", 5.0), tree.pose("base_link", "cam_optical", q),
+                       atol=1e-12)
+
+
+def test_the_projects_urdf_agrees_with_pinocchio_and_has_the_sensor_frames():
+    from anticipate.control.kinematics import ArmKinematics
+    from anticipate.robot.model import TIAGO
+    from anticipate.robot.ros2.urdf_tree import UrdfTree
+
+    tree = UrdfTree.from_file(TIAGO.urdf)
+    q = np.array([0.3, 0.9, -0.2, -1.5, 0.4, 0.7, 0.2])
+    solver = ArmKinematics(TIAGO.urdf, "right", torso=0.15)
+    positions = dict(zip(solver.joint_names, q, strict=True)) | {"torso_lift_joint": 0.15}
+    assert np.allclose(tree.pose("base_link", "gripper_right_grasping_frame", positions), solver.fk(q),
+                       atol=1e-12)
+    fixed = {c for _, c, _ in tree.static_transforms()}
+    assert {"base_laser_link", "head_camera_optical_frame"} <= fixed
+
+
+@pytest.mark.parametrize("text, match", [
+    ("<robot><link name='a'/><joint name='j' type='revolute'><parent link='a'/><child link='b'/>"
+     "</joint></robot>", "unknown link 'b'"),
+    ("<robot><link name='a'/><link name='b'/><joint name='j' type='hinge'><parent link='a'/>"
+     "<child link='b'/></joint></robot>", "a type of"),
+    ("<robot><link name='a'/><link name='b'/><joint name='j' type='fixed'><parent link='a'/>"
+     "<child link='b'/><origin xyz='1 nan 0'/></joint></robot>", "finite"),
+    ("<robot><link name='a'/><link name='b'/></robot>", "one root link, this one has 2"),
+    ("<robot><link name='a'/><link name='b'/><link name='c'/>"
+     "<joint name='j' type='fixed'><parent link='b'/><child link='c'/></joint>"
+     "<joint name='k' type='fixed'><parent link='c'/><child link='b'/></joint></robot>", "cycle"),
+    ("<robot><link name='a'/><link name='b'/><joint name='j' type='prismatic'><parent link='a'/>"
+     "<child link='b'/><axis xyz='0 0 0'/></joint></robot>", "zero axis"),
+    ("<model/>", "not <robot>"),
+    ("<robot", "not XML"),
+    ("<!DOCTYPE r [<!ENTITY a 'x'>]><robot/>", "entity"),
+])
+def test_a_bad_urdf_is_refused_with_the_reason(text, match):
+    from anticipate.robot.ros2.urdf_tree import UrdfError, UrdfTree
+
+    with pytest.raises(UrdfError, match=match):
+        UrdfTree.from_xml(text)

@@ -24,4 +24,5 @@ def mission_blackboard(layout: Layout, table_area: Area | None = None,
         chair_area: :class:`~anticipate.scene.Area` A_pick^chair.
     """
     return {Keys.LAYOUT: layout.copy(), Keys.TABLE_AREA: table_area, Keys.CHAIR_AREA: chair_area,
-            Keys.PLACEMENTS: [], Keys.FAILURE: None, Keys.FAILURE_MESSAGE: None, Keys.EVENTS: []}
+            Keys.PLACEMENTS: [], Keys.FAILURE: None, Keys.FAILURE_MESSAGE: None, Keys.EVENTS: [],
+            Keys.DROPPED: {}}

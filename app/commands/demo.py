@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from anticipate.app.progress import Progress
+from anticipate.app.progress import Progress, with_true_placement
 from anticipate.app.provenance import provenance, stamp_picture
 
 __all__ = ["add_parser", "run", "run_demo", "time_limit", "DemoMonitor", "DemoResult",
@@ -251,7 +251,9 @@ def run_demo(scenario, *, config=None, seed: int | None = None, gui: bool = Fals
             _write_tree(root, out_dir / "tree.svg", on_event, stamp("anticipate.picture"))
         bb = mission_blackboard(scenario.layout(), areas.get("table_pickup"), areas.get("chair_pickup"))
         record = out_dir / "ticks.jsonl" if out_dir is not None else None
-        with MissionRunner(root, lab.robot, config, bb, record_path=record, on_event=on_event,
+        events_to = (with_true_placement(on_event, lab.world.object_pose, scenario.layout())
+                     if on_event is not None else None)
+        with MissionRunner(root, lab.robot, config, bb, record_path=record, on_event=events_to,
                            record_header=stamp("anticipate.ticks")) as runner:
             result = runner.run(limit, on_tick=on_tick)
         wall = time.perf_counter() - wall0

@@ -13,6 +13,13 @@ need ground truth (true placement errors, clearance to people) are filled only w
 ``/sim/ground_truth`` (``anticipate sim-bridge`` does), else they are null. Exit status: 0 when
 the mission succeeded, 1 when it failed or timed out, 2 on bad input or missing state.
 
+Before the first tick ``run`` checks the graph against what the mission subscribes, commands
+and calls (:meth:`~anticipate.robot.ros2.backend.Ros2Robot.preflight`: publishers of the right
+type and a compatible QoS, the controllers' and Nav2's action servers, the compliance service,
+the TF frames, ``/clock``) and refuses to start, moving nothing, when a required one is missing
+(``preflight: ...``, exit status 2). ``--preflight`` prints that check as one table and exits (0:
+everything required is served, 2: not).
+
 The tree is the built-in mission (``trees/xml/mission.xml``) or ``--tree FILE``, validated before
 DDS starts (``FILE:LINE: problem``, exit status 2). With ``--reload`` a changed file replaces the
 running tree between two ticks once no action is in progress, and an invalid one is a warning
@@ -74,6 +81,11 @@ def add_parser(subparsers, name: str = "run") -> argparse.ArgumentParser:
                    help="a tree file (BT.CPP v4 XML) to run instead of the built-in mission")
     p.add_argument("--reload", action="store_true",
                    help="with --tree: reload the file when it changes, once no action is in progress")
+    p.add_argument("--preflight", action="store_true",
+                   help="check the topics, TF frames, action servers, controllers, compliance service "
+                        "and clock the mission needs, print one table and exit; moves nothing")
+    p.add_argument("--preflight-timeout", type=float, default=10.0,
+                   help="longest wait for discovery before a requirement counts as missing (wall s)")
     p.add_argument("--state-timeout", type=float, default=None,
                    help="seconds to wait for the robot's state (default: ros config "
                         "behaviour.state_timeout)")
@@ -162,6 +174,26 @@ def _snapshot(runner, tick: int) -> str:
                        "nodes": nodes})
 
 
+def _simulated_clock(robot, timeout: float | None) -> bool:
+    """Whether the robot's state is stamped on a simulator's clock: its odometry's stamp is far
+    from the wall clock (a simulated clock starts near 0). Then ``/clock`` must be there; its
+    publisher may be discovered after the state arrived, so this waits for it (bounded)."""
+    stamp = robot.subscriptions.odom[2]
+    if abs(stamp - time.time()) < 3600.0:
+        return False
+    timeout = robot.ros.behaviour.state_timeout if timeout is None else timeout
+    end = time.monotonic() + timeout
+    while robot.node.count_publishers("/clock") == 0:
+        if time.monotonic() >= end:
+            from anticipate.robot.ros2.backend import Ros2TimeoutError
+
+            raise Ros2TimeoutError(f"the robot's state is stamped at {stamp:.1f} s, a simulated clock, "
+                                   f"but nothing publishes /clock within {timeout:.1f} s (or run with "
+                                   "--wall-time). The base stays still.")
+        robot.spin(0.05)
+    return True
+
+
 def run(args) -> int:
     from anticipate.app.commands.sim_bridge import prepare_ros2
     from anticipate.config import load_config
@@ -191,6 +223,7 @@ def run(args) -> int:
     from anticipate.app.runner import MissionRunner
     from anticipate.app.tree_reload import TreeReloader
     from anticipate.robot.ros2.backend import Ros2Robot, Ros2TimeoutError
+    from anticipate.robot.ros2.preflight import format_findings, raise_if_missing
     from anticipate.robot.ros2.snapshot_stream import SnapshotStreams
     from anticipate.sim.ros2.camera_feed import SEGMENTATION_TOPIC, SimCameraFeed
     from anticipate.sim.ros2.ground_truth import GROUND_TRUTH_TOPIC, parse_ground_truth
@@ -214,7 +247,7 @@ def run(args) -> int:
         snapshots = robot.node.create_publisher(String, "~/tree_snapshot", 10)
         print(f"run: waiting for the robot's state on ROS domain {domain}", flush=True)
         robot.require_state(args.state_timeout)
-        sim_time = args.use_sim_time or (not args.wall_time and robot.node.count_publishers("/clock") > 0)
+        sim_time = args.use_sim_time or (not args.wall_time and _simulated_clock(robot, args.state_timeout))
         if sim_time:  # stamps and timeouts in simulated time: a slow simulator stays consistent
             robot.node.set_parameters([Parameter("use_sim_time", Parameter.Type.BOOL, True)])
             robot.require_state(args.state_timeout)
@@ -233,6 +266,16 @@ def run(args) -> int:
                                        "simulated clock (/clock): is the simulator paused? "
                                        "The base stays still.")
             print("run: following the simulated clock on /clock", flush=True)
+        findings = robot.preflight(optional=[GROUND_TRUTH_TOPIC], sim_time=sim_time,
+                                   timeout=args.preflight_timeout)
+        if args.preflight:
+            print(format_findings(findings), flush=True)
+            failing = sum(f.failing for f in findings)
+            print(f"run: preflight: {len(findings) - failing} of {len(findings)} served"
+                  + (f", {failing} required missing" if failing else ": ready") + "; nothing moved",
+                  flush=True)
+            return 2 if failing else 0
+        raise_if_missing(findings)
         if robot.node.count_publishers(SEGMENTATION_TOPIC) > 0:
             SimCameraFeed(robot)  # a simulator: its segmentation plays the onboard detector
         if len(layout) and not _wait_for_objects(robot, args.scene_timeout):

@@ -2,9 +2,11 @@
 network would, so that ``anticipate run --backend ros2`` can be tried without a robot.
 
 The PyBullet lab of ``--scenario`` publishes joint states, odometry, the ``map`` pose, the laser,
-the head camera (rate-limited), the static map and the sensor network's scene model; it executes
-base commands, ``goal_pose`` (with the lab's cost-map navigator, fed by the laser and the
-backend's virtual obstacle cloud), arm / head / gripper trajectories and the compliance service.
+the head camera (rate-limited), the static map and the sensor network's scene model; it serves
+Nav2's ``NavigateToPose`` action (and ``goal_pose``) with the lab's cost-map navigator, fed by the
+laser and the backend's virtual obstacle cloud, ros2_control's ``FollowJointTrajectory`` action
+of every controller (and their ``joint_trajectory`` topics) on the simulated joints, base commands
+(stopped after ``controllers.cmd_vel_timeout`` without one) and the compliance service.
 ``/sim/ground_truth`` (JSON) is for the report's metrics only. The simulation is paced to
 ``--rtf-limit`` times real time (at most: on a loaded machine it may be slower) and ``/clock``
 carries the simulated time, which stamps every message; ``anticipate run`` follows ``/clock``
@@ -59,6 +61,11 @@ def add_parser(subparsers, name: str = "sim-bridge") -> argparse.ArgumentParser:
                         "tick that 'anticipate run' published, waiting for the first one too (as "
                         "in process, where the world waits for each tick); a real robot does not "
                         "wait")
+    p.add_argument("--lockstep-start", type=float, default=None, metavar="SECONDS",
+                   help="with --lockstep: run to this simulated instant (publishing nothing of the "
+                        "robot before it), then hold there until the robot's first tick, so the "
+                        "mission starts at that instant (default: held at the start; a waiting "
+                        "robot's snapshots advance it)")
     p.add_argument("--no-cocarrier", action="store_true", help="leave the co-carrier person idle")
     p.add_argument("--gui", action="store_true", help="open the PyBullet GUI")
     p.set_defaults(func=run)
@@ -114,6 +121,10 @@ def run(args) -> int:
         check_number(args.seed, 0, MAX_SEED, where="--seed")
     if args.duration is not None:
         check_number(args.duration, 0.0, TIME_LIMIT_RANGE[1], where="--duration", unit="s")
+    if args.lockstep_start is not None:
+        if not args.lockstep:
+            raise UserError("--lockstep-start needs --lockstep")
+        check_number(args.lockstep_start, 0.0, TIME_LIMIT_RANGE[1], where="--lockstep-start", unit="s")
     domain = prepare_ros2(args.domain_id)
     from anticipate.sim.lab import build_lab
     from anticipate.sim.ros2.bridge import SimBridge
@@ -131,6 +142,7 @@ def run(args) -> int:
                            sim_clock=not args.wall_clock, camera_rate=args.camera_rate,
                            report_every=args.report_every,
                            lockstep_topic=LOCKSTEP_TOPIC if args.lockstep else None,
+                           lockstep_start=args.lockstep_start,
                            log=lambda line: print(line, flush=True))
     except Exception:
         lab.close()

@@ -14,13 +14,21 @@ Modules, one per ROS primitive or concept:
 - :mod:`.node_base`: a node's context and life cycle, throttled warnings;
 - :mod:`.state`: the robot state ``Ros2Robot`` subscribes to;
 - :mod:`.joint_goal`, :mod:`.navigation`, :mod:`.service_call`: the handles of long actions
-  (controller trajectories, Nav2 goals, service calls);
+  (controller trajectories, Nav2 goals, service calls); :mod:`.nav_action` and
+  :mod:`.nav_goal_pose`, Nav2's ``NavigateToPose`` action and its ``goal_pose`` topic;
+  :mod:`.trajectory_action`, one ``FollowJointTrajectory`` goal, and :mod:`.trajectory_sender`,
+  the backend's trajectory clients; :mod:`.controllers`, the joint trajectory controllers both
+  halves of the wire use (pure);
 - :mod:`.arm_motion`: arm motion requests as controller trajectories;
 - :mod:`.arm_kinematics`: the arm kinematics the backend needs;
 - :mod:`.backend`: ``Ros2Robot``, the robot interface over ROS 2;
 - :mod:`.sensor_network_node`: ``SensorNetworkNode``, the scene model's publisher;
 - :mod:`.tf_buffer`, :mod:`.tf_messages`: a TF buffer of frames with time interpolation (pure),
   and ``tf2_msgs/TFMessage`` into and out of it;
+- :mod:`.urdf_tree`: a URDF's frames and forward kinematics (pure);
+- :mod:`.robot_frames`: TF and the robot description as a node sees them (the camera pose);
+- :mod:`.tf_broadcast`, :mod:`.robot_state_publisher`: publishing TF, and a URDF's frames on it;
+- :mod:`.initial_pose_relay`: the sensor network's robot estimate to AMCL when AMCL is lost;
 - :mod:`.interfaces`: the interface files whose type support ``make venv`` generates.
 
 The simulator's side of the wire (the robot-side node, the bridge) lives in

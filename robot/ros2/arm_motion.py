@@ -1,11 +1,13 @@
 """Arm motion requests of :class:`~anticipate.robot.ros2.backend.Ros2Robot` as controller
 trajectories.
 
-Published (reliable QoS, out): ``trajectory_msgs/JointTrajectory`` on
-``topics.arm_trajectory[arm]``, one per controller involved, with a zero header stamp ("start
-now"). The motion's handle is a :class:`~anticipate.robot.ros2.joint_goal.JointGoalHandle`; a
-request refused before anything is sent is a :class:`~anticipate.robot.interface.FinishedHandle`
-(``FAILED`` ``bad_target`` / ``ik_unreachable``, or ``SUCCEEDED`` when there is nothing to do).
+Sent (out), one trajectory per arm controller involved with a zero header stamp ("start now"):
+a ``control_msgs/FollowJointTrajectory`` goal on ``controllers.arm[arm]`` (the default), or a
+``trajectory_msgs/JointTrajectory`` on ``topics.arm_trajectory[arm]`` (reliable QoS) with
+``controllers.interface: topic``. The motion's handle is a
+:class:`~anticipate.robot.ros2.joint_goal.JointGoalHandle`; a request refused before anything is
+sent is a :class:`~anticipate.robot.interface.FinishedHandle` (``FAILED`` ``bad_target`` /
+``ik_unreachable``, or ``SUCCEEDED`` when there is nothing to do).
 
 - **Joint motions** are planned jerk-limited and synchronised over all arms by
   :class:`anticipate.control.trajectory.JointTrajectory` (ruckig; limits ``grasp.max_joint_*``;
@@ -31,7 +33,9 @@ import numpy as np
 
 from anticipate.robot.interface import ActionHandle, ActionState, ActionStatus, FinishedHandle
 from anticipate.robot.ros2.arm_kinematics import PerArmKinematics
+from anticipate.robot.ros2.controllers import arm_controller
 from anticipate.robot.ros2.joint_goal import JointGoalHandle
+from anticipate.robot.ros2.trajectory_action import TrajectoryGoal
 
 if TYPE_CHECKING:  # the backend calls these functions: a circular import otherwise
     from anticipate.robot.ros2.backend import Ros2Robot
@@ -65,20 +69,24 @@ def move_duration(robot: Ros2Robot, targets: dict[str, float], duration: float |
     return max(minimum, delta / robot.ros.behaviour.default_joint_speed)
 
 
-def send_sampled(robot: Ros2Robot, plan: SampledMotion, groups: list[tuple[str, list[str]]]) -> None:
+def send_sampled(robot: Ros2Robot, plan: SampledMotion,
+                 groups: list[tuple[str, list[str]]]) -> list[TrajectoryGoal]:
     """Samples ``plan`` every ``behaviour.trajectory_sample_period`` and sends one trajectory per
-    ``(controller topic, joint names)`` of ``groups``; the last point has zero velocity."""
+    ``(controller key, joint names)`` of ``groups``; the last point has zero velocity. Returns
+    the action goals (none over topics)."""
     period = robot.ros.behaviour.trajectory_sample_period
     duration = max(float(plan.duration), 1e-3)
     times = np.append(np.arange(period, duration, period), duration)
     samples = [plan.sample(t) for t in times]
     index = {n: i for i, n in enumerate(plan.joint_names)}
-    for topic, names in groups:
+    goals = []
+    for controller, names in groups:
         cols = [index[n] for n in names]
         q = [[float(s[0][c]) for c in cols] for s in samples]
         qd = [[float(s[1][c]) if len(s[1]) else 0.0 for c in cols] for s in samples]
         qd[-1] = [0.0] * len(cols)
-        robot._send_trajectory(topic, names, q, times.tolist(), qd)
+        goals.append(robot._send_trajectory(controller, names, q, times.tolist(), qd))
+    return [g for g in goals if g is not None]
 
 
 def joint_motion(robot: Ros2Robot, targets: Mapping[str, Sequence[float]],
@@ -97,7 +105,7 @@ def joint_motion(robot: Ros2Robot, targets: Mapping[str, Sequence[float]],
                 ActionState.FAILED, 0.0, f"arm {arm}: need {len(names)} finite positions",
                 failure="bad_target"))
         goals.update(zip(names, q.tolist(), strict=False))
-        sends.append((robot.ros.topics.arm_trajectory[arm], names, q.tolist()))
+        sends.append((arm_controller(arm), names, q.tolist()))
     if not sends:
         return FinishedHandle(ActionStatus(ActionState.SUCCEEDED, 1.0, "nothing to move"))
     groups = [(t, n) for t, n, _ in sends]
@@ -114,14 +122,15 @@ def joint_motion(robot: Ros2Robot, targets: Mapping[str, Sequence[float]],
         except (ImportError, ValueError) as exc:
             robot._warn("ruckig", f"no jerk-limited plan ({exc}): controller interpolation")
             plan = None
+    sent: list[TrajectoryGoal | None]
     if plan is not None:
-        send_sampled(robot, plan, groups)
+        sent = list(send_sampled(robot, plan, groups))
         dur = float(plan.duration)
     else:
         dur = move_duration(robot, goals, duration)
-        for topic, names, q_list in sends:
-            robot._send_trajectory(topic, names, [q_list], [dur])
-    return JointGoalHandle(robot, groups, goals, dur, what="arm motion")
+        sent = [robot._send_trajectory(c, names, [q_list], [dur]) for c, names, q_list in sends]
+    return JointGoalHandle(robot, groups, goals, dur, goals=[g for g in sent if g is not None],
+                           what="arm motion")
 
 
 def cartesian_motion(robot: Ros2Robot, paths: Mapping[str, Sequence[np.ndarray]],
@@ -165,13 +174,14 @@ def cartesian_motion(robot: Ros2Robot, paths: Mapping[str, Sequence[np.ndarray]]
         return FinishedHandle(ActionStatus(ActionState.SUCCEEDED, 1.0, "empty path"))
     total = max(p[3][-1] for p in plans)
     goals: dict[str, float] = {}
+    sent = []
     for arm, names, waypoints, times in plans:
         scale = total / times[-1]  # all arms finish together
-        robot._send_trajectory(robot.ros.topics.arm_trajectory[arm], names, waypoints,
-                               [tt * scale for tt in times])
+        sent.append(robot._send_trajectory(arm_controller(arm), names, waypoints,
+                                           [tt * scale for tt in times]))
         goals.update(zip(names, waypoints[-1], strict=False))
-    return JointGoalHandle(robot, [(robot.ros.topics.arm_trajectory[a], n) for a, n, _, _ in plans],
-                           goals, total, what="Cartesian path")
+    return JointGoalHandle(robot, [(arm_controller(a), n) for a, n, _, _ in plans], goals, total,
+                           goals=[g for g in sent if g is not None], what="Cartesian path")
 
 
 def _cartesian_with_control(robot: Ros2Robot, kinematics: PerArmKinematics,
@@ -205,9 +215,10 @@ def _cartesian_with_control(robot: Ros2Robot, kinematics: PerArmKinematics,
                                            failure=path.failure or "ik_unreachable"))
     if list(path.joint_names) != [n for a in path.arms for n in arm_joints[a]]:
         return None  # the solver's joint names differ from the robot's: use the simple path
-    groups = [(robot.ros.topics.arm_trajectory[a], list(arm_joints[a])) for a in path.arms]
+    groups = [(arm_controller(a), list(arm_joints[a])) for a in path.arms]
     if path.duration <= 0:
         return FinishedHandle(ActionStatus(ActionState.SUCCEEDED, 1.0, "already there"))
-    send_sampled(robot, path, groups)
+    sent = send_sampled(robot, path, groups)
     goals = {n: float(q) for a in path.arms for n, q in zip(arm_joints[a], path.final[a], strict=False)}
-    return JointGoalHandle(robot, groups, goals, float(path.duration), what="Cartesian path")
+    return JointGoalHandle(robot, groups, goals, float(path.duration), goals=sent,
+                           what="Cartesian path")

@@ -6,19 +6,26 @@ One rclpy context, one node, one ``SingleThreadedExecutor``. Callbacks run in :m
 Subscribed: the robot's state (joint states, odometry, the ``map`` pose, the scene model, the head
 camera, the laser, the static map, the touchscreen), see :mod:`~anticipate.robot.ros2.state`.
 
-Published and called, all outbound (names from
-:class:`~anticipate.robot.ros2.config.TopicNames`; reliable QoS, :mod:`~anticipate.robot.ros2.qos`):
+Published, called and sent, all outbound (names from
+:class:`~anticipate.robot.ros2.config.TopicNames`, ``NavigationConfig`` and ``ControllerConfig``;
+reliable QoS, :mod:`~anticipate.robot.ros2.qos`; actions with rclpy's default action QoS):
 
 - ``cmd_vel`` (``geometry_msgs/TwistStamped``, or ``Twist`` with ``cmd_vel_stamped: false``):
   every :meth:`~Ros2Robot.set_base_velocity`, clipped, and again at ``behaviour.command_rate``
   while a command is active;
-- ``goal_pose`` (``geometry_msgs/PoseStamped`` in ``map``): Nav2 goals, see
-  :mod:`~anticipate.robot.ros2.navigation`;
+- Nav2 goals: the action ``navigation.action`` (``nav2_msgs/NavigateToPose``, client), or with
+  ``navigation.interface: goal_pose`` the topic ``goal_pose`` (``geometry_msgs/PoseStamped`` in
+  ``map``), see :mod:`~anticipate.robot.ros2.navigation`;
 - ``virtual_cloud`` (``sensor_msgs/PointCloud2`` in ``base_link``): Alg. 1's cloud at
   ``alg1.publish_rate``, empty once ``behaviour.virtual_cloud_stale`` old;
-- ``arm_trajectory[arm]``, ``head_trajectory``, ``gripper_trajectory[arm]``
-  (``trajectory_msgs/JointTrajectory``): see :mod:`~anticipate.robot.ros2.arm_motion`,
-  :mod:`~anticipate.robot.ros2.grippers` and :mod:`~anticipate.robot.ros2.joint_goal`;
+- arm, head and gripper trajectories: the actions ``controllers.arm[arm]``,
+  ``controllers.head``, ``controllers.gripper[arm]`` (``control_msgs/FollowJointTrajectory``,
+  one client per controller), or with ``controllers.interface: topic`` the topics
+  ``arm_trajectory[arm]``, ``head_trajectory``, ``gripper_trajectory[arm]``
+  (``trajectory_msgs/JointTrajectory``): see :mod:`~anticipate.robot.ros2.trajectory_sender`,
+  :mod:`~anticipate.robot.ros2.arm_motion`, :mod:`~anticipate.robot.ros2.grippers` and
+  :mod:`~anticipate.robot.ros2.joint_goal`. Only the interface the config selects is created (a
+  preflight then asks for exactly that);
 - ``compliance_payload`` (``std_msgs/Float64``), then the service ``compliance_service``
   (``std_srvs/SetBool``, called): see :mod:`~anticipate.robot.ros2.compliance`.
 
@@ -26,7 +33,8 @@ Safety: no fresh odometry (or no ``map`` pose at all) for ``safety.stale_state_t
 every published base command zero; a caller that stops commanding for
 ``safety.tick_stall_timeout`` gets the base stopped (a few zero commands, then ``cmd_vel`` is left
 to Nav2), and a navigation nobody polls for that long is stopped; malformed or wrong-frame
-messages are dropped with a throttled warning and counted in :attr:`Ros2Robot.dropped`.
+messages are dropped with a throttled warning and counted in :attr:`Ros2Robot.dropped`;
+:meth:`Ros2Robot.close` cancels the navigation and the trajectory goals still running.
 """
 
 from __future__ import annotations
@@ -34,16 +42,19 @@ from __future__ import annotations
 import math
 import threading
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 import rclpy
+from control_msgs.action import FollowJointTrajectory
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from nav2_msgs.action import NavigateToPose
 from numpy.typing import ArrayLike
+from rclpy.action import ActionClient
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.task import Future
 from sensor_msgs.msg import PointCloud2
-from trajectory_msgs.msg import JointTrajectory
 
 from anticipate.config import Config
 from anticipate.errors import UserError
@@ -66,11 +77,16 @@ from anticipate.robot.ros2.config import Ros2Config
 from anticipate.robot.ros2.grippers import Grippers
 from anticipate.robot.ros2.head import head_angles_for
 from anticipate.robot.ros2.joint_goal import JointGoalHandle
-from anticipate.robot.ros2.messages import make_joint_trajectory, make_pose_stamped, make_twist
+from anticipate.robot.ros2.messages import make_navigate_to_pose_goal, make_pose_stamped, make_twist
+from anticipate.robot.ros2.nav_action import NavigateToPoseNavigation
+from anticipate.robot.ros2.nav_goal_pose import GoalPoseNavigation
 from anticipate.robot.ros2.navigation import NavigationGoalHandle
 from anticipate.robot.ros2.node_base import ThrottledWarnings, init_context
+from anticipate.robot.ros2.preflight import Finding, check_graph
 from anticipate.robot.ros2.sensor_messages import xyz_to_cloud
 from anticipate.robot.ros2.state import StateSubscriptions
+from anticipate.robot.ros2.trajectory_action import TrajectoryGoal
+from anticipate.robot.ros2.trajectory_sender import TrajectorySender
 from anticipate.scene import SceneModel, StaticMap
 
 __all__ = ["Ros2TimeoutError", "Ros2Robot"]
@@ -148,11 +164,15 @@ class Ros2Robot(RobotInterface):
         reliable = qos.reliable(self.ros.qos.depth)
         cmd_type = TwistStamped if t.cmd_vel_stamped else Twist
         self._cmd_pub = node.create_publisher(cmd_type, t.cmd_vel, reliable)
-        self._goal_pub = node.create_publisher(PoseStamped, t.goal_pose, reliable)
+        self._goal_pub = None
+        self._nav_client: ActionClient | None = None
+        if self.ros.navigation.interface == "goal_pose":
+            self._goal_pub = node.create_publisher(PoseStamped, t.goal_pose, reliable)
+        else:
+            self._nav_client = ActionClient(node, NavigateToPose, self.ros.navigation.action)
         self._cloud_pub = node.create_publisher(PointCloud2, t.virtual_cloud, reliable)
-        self._traj_pubs: dict[str, Any] = {}
-        for topic in [*t.arm_trajectory.values(), t.head_trajectory, *t.gripper_trajectory.values()]:
-            self._traj_pubs[topic] = node.create_publisher(JointTrajectory, topic, reliable)
+        self.trajectories = TrajectorySender(node, self.ros, self._lock, self.now)
+        """The controllers' trajectory action clients (or topics)."""
         self.compliance = ComplianceSwitch(node, self.ros, self._lock, self._warn, self.now)
         """The arms' compliance service and payload topic."""
         node.create_timer(1.0 / self.ros.behaviour.command_rate, self._on_command_timer)
@@ -205,20 +225,24 @@ class Ros2Robot(RobotInterface):
         msg = make_twist(cmd, self.ros.topics.cmd_vel_stamped, self.ros.frames.base, self.now())
         self._cmd_pub.publish(msg)
 
-    def _publish_goal(self, goal: np.ndarray) -> None:
-        self._goal_pub.publish(make_pose_stamped(goal, self.ros.frames.map, self.now()))
+    def _publish_goal(self, goal: np.ndarray, on_feedback: Callable[[Any], None] | None = None
+                      ) -> Future | None:
+        """Sends the Nav2 goal ``goal`` in ``map``: a ``NavigateToPose`` goal (returns the goal
+        response's future; ``on_feedback`` gets its feedback messages) or a ``goal_pose``
+        message (returns None)."""
+        if self._nav_client is None:
+            assert self._goal_pub is not None  # created for the goal_pose interface
+            self._goal_pub.publish(make_pose_stamped(goal, self.ros.frames.map, self.now()))
+            return None
+        msg = make_navigate_to_pose_goal(goal, self.ros.frames.map, self.now(),
+                                         self.ros.navigation.behavior_tree)
+        return self._nav_client.send_goal_async(msg, feedback_callback=on_feedback)
 
-    def _stop_navigation(self) -> None:
-        """Nav2 has no cancel topic: send the current pose as the goal, and a zero command."""
-        pose = self.subscriptions.map_pose()
-        if pose is not None:
-            self._publish_goal(pose)
-        self._publish_cmd(np.zeros(3))
-
-    def _send_trajectory(self, topic: str, names: list[str], waypoints: list[list[float]],
-                         times: list[float], velocities: list[list[float]] | None = None) -> None:
-        self._traj_pubs[topic].publish(make_joint_trajectory(names, waypoints, times,
-                                                             velocities=velocities))
+    def _send_trajectory(self, controller: str, names: list[str], waypoints: list[list[float]],
+                         times: list[float], velocities: list[list[float]] | None = None
+                         ) -> TrajectoryGoal | None:
+        """See :meth:`TrajectorySender.send <anticipate.robot.ros2.trajectory_sender.TrajectorySender.send>`."""
+        return self.trajectories.send(controller, names, waypoints, times, velocities)
 
     # ---- clock --------------------------------------------------------------------------
     def now(self) -> float:
@@ -245,6 +269,34 @@ class Ros2Robot(RobotInterface):
             self.executor.spin()
         except ExternalShutdownException:
             pass
+
+    def preflight(self, *, optional: Iterable[str] = (), sim_time: bool = False,
+                  timeout: float = 5.0) -> list[Finding]:
+        """Checks that the robot's graph serves everything this backend subscribes, commands and
+        calls (:func:`anticipate.robot.ros2.preflight.check_graph`), moving nothing.
+
+        Required: every state topic, ``cmd_vel``, the virtual cloud (Nav2's cost map reads it),
+        the compliance service and payload, the NavigateToPose action (or the ``goal_pose``
+        topic) and every controller's FollowJointTrajectory action (or trajectory topic), the
+        ``base_link`` and camera frames in TF, and ``/clock`` with ``sim_time``. Optional: the
+        robot description (the camera pose falls back on it only where TF lacks the camera), the
+        touchscreen (the baseline's) and the names in ``optional``.
+        """
+        t = self.ros.topics
+        actions: dict[str, tuple[Any, ActionClient]] = {}
+        if self._nav_client is not None:
+            actions[self.ros.navigation.action] = (NavigateToPose, self._nav_client)
+        for key, client in self.trajectories.clients.items():
+            actions[self.trajectories.controllers[key].action] = (FollowJointTrajectory, client)
+        commands = [t.cmd_vel, t.virtual_cloud, t.compliance_payload,
+                    *(pub.topic_name for pub in self.trajectories.publishers.values())]
+        if self._goal_pub is not None:
+            commands.append(self._goal_pub.topic_name)
+        return check_graph(self.node, actions=actions,
+                           optional=[t.robot_description, t.touchscreen, *optional],
+                           commands=commands, frames=[self.ros.frames.base, self.ros.frames.camera],
+                           known_frames=self.subscriptions.frames.frames, sim_time=sim_time,
+                           spin=self.spin, timeout=timeout)
 
     def wait_for_state(self, timeout: float | None = None) -> bool:
         """Spins until odometry, joint states and the map pose have arrived; False on timeout."""
@@ -303,8 +355,7 @@ class Ros2Robot(RobotInterface):
             self._cmd_active = True
             self._zero_repeats = 0
             if self._nav is not None and not self._nav.done:
-                self._nav.supersede()  # a direct command takes the base from Nav2's goal
-                self._stop_navigation()
+                self._nav.supersede(stop=True)  # a direct command takes the base from Nav2's goal
             sent = self._safe_command(cmd)
         self._publish_cmd(sent)
         return sent.copy()
@@ -322,9 +373,10 @@ class Ros2Robot(RobotInterface):
                                                failure="stale_state"))
         with self._lock:
             if self._nav is not None:
-                self._nav.supersede()
+                self._nav.supersede()  # the new goal preempts it in Nav2
             self._cmd_active = False  # leave cmd_vel to Nav2
-            self._nav = NavigationGoalHandle(
+            transport = GoalPoseNavigation if self._nav_client is None else NavigateToPoseNavigation
+            self._nav = transport(
                 self, target[:3], self.config.nav.goal_tolerance if tolerance is None else tolerance,
                 self.config.nav.goal_yaw_tolerance if yaw_tolerance is None else yaw_tolerance)
             return self._nav
@@ -402,9 +454,9 @@ class Ros2Robot(RobotInterface):
         names = list(self.ros.joints.head)
         goals = {names[0]: pan, names[1]: tilt}
         dur = move_duration(self, goals, None, minimum=0.3)
-        self._send_trajectory(self.ros.topics.head_trajectory, names, [[pan, tilt]], [dur])
-        return JointGoalHandle(self, [(self.ros.topics.head_trajectory, names)], goals, dur,
-                               what="head")
+        sent = self._send_trajectory("head", names, [[pan, tilt]], [dur])
+        return JointGoalHandle(self, [("head", names)], goals, dur,
+                               goals=[] if sent is None else [sent], what="head")
 
     def rgbd(self) -> RGBDFrame | None:
         frame = self.subscriptions.rgbd()
@@ -425,13 +477,18 @@ class Ros2Robot(RobotInterface):
 
     # ---- life cycle ---------------------------------------------------------------------
     def close(self) -> None:
-        """Stops the base if we were commanding it, destroys the node, shuts the context down."""
+        """Stops the base if we were commanding it, cancels the navigation and the trajectory
+        goals still running, destroys the node, shuts the context down."""
         if self._closed:
             return
         self._closed = True
         try:
             if self._cmd_active:
                 self._publish_cmd(np.zeros(3))
+            with self._lock:
+                if self._nav is not None:
+                    self._nav.cancel()
+            self.trajectories.cancel_all()
         except Exception:  # the context may already be gone; closing must not raise
             pass
         self.executor.shutdown(timeout_sec=1.0)

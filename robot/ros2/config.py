@@ -1,7 +1,8 @@
 """ROS 2 wiring of the robot: topic names, frames, QoS, message variants, joint names.
 
 The defaults are those of a PAL TIAGo++ running ROS 2 Jazzy with Nav2 (``ros2_control``
-controllers, AMCL, the ``goal_pose`` topic of Nav2's BT navigator). A YAML file mirrors the
+controllers and their ``FollowJointTrajectory`` actions, AMCL, the BT navigator's
+``NavigateToPose`` action). A YAML file mirrors the
 dataclass tree (see ``ros2_defaults.yaml`` next to this module, which holds the same values) and
 overrides any of them::
 
@@ -32,6 +33,9 @@ __all__ = [
     "JointNames",
     "HeadGeometry",
     "BehaviourConfig",
+    "RelayConfig",
+    "NavigationConfig",
+    "ControllerConfig",
     "Ros2Config",
     "load_ros2_config",
     "apply_ros2_overrides",
@@ -58,13 +62,14 @@ class TopicNames:
     map_pose: str = "/amcl_pose"
     """Localisation in ``map`` (``PoseWithCovarianceStamped``), e.g. from AMCL."""
     goal_pose: str = "/goal_pose"
-    """Nav2 BT navigator goal topic (``PoseStamped``)."""
+    """Nav2 BT navigator goal topic (``PoseStamped``), with ``navigation.interface: goal_pose``."""
     virtual_cloud: str = "/anticipate/virtual_obstacles"
     """Alg. 1 cloud for the Nav2 obstacle layer (``PointCloud2`` in ``base_link``)."""
     arm_trajectory: dict[str, str] = mapping_of({
         "left": "/arm_left_controller/joint_trajectory",
         "right": "/arm_right_controller/joint_trajectory",
     }, max_items=_MAX_ARMS)
+    """The controllers' ``JointTrajectory`` topics, with ``controllers.interface: topic``."""
     head_trajectory: str = "/head_controller/joint_trajectory"
     gripper_trajectory: dict[str, str] = mapping_of({
         "left": "/gripper_left_controller/joint_trajectory",
@@ -85,8 +90,14 @@ class TopicNames:
     """Scene model: object poses as ``PoseArray``."""
     objects_meta: str = "/sensor_network/objects_meta"
     """Scene model: ``std_msgs/String`` JSON sidecar of ``objects`` (ids, classes, sizes)."""
-    robot_estimate: str = "/initialpose"
-    """The sensor network's robot pose estimate (``PoseWithCovarianceStamped``, AMCL re-seed)."""
+    robot_estimate: str = "/sensor_network/robot_pose"
+    """The sensor network's robot pose estimate (``PoseWithCovarianceStamped`` in ``map``)."""
+    initial_pose: str = "/initialpose"
+    """AMCL's re-seed input (``PoseWithCovarianceStamped``): the relay's output (``relay``)."""
+    tf: str = "/tf"
+    tf_static: str = "/tf_static"
+    robot_description: str = "/robot_description"
+    """The URDF (``std_msgs/String``, latched), as ``robot_state_publisher`` serves it."""
     markers: str = "/sensor_network/markers"
     anticipated_goal: str = "/anticipate/anticipated_goal"
     touchscreen: str = "/touchscreen/input"
@@ -116,6 +127,9 @@ class QosConfig:
     """History depth of every queue."""
     map_transient_local: bool = True
     """``/map`` is latched by the map server (transient-local durability)."""
+    map_pose_transient_local: bool = True
+    """``map_pose`` is latched (AMCL publishes ``/amcl_pose`` transient local, and only after
+    the robot moved); false for a localisation that publishes it volatile."""
 
 
 @dataclass
@@ -126,6 +140,8 @@ class JointNames:
         arm: [f"arm_{arm}_{i}_joint" for i in range(1, 8)] for arm in ("left", "right")
     }, max_items=_MAX_ARMS, item=Rule(length=7, what="joint names"))
     """Per arm, its 7 joints from shoulder to wrist."""
+    torso: list[str] = sequence(["torso_lift_joint"], min_items=1, max_items=4, what="joint names")
+    """The torso lift's joints (the torso controller's)."""
     head: list[str] = sequence(["head_1_joint", "head_2_joint"], length=2, what="joint names (pan, tilt)")
     """Pan, tilt."""
     grippers: dict[str, list[str]] = mapping_of({
@@ -141,12 +157,11 @@ class JointNames:
 
 @dataclass
 class HeadGeometry:
-    """Approximate head kinematics for look-at and the camera pose (no tf on this side)."""
+    """Approximate head geometry for aiming ``look_at`` (the camera pose of a frame comes from
+    TF, see :mod:`~anticipate.robot.ros2.robot_frames`)."""
 
     pan_origin: list[float] = vector([0.18, 0.0, 1.25], -5.0, 5.0, length=3, what=_XYZ, unit="m")
     """Pan/tilt axes intersection in ``base_link`` (torso at mid height), m."""
-    camera_offset: list[float] = vector([0.07, 0.0, 0.10], -5.0, 5.0, length=3, what=_XYZ, unit="m")
-    """Camera optical centre relative to the pan/tilt point in the head frame, m."""
     tilt_sign: float = bounded(1.0, -1.0, 1.0)
     """+1 when a positive tilt joint angle looks up (TIAGo's ``head_2_joint``), -1 otherwise."""
     pan_limits: list[float] = vector([-1.24, 1.24], -2.0 * math.pi, 2.0 * math.pi, length=2, what=_RANGE,
@@ -166,7 +181,8 @@ class BehaviourConfig:
     joint_tolerance: float = bounded(0.02, 1e-4, 1.0)
     """A joint trajectory is done when every joint is within this of its target, rad or m."""
     trajectory_time_tolerance: float = bounded(1.0, 0.0, 60.0, unit="s")
-    """... or this long after the trajectory's duration, s (then SUCCEEDED with a message)."""
+    """... at the latest this long after the trajectory's duration (the goal's
+    ``goal_time_tolerance``), else it fails, s."""
     trajectory_sample_period: float = bounded(0.1, 0.001, 1.0, unit="s")
     """Jerk-limited arm motions are sent as points this far apart (positions + velocities), s."""
     default_joint_speed: float = bounded(0.6, 0.01, 10.0, unit="rad/s")
@@ -191,6 +207,8 @@ class BehaviourConfig:
     """Repeated warnings of one kind are printed at most this often, s."""
     rgbd_sync_tolerance: float = bounded(0.02, 0.0, 1.0, unit="s")
     """Colour and depth images whose stamps differ by more than this are not one RGB-D frame, s."""
+    tf_cache_time: float = bounded(10.0, 0.5, 600.0, unit="s")
+    """How long the TF buffer keeps each frame's transforms (tf2's default), s."""
     odom_history: float = bounded(3.0, 0.1, 60.0, unit="s")
     """Odometry kept to dead-reckon from the last map pose, s."""
     use_odom_as_map: bool = False
@@ -198,6 +216,79 @@ class BehaviourConfig:
     virtual_cloud_stale: float = bounded(1.0, 0.01, 60.0, unit="s")
     """The virtual cloud goes empty when ``publish_virtual_obstacles`` was not called for this
     long, s (a stopped producer must not leave phantom obstacles, nor hide real ones)."""
+
+
+@dataclass
+class RelayConfig:
+    """The relay of the sensor network's robot estimate to AMCL's ``initial_pose``
+    (:mod:`~anticipate.robot.ros2.initial_pose_relay`, run by the sensor network node)."""
+
+    enabled: bool = True
+    """Run the relay (false: AMCL is never re-seeded from the sensor network)."""
+    distance: float = bounded(0.5, 0.01, 100.0, unit="m")
+    """Re-seed when the estimate and AMCL's pose of the same instant are farther apart, m."""
+    yaw: float = bounded(0.5, 0.01, math.pi, unit="rad")
+    """... or their headings differ by more than this, rad."""
+    consecutive: int = bounded(3, 1, 100)
+    """... for this many estimates in a row (one outlier of the estimate is not a lost AMCL)."""
+    min_interval: float = bounded(5.0, 0.0, 3600.0, unit="s")
+    """At most one re-seed per this many seconds (robot clock), s."""
+
+
+@dataclass
+class NavigationConfig:
+    """How ``navigate_to`` reaches Nav2 (:mod:`~anticipate.robot.ros2.navigation`)."""
+
+    interface: str = choice("action", ("action", "goal_pose"))
+    """``action``: a ``nav2_msgs/NavigateToPose`` goal on :attr:`action` (feedback, result,
+    cancel); ``goal_pose``: a ``PoseStamped`` on ``topics.goal_pose``, for stacks without the
+    action (arrival judged from the map pose)."""
+    action: str = "/navigate_to_pose"
+    """The BT navigator's ``NavigateToPose`` action."""
+    behavior_tree: str | None = None
+    """The goal's ``behavior_tree`` (None: the navigator's default tree)."""
+    server_timeout: float = bounded(5.0, 0.0, 600.0, unit="s")
+    """A goal fails with ``nav_unavailable`` when no action server is there for this long, s
+    (robot clock)."""
+    no_progress_timeout: float = bounded(60.0, 0.0, 3600.0, unit="s")
+    """An extra guard over the action: the distance remaining did not shrink by
+    ``behaviour.nav_min_progress`` for this long -> ``no_progress`` and the goal is cancelled
+    (0: none). Longer than Nav2's own recoveries, which come first, s."""
+
+
+@dataclass
+class ControllerConfig:
+    """The ``ros2_control`` controllers: the joint trajectory controllers'
+    ``control_msgs/FollowJointTrajectory`` actions and their tolerances, and the base
+    controller's command timeout."""
+
+    interface: str = choice("action", ("action", "topic"))
+    """``action``: trajectories as ``FollowJointTrajectory`` goals (results with error codes,
+    tolerances, cancel); ``topic``: ``JointTrajectory`` on ``topics.*_trajectory``, for stacks
+    without the action (arrival judged from the joint states)."""
+    arm: dict[str, str] = mapping_of({
+        "left": "/arm_left_controller/follow_joint_trajectory",
+        "right": "/arm_right_controller/follow_joint_trajectory",
+    }, max_items=_MAX_ARMS)
+    head: str = "/head_controller/follow_joint_trajectory"
+    torso: str = "/torso_controller/follow_joint_trajectory"
+    gripper: dict[str, str] = mapping_of({
+        "left": "/gripper_left_controller/follow_joint_trajectory",
+        "right": "/gripper_right_controller/follow_joint_trajectory",
+    }, max_items=_MAX_ARMS)
+    goal_tolerance: dict[str, float] = mapping_of({}, max_items=64, item=Rule(low=-1.0, high=10.0))
+    """Per joint name, the goal's position tolerance, rad or m (``control_msgs/JointTolerance``:
+    -1 erases the controller's default). Joints not listed: ``behaviour.joint_tolerance``
+    (fingers: ``behaviour.gripper_tolerance``)."""
+    path_tolerance: dict[str, float] = mapping_of({}, max_items=64, item=Rule(low=-1.0, high=10.0))
+    """Per joint name, the position tolerance during execution, rad or m. Joints not listed: 0,
+    the controller's own default."""
+    server_timeout: float = bounded(5.0, 0.0, 600.0, unit="s")
+    """A motion fails with ``controller_unavailable`` when a controller's action server is not
+    there for this long, s (robot clock)."""
+    cmd_vel_timeout: float = bounded(0.5, 0.01, 60.0, unit="s")
+    """The base controller stops the base when no ``cmd_vel`` arrived for this long, s (robot
+    clock; ros2_control's ``cmd_vel_timeout``). The robot side applies it (the sim bridge does)."""
 
 
 @dataclass
@@ -210,6 +301,9 @@ class Ros2Config:
     joints: JointNames = field(default_factory=JointNames)
     head: HeadGeometry = field(default_factory=HeadGeometry)
     behaviour: BehaviourConfig = field(default_factory=BehaviourConfig)
+    relay: RelayConfig = field(default_factory=RelayConfig)
+    navigation: NavigationConfig = field(default_factory=NavigationConfig)
+    controllers: ControllerConfig = field(default_factory=ControllerConfig)
     laser_origin: list[float] = vector([0.202, 0.0, 0.099], -5.0, 5.0, length=3, what=_XYZ, unit="m")
     """Laser scanner position in ``base_link`` (TIAGo base laser), m."""
 

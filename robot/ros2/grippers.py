@@ -1,10 +1,12 @@
 """The grippers of :class:`~anticipate.robot.ros2.backend.Ros2Robot`: open / close commands and
 grasp detection from the finger joints.
 
-Out (reliable QoS): one ``trajectory_msgs/JointTrajectory`` point on
-``topics.gripper_trajectory[arm]`` (fingers to ``joints.gripper_closed`` or ``gripper_open`` in
-``behaviour.gripper_duration``). In: the finger positions and speeds of ``joint_states`` (see
-:mod:`~anticipate.robot.ros2.state`).
+Out: one trajectory point per gripper (fingers to ``joints.gripper_closed`` or ``gripper_open`` in
+``behaviour.gripper_duration``), a ``control_msgs/FollowJointTrajectory`` goal on
+``controllers.gripper[arm]`` (goal tolerance ``behaviour.gripper_tolerance`` unless
+``controllers.goal_tolerance`` names the finger), or with ``controllers.interface: topic`` a
+``trajectory_msgs/JointTrajectory`` on ``topics.gripper_trajectory[arm]`` (reliable QoS). In: the
+finger positions and speeds of ``joint_states`` (see :mod:`~anticipate.robot.ros2.state`).
 
 The command's handle is a :class:`~anticipate.robot.ros2.joint_goal.JointGoalHandle` that also
 succeeds when the fingers stop (``stall_succeeds``), closing on an object or opening against
@@ -23,6 +25,7 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 from anticipate.robot.interface import ActionHandle, ActionState, ActionStatus, FinishedHandle
+from anticipate.robot.ros2.controllers import gripper_controller
 from anticipate.robot.ros2.joint_goal import JointGoalHandle
 
 if TYPE_CHECKING:  # the backend owns the grippers: a circular import otherwise
@@ -56,16 +59,16 @@ class Grippers:
                                                    failure="bad_target"))
             names = list(j.grippers[arm])
             goals.update({n: target for n in names})
-            sends.append((robot.ros.topics.gripper_trajectory[arm], names))
+            sends.append((gripper_controller(arm), names))
             with robot._lock:
                 self._closed_since[arm] = robot.now() if closed else None
                 self._holding[arm] = False
         dur = robot.ros.behaviour.gripper_duration
-        for topic, names in sends:
-            robot._send_trajectory(topic, names, [[target] * len(names)], [dur])
+        sent = [robot._send_trajectory(c, names, [[target] * len(names)], [dur]) for c, names in sends]
         # like a closing one, an opening gripper is done when its fingers stop (open, or against
         # whatever they rest on): the in-process backend judges both the same way
-        return JointGoalHandle(robot, sends, goals, dur, stall_succeeds=True,
+        return JointGoalHandle(robot, sends, goals, dur, goals=[g for g in sent if g is not None],
+                               stall_succeeds=True,
                                what="gripper " + ("close" if closed else "open"),
                                tolerance=robot.ros.behaviour.gripper_tolerance)
 

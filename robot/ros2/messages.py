@@ -1,5 +1,6 @@
 """Pure conversions between numpy and ROS 2 messages: time, headers, poses, twists, odometry,
-joint states and joint trajectories.
+joint states, joint trajectories, and the goals of Nav2's ``NavigateToPose`` and ros2_control's
+``FollowJointTrajectory`` actions.
 
 No node, no DDS: every function takes or returns message objects, so the backend, the
 simulator's bridge and the tests share one implementation. Parsers validate what they read and
@@ -15,7 +16,10 @@ from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
+from control_msgs.action import FollowJointTrajectory
+from control_msgs.msg import JointTolerance
 from geometry_msgs.msg import Point, Pose, PoseStamped, PoseWithCovarianceStamped, Quaternion, Twist, TwistStamped
+from nav2_msgs.action import NavigateToPose
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
@@ -45,6 +49,10 @@ __all__ = [
     "parse_joint_state",
     "make_joint_trajectory",
     "parse_joint_trajectory",
+    "duration_to_sec",
+    "make_navigate_to_pose_goal",
+    "make_follow_joint_trajectory_goal",
+    "parse_tolerances",
 ]
 
 
@@ -70,6 +78,11 @@ def sec_to_duration(t: float) -> Duration:
     """Float seconds (>= 0) to ``builtin_interfaces/Duration``."""
     stamp = sec_to_stamp(t)
     return Duration(sec=stamp.sec, nanosec=stamp.nanosec)
+
+
+def duration_to_sec(duration: Duration) -> float:
+    """``builtin_interfaces/Duration`` to float seconds."""
+    return float(duration.sec) + 1e-9 * float(duration.nanosec)
 
 
 def make_header(frame_id: str, stamp: float) -> Header:
@@ -271,5 +284,32 @@ def parse_joint_trajectory(msg: JointTrajectory) -> tuple[list[str], np.ndarray,
             raise MalformedMessage(f"JointTrajectory: point {i} has {len(p.positions)} positions "
                                    f"for {len(names)} joints")
         rows.append(require_finite(p.positions, f"JointTrajectory point {i}"))
-        times.append(p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec)
+        times.append(duration_to_sec(p.time_from_start))
     return names, np.array(rows), np.array(times)
+
+
+# ---- action goals -----------------------------------------------------------------------
+def make_navigate_to_pose_goal(pose2d: Sequence[float] | np.ndarray, frame_id: str, stamp: float,
+                               behavior_tree: str | None = None) -> NavigateToPose.Goal:
+    """A ``nav2_msgs/NavigateToPose`` goal to ``(x, y, theta)`` in ``frame_id`` (``behavior_tree``
+    None: the navigator's default tree)."""
+    return NavigateToPose.Goal(pose=make_pose_stamped(pose2d, frame_id, stamp),
+                               behavior_tree=behavior_tree or "")
+
+
+def make_follow_joint_trajectory_goal(trajectory: JointTrajectory, goal_tolerance: Mapping[str, float],
+                                      path_tolerance: Mapping[str, float],
+                                      goal_time_tolerance: float) -> FollowJointTrajectory.Goal:
+    """A ``control_msgs/FollowJointTrajectory`` goal: ``trajectory`` with a position tolerance per
+    joint at the goal and along the path (``JointTolerance`` semantics: 0 is the controller's
+    default, -1 erases it) and the time the goal may be reached after the trajectory's end, s."""
+    return FollowJointTrajectory.Goal(
+        trajectory=trajectory,
+        goal_tolerance=[JointTolerance(name=n, position=float(v)) for n, v in goal_tolerance.items()],
+        path_tolerance=[JointTolerance(name=n, position=float(v)) for n, v in path_tolerance.items()],
+        goal_time_tolerance=sec_to_duration(goal_time_tolerance))
+
+
+def parse_tolerances(tolerances: Sequence[JointTolerance]) -> dict[str, float]:
+    """The position tolerance of each named joint of a ``JointTolerance[]`` (NaN entries dropped)."""
+    return {t.name: float(t.position) for t in tolerances if math.isfinite(t.position)}

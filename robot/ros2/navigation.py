@@ -1,32 +1,32 @@
-"""The handle of a Nav2 navigation sent on the BT navigator's ``goal_pose`` topic.
+"""The handle of a Nav2 navigation: what both ways of reaching Nav2 share.
 
-Topics (published by :class:`~anticipate.robot.ros2.backend.Ros2Robot`, reliable QoS, out):
+``navigation.interface`` picks the transport (one module each):
+:mod:`~anticipate.robot.ros2.nav_action` (``action``, the default: ``nav2_msgs/NavigateToPose``
+with feedback and a result) and :mod:`~anticipate.robot.ros2.nav_goal_pose` (``goal_pose``: a
+``PoseStamped`` topic, for stacks without the action). The transports' topics and actions are
+listed there. This module holds what they share:
 
-- ``topics.goal_pose`` (``geometry_msgs/PoseStamped`` in ``map``): the goal, again whenever
-  :meth:`NavigationGoalHandle.update_goal` moves it, and the current pose to stop (Nav2 has no
-  cancel topic);
-- ``topics.cmd_vel`` (``geometry_msgs/TwistStamped`` or ``Twist``): one zero twist on a stop.
+- the goal (``(x, y, theta)`` in ``map``) and :meth:`NavigationGoalHandle.update_goal`, which
+  re-sends only a goal that moved at least ``behaviour.goal_update_threshold``;
+- the guards, the same for both transports:
 
-Without ``nav2_msgs`` there is no action feedback: the handle judges from the ``map`` pose of
-:mod:`~anticipate.robot.ros2.state`. Statuses:
-
-- ``RUNNING``: on the way; ``progress`` is the fraction of the start distance covered;
-- ``SUCCEEDED``: within ``tolerance`` (m) and ``yaw_tolerance`` (rad) of the goal;
-- ``FAILED`` ``stale_state``: no fresh ``map`` pose (``safety.stale_state_timeout``); Nav2 is
-  stopped;
-- ``FAILED`` ``no_progress``: the distance did not shrink by ``behaviour.nav_min_progress`` (nor,
-  within the tolerance, the yaw error by 0.05 rad) for ``nav.progress_timeout``; Nav2 is stopped;
-- ``FAILED`` ``tick_stall``: nobody polled the handle for ``safety.tick_stall_timeout`` (the
-  backend's command timer finds that); Nav2 is stopped;
+  - ``FAILED`` ``stale_state``: no fresh ``map`` pose (``safety.stale_state_timeout``); Nav2 is
+    stopped;
+  - ``FAILED`` ``tick_stall``: nobody polled the handle for ``safety.tick_stall_timeout`` (the
+    backend's command timer finds that); Nav2 is stopped;
+  - ``FAILED`` ``no_progress``: the distance to go did not shrink by
+    ``behaviour.nav_min_progress`` (nor, within the tolerance, the yaw error by 0.05 rad) for the
+    transport's timeout; Nav2 is stopped;
 - ``CANCELLED``: :meth:`~NavigationGoalHandle.cancel` (Nav2 stopped), or superseded by a new
-  goal or a direct base command (Nav2 left to the newer command).
+  goal or a direct base command.
 
-The backend's command timer polls a running navigation between ticks too, so a stale state or
-a lack of progress stops Nav2 even while the tree is busy.
+The backend's command timer polls a running navigation between ticks too, so a stale state or a
+lack of progress stops Nav2 even while the tree is busy.
 """
 
 from __future__ import annotations
 
+import abc
 import math
 from typing import TYPE_CHECKING
 
@@ -42,8 +42,8 @@ if TYPE_CHECKING:  # the backend creates these handles: a circular import otherw
 __all__ = ["NavigationGoalHandle"]
 
 
-class NavigationGoalHandle(NavigationHandle):
-    """A Nav2 goal sent on ``goal_pose``; arrival and progress are judged from the map pose.
+class NavigationGoalHandle(NavigationHandle, abc.ABC):
+    """A Nav2 goal; a transport sends it, stops it and tells how it goes.
 
     Args:
         robot: The backend that sends the goal.
@@ -65,6 +65,20 @@ class NavigationGoalHandle(NavigationHandle):
         self._last_progress = -math.inf
         self.update_goal(goal)
 
+    # ---- the transport's part --------------------------------------------------------------
+    @abc.abstractmethod
+    def _send(self, goal: np.ndarray) -> None:
+        """Sends ``goal`` to Nav2 (a new one, or a moved one)."""
+
+    @abc.abstractmethod
+    def _stop(self) -> None:
+        """Stops Nav2 (this navigation ended early)."""
+
+    @abc.abstractmethod
+    def _poll_transport(self, now: float, pose: np.ndarray) -> ActionStatus:
+        """The status from the transport, at ``now`` with the fresh ``map`` pose ``pose``."""
+
+    # ---- shared -----------------------------------------------------------------------------
     @property
     def goal(self) -> np.ndarray:
         """The current goal ``(x, y, theta)`` in ``map``."""
@@ -76,7 +90,7 @@ class NavigationGoalHandle(NavigationHandle):
         return self._final is None
 
     def update_goal(self, goal: ArrayLike) -> None:
-        """Moves the goal of the running navigation (re-published to Nav2).
+        """Moves the goal of the running navigation (re-sent to Nav2).
 
         A goal that moved less than ``behaviour.goal_update_threshold`` (m, or rad of yaw) is
         kept: Alg. 2 re-evaluates the goal every tick, and re-sending it at the tick rate would
@@ -91,13 +105,18 @@ class NavigationGoalHandle(NavigationHandle):
                 and abs(wrap_angle(new[2] - self._goal[2])) < threshold:
             return
         self._goal = new.copy()
-        robot._publish_goal(self._goal)
+        self._send(self._goal)
         pose = robot.subscriptions.map_pose()
-        self._start_dist = float(np.hypot(*(self._goal[:2] - pose[:2]))) if pose is not None \
-            else float("inf")
-        self._best = self._start_dist
-        self._best_yaw = abs(wrap_angle(self._goal[2] - pose[2])) if pose is not None else math.pi
-        self._last_progress = robot.now()
+        self.restart_progress(float(np.hypot(*(self._goal[:2] - pose[:2]))) if pose is not None
+                              else float("inf"), pose)
+
+    def restart_progress(self, distance: float, pose: np.ndarray | None = None) -> None:
+        """Measures progress afresh from ``distance`` to go (a new goal, the first feedback)."""
+        self._start_dist = distance
+        self._best = distance
+        if pose is not None:
+            self._best_yaw = abs(wrap_angle(self._goal[2] - pose[2]))
+        self._last_progress = self._robot.now()
 
     def status(self) -> ActionStatus:
         self._robot._touch()
@@ -108,46 +127,57 @@ class NavigationGoalHandle(NavigationHandle):
         if self._final is not None:
             return self._final
         robot = self._robot
-        now = robot.now()
         pose = robot.subscriptions.map_pose()
         if pose is None or robot.subscriptions.is_stale():
             return self.finish(ActionStatus(ActionState.FAILED, 0.0,
                                             "no fresh robot pose: navigation stopped",
                                             failure="stale_state"), stop=True)
-        dist = float(np.hypot(*(self._goal[:2] - pose[:2])))
-        yaw_err = abs(wrap_angle(self._goal[2] - pose[2]))
-        if dist <= self._tolerance and yaw_err <= self._yaw_tolerance:
-            self._final = ActionStatus(ActionState.SUCCEEDED, 1.0, "goal reached")
-            return self._final
-        if dist < self._best - robot.ros.behaviour.nav_min_progress:
-            self._best = dist
+        return self._poll_transport(robot.now(), pose)
+
+    def errors(self, pose: np.ndarray) -> tuple[float, float]:
+        """``(distance, yaw error)`` of ``pose`` from the goal, m and rad."""
+        return (float(np.hypot(*(self._goal[:2] - pose[:2]))),
+                abs(float(wrap_angle(self._goal[2] - pose[2]))))
+
+    def arrived(self, pose: np.ndarray) -> bool:
+        """``pose`` is within the handle's tolerances of the goal."""
+        dist, yaw_err = self.errors(pose)
+        return dist <= self._tolerance and yaw_err <= self._yaw_tolerance
+
+    def no_progress(self, now: float, remaining: float, yaw_err: float, timeout: float) -> ActionStatus | None:
+        """The ``no_progress`` failure (Nav2 stopped) when ``remaining`` (m to go) did not shrink
+        for ``timeout`` s (0: never), else None; records progress."""
+        if remaining < self._best - self._robot.ros.behaviour.nav_min_progress:
+            self._best = remaining
             self._last_progress = now
-        elif dist <= self._tolerance and yaw_err < self._best_yaw - 0.05:
+        elif remaining <= self._tolerance and yaw_err < self._best_yaw - 0.05:
             self._best_yaw = yaw_err  # turning on the spot toward the goal yaw is progress
             self._last_progress = now
-        if now - self._last_progress > robot.config.nav.progress_timeout:
-            return self.finish(ActionStatus(ActionState.FAILED, self._progress(dist),
-                                            f"no progress for {robot.config.nav.progress_timeout:.0f} s, "
-                                            f"{dist:.2f} m to go", failure="no_progress"), stop=True)
-        return ActionStatus(ActionState.RUNNING, self._progress(dist), f"{dist:.2f} m to go")
+        if timeout <= 0 or now - self._last_progress <= timeout:
+            return None
+        return self.finish(ActionStatus(ActionState.FAILED, self.progress(remaining),
+                                        f"no progress for {timeout:.0f} s, {remaining:.2f} m to go",
+                                        failure="no_progress"), stop=True)
 
-    def _progress(self, dist: float) -> float:
+    def progress(self, remaining: float) -> float:
+        """The fraction of the start distance covered, 0..1."""
         if not math.isfinite(self._start_dist) or self._start_dist <= 0:
             return 0.0
-        return float(np.clip(1.0 - dist / self._start_dist, 0.0, 1.0))
+        return float(np.clip(1.0 - remaining / self._start_dist, 0.0, 1.0))
 
     def finish(self, status: ActionStatus, stop: bool) -> ActionStatus:
         """Ends the navigation with ``status`` (and stops Nav2 with ``stop``); returns ``status``."""
-        self._final = status
-        if stop:
-            self._robot._stop_navigation()
-        return status
+        if self._final is None:
+            self._final = status
+            if stop:
+                self._stop()
+        return self._final
 
     def cancel(self) -> None:
         if self._final is None:
             self.finish(ActionStatus(ActionState.CANCELLED, 0.0, "navigation cancelled"), True)
 
-    def supersede(self) -> None:
-        """Ends the navigation as CANCELLED without stopping Nav2 (a newer command took over)."""
-        if self._final is None:
-            self._final = ActionStatus(ActionState.CANCELLED, 0.0, "superseded by a new goal")
+    def supersede(self, stop: bool = False) -> None:
+        """Ends the navigation as CANCELLED: a newer goal took over (``stop`` False: it preempts
+        this one in Nav2) or a direct base command (``stop`` True: Nav2 is stopped)."""
+        self.finish(ActionStatus(ActionState.CANCELLED, 0.0, "superseded by a newer command"), stop)

@@ -25,10 +25,11 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
+from typing import Any
 
 from rclpy.action import ActionClient
 from rclpy.node import Node
-from rclpy.qos import QoSCompatibility, qos_check_compatible
+from rclpy.qos import QoSCompatibility, QoSProfile, qos_check_compatible
 
 from anticipate.errors import UserError
 
@@ -70,7 +71,7 @@ class Finding:
         return self.required and self.status in FAILING
 
 
-def type_name(msg_type: type) -> str:
+def type_name(msg_type: Any) -> str:
     """``pkg/msg/Name`` (or ``pkg/srv/``, ``pkg/action/``) of a generated rclpy type."""
     package, kind = msg_type.__module__.split(".")[:2]
     return f"{package}/{kind}/{msg_type.__name__}"
@@ -86,7 +87,8 @@ def _is_own(node: Node, endpoint) -> bool:
     return endpoint.node_name == node.get_name() and endpoint.node_namespace == node.get_namespace()
 
 
-def _topic_finding(node: Node, kind: str, name: str, msg_type: type, qos, required: bool) -> Finding:
+def _topic_finding(node: Node, kind: str, name: str, msg_type: Any, qos: QoSProfile,
+                   required: bool) -> Finding:
     expected = type_name(msg_type)
     reads = kind == "topic"
     peers = [p for p in _endpoints(node, name, publishers=reads) if not _is_own(node, p)]
@@ -110,7 +112,7 @@ def _topic_finding(node: Node, kind: str, name: str, msg_type: type, qos, requir
     return Finding(kind, name, expected, required, "incompatible_qos", "; ".join(reasons))
 
 
-def check_graph(node: Node, *, actions: Mapping[str, tuple[type, ActionClient]] | None = None,
+def check_graph(node: Node, *, actions: Mapping[str, tuple[Any, ActionClient]] | None = None,
                 optional: Iterable[str] = (), commands: Iterable[str] = (),
                 frames: Iterable[str] = (), known_frames: Callable[[], Iterable[str]] | None = None,
                 sim_time: bool = False, spin: Callable[[float], None] | None = None,
@@ -151,7 +153,7 @@ def check_graph(node: Node, *, actions: Mapping[str, tuple[type, ActionClient]] 
         wait(0.1)
 
 
-def _findings(node: Node, actions: Mapping[str, tuple[type, ActionClient]], optional: set[str],
+def _findings(node: Node, actions: Mapping[str, tuple[Any, ActionClient]], optional: set[str],
               commands: set[str], frames: list[str],
               known_frames: Callable[[], Iterable[str]] | None, sim_time: bool) -> list[Finding]:
     out: list[Finding] = []

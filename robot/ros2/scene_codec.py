@@ -13,7 +13,9 @@ Encoding (the scene model of paper Eqs. 1-3):
   ``{"stamp": s, "frame_id": f, "objects": [{"id", "class", "size", "confidence", "mesh",
   "covariance"}]}``. Standard messages have no typed object list (vision_msgs is not available);
   JSON keeps ids and classes explicit and is trivially read from any language.
-- **Robot**: ``geometry_msgs/PoseWithCovarianceStamped`` (the topic ``initialpose`` re-seeds AMCL).
+- **Robot**: ``geometry_msgs/PoseWithCovarianceStamped`` in ``map`` on a topic of its own
+  (``/sensor_network/robot_pose``; AMCL is re-seeded from it only through
+  :mod:`~anticipate.robot.ros2.initial_pose_relay`).
 - **Goal**: the anticipated goal as ``geometry_msgs/PoseStamped``; **virtual cloud**: Alg. 1's
   points as a float32 x/y/z ``sensor_msgs/PointCloud2``.
 

@@ -37,6 +37,7 @@ __all__ = [
     "image_to_numpy",
     "image_to_rgb",
     "image_to_depth",
+    "depth_to_image",
     "intrinsics_to_camera_info",
     "camera_info_to_intrinsics",
     "laser_scan_to_msg",
@@ -161,6 +162,15 @@ def numpy_to_image(array: np.ndarray, encoding: str, frame_id: str, stamp: float
     return msg
 
 
+def depth_to_image(depth: np.ndarray, frame_id: str, stamp: float) -> Image:
+    """A ``32FC1`` depth ``Image`` (metres) of ``(H, W)`` depths, NaN where invalid (REP-118):
+    non-finite, zero and negative depths all become NaN."""
+    d = np.array(depth, dtype=np.float32)
+    with np.errstate(invalid="ignore"):
+        d[~(np.isfinite(d) & (d > 0.0))] = np.nan
+    return numpy_to_image(d, "32FC1", frame_id, stamp)
+
+
 def image_to_numpy(msg: Image) -> np.ndarray:
     """``(H, W, C)`` (or ``(H, W)`` for one channel) array of an ``Image``; RGB order kept as
     encoded (convert ``bgr8`` yourself or use :func:`image_to_rgb`)."""
@@ -190,14 +200,17 @@ def image_to_rgb(msg: Image) -> np.ndarray:
 
 
 def image_to_depth(msg: Image) -> np.ndarray:
-    """``(H, W)`` float32 metres of a ``32FC1`` (m) or ``16UC1`` (mm) depth image; 0 invalid."""
+    """``(H, W)`` float32 metres of a ``32FC1`` (m) or ``16UC1`` (mm) depth image, NaN where
+    invalid (REP-118): NaN and the infinities of ``32FC1`` (no return, too near, too far), and
+    the 0 (or negative) that ``16UC1`` and some ``32FC1`` drivers write instead."""
     arr = image_to_numpy(msg)
     if arr.ndim != 2:
         raise MalformedMessage(f"Image: depth with encoding {msg.encoding!r} has several channels")
-    if msg.encoding in ("16UC1", "mono16"):
-        return arr.astype(np.float32) / 1000.0
     depth = arr.astype(np.float32)
-    depth[~np.isfinite(depth)] = 0.0
+    if msg.encoding in ("16UC1", "mono16"):
+        depth /= 1000.0
+    with np.errstate(invalid="ignore"):
+        depth[~(np.isfinite(depth) & (depth > 0.0))] = np.nan
     return depth
 
 

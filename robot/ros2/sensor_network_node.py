@@ -7,13 +7,17 @@ with reliable QoS (encodings in :mod:`~anticipate.robot.ros2.scene_codec`):
 - ``topics.persons`` (``sensor_msgs/PointCloud2``, ``perception.person_rate``): the persons;
 - ``topics.objects`` + ``topics.objects_meta`` (``geometry_msgs/PoseArray`` + ``std_msgs/String``
   JSON sidecar, ``perception.object_rate``): the objects;
-- ``topics.robot_estimate`` (``geometry_msgs/PoseWithCovarianceStamped``, by default
-  ``/initialpose``, ``perception.robot_rate``): the robot pose estimate;
+- ``topics.robot_estimate`` (``geometry_msgs/PoseWithCovarianceStamped`` in ``map``, by default
+  ``/sensor_network/robot_pose``, ``perception.robot_rate``): the robot pose estimate;
 - ``topics.markers`` (``visualization_msgs/MarkerArray``, ``marker_rate``): RViz markers
   (:mod:`~anticipate.robot.ros2.markers`), with ``topics.anticipated_goal``
   (``geometry_msgs/PoseStamped``) when ``goal_source`` gives a goal;
 - ``topics.virtual_cloud`` (``sensor_msgs/PointCloud2`` in ``base_link``,
   ``alg1.publish_rate``): Alg. 1's cloud, when ``virtual_cloud_source`` is given.
+
+With ``relay.enabled`` it also runs the :class:`~anticipate.robot.ros2.initial_pose_relay.InitialPoseRelay`
+(subscribing ``topics.map_pose`` and ``topics.odom``, publishing ``topics.initial_pose``): AMCL is re-seeded
+with the estimate only when it disagrees with it beyond a threshold.
 
 It runs alone (its own context and executor, :meth:`~SensorNetworkNode.spin`) or inside a host's
 context (pass ``context=``, then add :attr:`~SensorNetworkNode.node` to the host's executor).
@@ -35,6 +39,7 @@ from visualization_msgs.msg import MarkerArray
 from anticipate.config import Config
 from anticipate.robot.ros2 import qos as qos_profiles
 from anticipate.robot.ros2.config import Ros2Config
+from anticipate.robot.ros2.initial_pose_relay import InitialPoseRelay
 from anticipate.robot.ros2.markers import scene_markers
 from anticipate.robot.ros2.node_base import HostedNode, ThrottledWarnings
 from anticipate.robot.ros2.scene_codec import (
@@ -65,6 +70,7 @@ class SensorNetworkNode(HostedNode):
         marker_rate: Rate of markers and the anticipated goal, Hz.
         use_model_stamps: Stamp messages with the model's stamps (a simulator's clock) instead of
             the node clock.
+        relay: Run the AMCL re-seed relay (None: ``ros.relay.enabled``).
     """
 
     def __init__(self, source: Callable[[], SceneModel], config: Config | None = None,
@@ -75,7 +81,7 @@ class SensorNetworkNode(HostedNode):
                  virtual_cloud_source: Callable[[], tuple[np.ndarray, float]] | None = None,
                  person_rate: float | None = None, object_rate: float | None = None,
                  robot_rate: float | None = None, marker_rate: float = 5.0,
-                 use_model_stamps: bool = False) -> None:
+                 use_model_stamps: bool = False, relay: bool | None = None) -> None:
         self.config = config or Config()
         self.ros = ros or Ros2Config()
         self.source = source
@@ -107,6 +113,9 @@ class SensorNetworkNode(HostedNode):
         if virtual_cloud_source is not None and self.config.alg1.publish_rate > 0:
             node.create_timer(1.0 / self.config.alg1.publish_rate,
                               self._guard(self.publish_virtual_cloud))
+        self.relay = InitialPoseRelay(node, self.ros) \
+            if (self.ros.relay.enabled if relay is None else relay) else None
+        """The AMCL re-seed relay (None: not run)."""
 
     # ---- helpers ------------------------------------------------------------------------
     def _guard(self, fn: Callable[[], None]) -> Callable[[], None]:

@@ -8,14 +8,21 @@ profiles of :mod:`~anticipate.robot.ros2.qos`, *sensor* being ``qos.sensor_relia
   the speeds that tell a stalled finger;
 - ``odom`` (``nav_msgs/Odometry``, ``odom`` -> ``base_link``, sensor): the velocity, dead
   reckoning of the ``map`` pose, freshness;
-- ``map_pose`` (``geometry_msgs/PoseWithCovarianceStamped`` in ``map``, reliable): the fix of
-  the ``map`` pose (e.g. AMCL);
+- ``map_pose`` (``geometry_msgs/PoseWithCovarianceStamped`` in ``map``, latched when
+  ``qos.map_pose_transient_local``: AMCL publishes ``/amcl_pose`` so, and only after motion): the
+  fix of the ``map`` pose;
 - ``persons`` (``sensor_msgs/PointCloud2``, sensor), ``objects`` + ``objects_meta``
   (``geometry_msgs/PoseArray`` + ``std_msgs/String`` JSON, reliable), ``robot_estimate``
   (``geometry_msgs/PoseWithCovarianceStamped``, reliable): the scene model (see
   :mod:`~anticipate.robot.ros2.scene_codec`);
-- ``rgb``, ``depth`` (``sensor_msgs/Image``, sensor) and ``camera_info``
-  (``sensor_msgs/CameraInfo``, sensor): :meth:`StateSubscriptions.rgbd`;
+- ``rgb``, ``depth`` (``sensor_msgs/Image``, sensor; depth ``32FC1`` m or ``16UC1`` mm, invalid
+  pixels NaN, REP-118) and ``camera_info`` (``sensor_msgs/CameraInfo``, sensor):
+  :meth:`StateSubscriptions.rgbd`, the camera's pose in ``base_link`` at the colour image's stamp
+  in its ``frame_id`` (the optical frame) from TF, or from the URDF's forward kinematics on the
+  joint states where TF lacks it;
+- ``tf``, ``tf_static`` (``tf2_msgs/TFMessage``; static: transient local) and
+  ``robot_description`` (``std_msgs/String``, latched): :attr:`StateSubscriptions.frames`
+  (:mod:`~anticipate.robot.ros2.robot_frames`);
 - ``scan`` (``sensor_msgs/LaserScan``, sensor): :attr:`StateSubscriptions.scan`;
 - ``map`` (``nav_msgs/OccupancyGrid`` in ``map``, latched): :attr:`StateSubscriptions.static_map`;
 - ``touchscreen`` (``std_msgs/String``, JSON, latched): :attr:`StateSubscriptions.touchscreen`.
@@ -53,7 +60,6 @@ from anticipate.robot.interface import LaserScan, RGBDFrame, RobotState
 from anticipate.robot.ros2 import qos
 from anticipate.robot.ros2.arm_kinematics import ArmKinematics
 from anticipate.robot.ros2.config import Ros2Config
-from anticipate.robot.ros2.head import camera_pose
 from anticipate.robot.ros2.messages import (
     MalformedMessage,
     check_frame,
@@ -63,6 +69,7 @@ from anticipate.robot.ros2.messages import (
     stamp_to_sec,
 )
 from anticipate.robot.ros2.node_base import ThrottledWarnings
+from anticipate.robot.ros2.robot_frames import FrameUnavailable, RobotFrames
 from anticipate.robot.ros2.scene_codec import SceneAssembler
 from anticipate.robot.ros2.sensor_messages import (
     camera_info_to_intrinsics,
@@ -144,6 +151,8 @@ class StateSubscriptions:
         """The static map (None before it arrived)."""
         self.touchscreen: dict | None = None
         """The newest touchscreen entry (None: none, or ``null``)."""
+        self.frames = RobotFrames(node, ros)
+        """TF and the robot description: the camera pose of :meth:`rgbd`."""
 
     # ---- set-up -------------------------------------------------------------------------
     def subscribe(self) -> None:
@@ -155,7 +164,8 @@ class StateSubscriptions:
         subs: list[tuple[Any, str, Callable[[Any], None], QoSProfile]] = [
             (JointState, t.joint_states, self._on_joint_states, sensor),
             (Odometry, t.odom, self._on_odom, sensor),
-            (PoseWithCovarianceStamped, t.map_pose, self._on_map_pose, reliable),
+            (PoseWithCovarianceStamped, t.map_pose, self._on_map_pose,
+             qos.latched(ros.qos.map_pose_transient_local)),
             (PointCloud2, t.persons, self._scene.on_persons, sensor),
             (PoseArray, t.objects, self._scene.on_objects, reliable),
             (String, t.objects_meta, self._scene.on_objects_meta, reliable),
@@ -169,6 +179,7 @@ class StateSubscriptions:
         ]
         for msg_type, topic, handler, profile in subs:
             self.node.create_subscription(msg_type, topic, self._guarded(topic, handler), profile)
+        self.frames.subscribe(self._guarded)
 
     def _guarded(self, topic: str, handler: Callable[[Any], None]) -> Callable[[Any], None]:
         def callback(msg: Any) -> None:
@@ -339,11 +350,16 @@ class StateSubscriptions:
         with self._lock:
             return self._scene.scene_model()
 
-    def camera_pose(self) -> np.ndarray:
-        """``(4, 4)`` optical-frame pose in ``base_link`` from the head joints (approximate)."""
-        joints = self.joint_positions()
-        return camera_pose(self.ros.head, joints.get(self.ros.joints.head[0], 0.0),
-                           joints.get(self.ros.joints.head[1], 0.0))
+    def camera_pose(self, frame_id: str, stamp: float) -> np.ndarray:
+        """``(4, 4)`` pose of the optical frame ``frame_id`` in ``base_link`` at ``stamp``: from TF,
+        else from the URDF on the newest joint states
+        (:meth:`~anticipate.robot.ros2.robot_frames.RobotFrames.pose`).
+
+        Raises:
+            FrameUnavailable: Neither gives it.
+        """
+        return self.frames.pose(self.ros.frames.base, frame_id or self.ros.frames.camera, stamp,
+                                self.joint_positions())[0]
 
     def rgbd(self) -> RGBDFrame | None:
         """The newest colour and depth images as one frame, None (with a warning) while there is
@@ -372,6 +388,10 @@ class StateSubscriptions:
             self._warn("rgbd", f"RGB {rgb.shape[:2]}, depth {depth.shape} and camera info "
                        f"{intr.height}x{intr.width} differ: no RGB-D frame")
             return None
-        return RGBDFrame(rgb=rgb, depth=depth, intrinsics=intr, camera_pose=self.camera_pose(),
-                         frame_id=self.ros.frames.base, stamp=stamp_to_sec(rgb_msg.header.stamp),
-                         camera="head")
+        try:
+            pose = self.camera_pose(rgb_msg.header.frame_id.lstrip("/"), rgb_stamp)
+        except FrameUnavailable as exc:
+            self._warn("rgbd", f"no pose of the head camera at {rgb_stamp:.3f} s: {exc}")
+            return None
+        return RGBDFrame(rgb=rgb, depth=depth, intrinsics=intr, camera_pose=pose,
+                         frame_id=self.ros.frames.base, stamp=rgb_stamp, camera="head")

@@ -228,8 +228,9 @@ class TfBuffer:
     # ---- the chain ----------------------------------------------------------------------------
     def _require(self, frame: str) -> None:
         if frame not in self._frames:
-            known = ", ".join(sorted(self._frames)) or "none"
-            raise UnknownFrameError(f"unknown frame {frame!r} (known: {known})")
+            names = sorted(self._frames)
+            known = ", ".join(names[:8]) + (f", ... ({len(names)} in all)" if len(names) > 8 else "")
+            raise UnknownFrameError(f"unknown frame {frame!r} (known: {known or 'none'})")
 
     def _ancestors(self, frame: str) -> list[str]:
         """``frame``, its parent, its parent's parent, ... up to the root."""

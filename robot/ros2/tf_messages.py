@@ -12,10 +12,10 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 import numpy as np
-from geometry_msgs.msg import Quaternion, Transform, TransformStamped, Vector3
+from geometry_msgs.msg import Transform, TransformStamped
 from tf2_msgs.msg import TFMessage
 
-from anticipate.robot.ros2.messages import MalformedMessage, make_header, require_finite, stamp_to_sec
+from anticipate.robot.ros2.messages import MalformedMessage, require_finite, sec_to_stamp, stamp_to_sec
 from anticipate.robot.ros2.tf_buffer import TfBuffer, TfError
 from anticipate.se3 import Matrix, matrix_pose, pose_matrix
 
@@ -73,11 +73,15 @@ def make_transform_stamped(parent: str, child: str, stamp: float, matrix: Matrix
     """The ``TransformStamped`` of the pose ``matrix`` (``(4, 4)``) of ``child`` in ``parent`` at
     ``stamp`` (s)."""
     pos, quat = matrix_pose(matrix)
-    x, y, z = (float(v) for v in pos)
-    qx, qy, qz, qw = (float(v) for v in quat)
-    return TransformStamped(header=make_header(parent, stamp), child_frame_id=child,
-                            transform=Transform(translation=Vector3(x=x, y=y, z=z),
-                                                rotation=Quaternion(x=qx, y=qy, z=qz, w=qw)))
+    # filled in place: the message's own sub-messages, not a second set built and swapped in
+    # (a robot state publisher sends a few dozen of these per joint state)
+    ts = TransformStamped(child_frame_id=child)
+    ts.header.frame_id = parent
+    ts.header.stamp = sec_to_stamp(stamp)
+    t, r = ts.transform.translation, ts.transform.rotation
+    t.x, t.y, t.z = (float(v) for v in pos)
+    r.x, r.y, r.z, r.w = (float(v) for v in quat)
+    return ts
 
 
 def make_tf_message(transforms: Iterable[tuple[str, str, float, Matrix]]) -> TFMessage:

@@ -8,8 +8,13 @@ robot's ticks), :mod:`.camera_schedule` (when the bridge renders a head frame),
 :mod:`.joint_report` (the simulated joints as a real driver reports them), :mod:`.playback`
 (received trajectories played on the simulated joints), :mod:`.ground_truth` (the evaluation-only
 ground truth topic), :mod:`.stats` (what the bridge measured), :mod:`.camera_feed` (the
-backend's side of the simulated head camera); ``sim_robot.yaml``, the backend's ROS 2 config for
-the simulated robot (``anticipate run --ros-config sim``).
+backend's side of the simulated head camera), :mod:`.tf_broadcast` (the simulated robot's TF and
+robot description), :mod:`.initial_pose` (``/initialpose`` re-seeding the lab's localisation),
+:mod:`.actuation` (the backend's commands on the simulated robot), :mod:`.navigate_server` and
+:mod:`.trajectory_servers` (the ``NavigateToPose`` and ``FollowJointTrajectory`` action servers),
+:mod:`.action_goals` (how they end a goal without blocking the loop);
+``sim_robot.yaml``, the backend's ROS 2 config for the simulated robot (``anticipate run
+--ros-config sim``).
 """
 
 __all__: list[str] = []

@@ -10,9 +10,15 @@ nodes:
   of the wire, see there for its topics): joint states (as :mod:`~anticipate.sim.ros2.joint_report`
   reports them), odometry, the ``map`` pose (the lab's localisation estimate: drifting odometry
   corrected by the sensor network, as AMCL would give), the laser, the head RGB-D camera
-  (rendered on the schedule of :mod:`~anticipate.sim.ros2.camera_schedule`) and the static map
-  (latched). The backend's commands (base velocity, Nav2 goals, trajectories, compliance, the
-  virtual cloud) are carried out by :mod:`~anticipate.sim.ros2.actuation`;
+  (rendered on the schedule of :mod:`~anticipate.sim.ros2.camera_schedule`, stamped in the
+  model's optical frame) and the static map (latched); TF (``odom -> base_link``, ``map -> odom``,
+  the joints' links, the fixed frames) and the robot description, see
+  :mod:`~anticipate.sim.ros2.tf_broadcast`; ``/initialpose`` re-seeds the lab's localisation, see
+  :mod:`~anticipate.sim.ros2.initial_pose`. The backend's commands (base velocity, Nav2 goals,
+  trajectories, compliance, the virtual cloud) are carried out by
+  :mod:`~anticipate.sim.ros2.actuation`, which is also the target of the node's
+  ``NavigateToPose`` server (over the lab's cost-map navigator) and ``FollowJointTrajectory``
+  servers (one per controller, over the simulated joints), advanced after every chunk;
 - ``sim_sensor_network``, a :class:`~anticipate.robot.ros2.sensor_network_node.SensorNetworkNode`:
   the scene model of the simulated sensor network, published whenever the sensor network updated
   it (its own timers only repeat it once a second for late joiners).
@@ -33,8 +39,10 @@ The bridge's own topics on ``sim_robot`` (reliable QoS):
 
 Everything runs in the calling thread: PyBullet is stepped in chunks of about ``1 / state_rate``
 simulated seconds, and between chunks (and while waiting for real time) the executor processes
-callbacks, so no lock is needed. The class is long because it is one loop: stepping, pacing and
-the publications it interleaves; the policies it applies live in the modules above.
+callbacks, so no lock is needed. The action servers take goals and cancel requests in those
+callbacks and finish them after a chunk, so a goal never blocks the loop. The class is long
+because it is one loop: stepping, pacing and the publications it interleaves; the policies it
+applies live in the modules above.
 """
 
 from __future__ import annotations
@@ -65,10 +73,12 @@ from anticipate.sim.ros2.actuation import SimActuation
 from anticipate.sim.ros2.camera_feed import SEGMENTATION_LABELS_TOPIC, SEGMENTATION_TOPIC
 from anticipate.sim.ros2.camera_schedule import HeadCameraSchedule
 from anticipate.sim.ros2.ground_truth import GROUND_TRUTH_TOPIC, ground_truth_message
+from anticipate.sim.ros2.initial_pose import InitialPoseInput
 from anticipate.sim.ros2.joint_report import JointReport
 from anticipate.sim.ros2.lockstep import Lockstep
 from anticipate.sim.ros2.robot_side_node import RobotSideNode
 from anticipate.sim.ros2.stats import BridgeStats
+from anticipate.sim.ros2.tf_broadcast import SimTransforms
 
 if TYPE_CHECKING:  # the lab module builds the whole simulation: only its type is needed here
     from anticipate.sim.lab import SimLab
@@ -108,6 +118,11 @@ class SimBridge:
         lockstep_release: Wall seconds without a tick after which the simulation runs free again
             (the mission ended or the runner died); longer than any tick.
         lockstep_keepalive: See ``lockstep_topic``.
+        lockstep_start: For evaluation, with ``lockstep_topic``: the world runs to this simulated
+            instant on its own, publishing nothing of the robot until then, and holds there until
+            the robot's first tick (a snapshot that is not ``WAITING``), so a mission starts at
+            this instant however long the robot's process takes to come up (None: held one lead
+            after the start; snapshots of a waiting robot advance it).
         report_every: Wall seconds between real-time-factor lines (0: none).
         log: Where those lines go.
     """
@@ -119,6 +134,7 @@ class SimBridge:
                  ground_truth_rate: float = 10.0, ground_truth_topic: str = GROUND_TRUTH_TOPIC,
                  lockstep_topic: str | None = None, lockstep_lead: float | None = None,
                  lockstep_release: float = 60.0, lockstep_keepalive: float = 0.25,
+                 lockstep_start: float | None = None,
                  report_every: float = 5.0, log: Callable[[str], None] | None = print) -> None:
         self.lab = lab
         self.config = config or getattr(lab, "config", None) or Config()
@@ -137,7 +153,7 @@ class SimBridge:
         self._due = {k: 0.0 for k in self._periods}
         self.camera = HeadCameraSchedule(1.0 / camera_rate if camera_rate > 0 else math.inf)
         """When head frames are rendered (``settle`` and ``keepalive`` may be changed)."""
-        self.actuation = SimActuation(lab, self.ros, self.stats, self.sim_clock)
+        self.actuation = SimActuation(lab, self.ros, self.stats, self.sim_clock, clock=self._stamp)
         """Carries out the backend's commands on the simulated robot."""
         self._closed = False
         self._shut = False
@@ -154,7 +170,9 @@ class SimBridge:
             self.side = RobotSideNode(self.ros, node_name="sim_robot", context=context,
                                       on_trajectory=self.actuation.on_trajectory,
                                       on_compliance=self.actuation.on_compliance,
-                                      on_virtual_cloud=self.actuation.on_virtual_cloud)
+                                      on_virtual_cloud=self.actuation.on_virtual_cloud,
+                                      navigation=self.actuation, joints=self.actuation,
+                                      clock=self._stamp, on_rejected=self.actuation.count_rejected)
             # The scene model is published when the simulated sensor network updates it (see
             # _publish_scene_updates), as a real one does; the node's own timers only repeat it
             # for late joiners.
@@ -167,6 +185,11 @@ class SimBridge:
             node = self.side.node
             reliable = qos.reliable(self.ros.qos.depth)
             self.actuation.subscribe(node)
+            self.transforms = SimTransforms(node, self.ros, self._sim.robot_model.urdf, self._stamp())
+            """TF and the robot description."""
+            self.initial_pose = InitialPoseInput(node, self.ros, self.transforms.odometry_since,
+                                                 lab.robot.correct_localization)
+            """AMCL's re-seed input."""
             self._truth_pub = node.create_publisher(String, ground_truth_topic, reliable)
             self._seg_pub = node.create_publisher(Image, SEGMENTATION_TOPIC, reliable)
             self._labels_pub = node.create_publisher(String, SEGMENTATION_LABELS_TOPIC, reliable)
@@ -179,15 +202,12 @@ class SimBridge:
                 lockstep_lead = 1.0 / rate if rate > 0 and math.isfinite(rate) else 0.05
             self._state_wall = -math.inf
             self._dt = dt
-            # in lockstep the world waits for the robot's first tick too (held one lead after
-            # the start), so that a mission starts at the same simulated instant however long
-            # the robot's process takes to come up
             self._clock_wall = -math.inf
             self.lockstep: Lockstep | None = None
             """The hold of ``lockstep_topic`` (None: free running)."""
             if lockstep_topic is not None:
                 self.lockstep = Lockstep(self.sim_time(), lockstep_lead, lockstep_release,
-                                         lockstep_keepalive)
+                                         lockstep_keepalive, start_at=lockstep_start)
                 node.create_subscription(String, lockstep_topic, self.lockstep.on_tick, reliable)
             self.executor = SingleThreadedExecutor(context=context)
             self.executor.add_node(self.side.node)
@@ -197,7 +217,8 @@ class SimBridge:
                 context.try_shutdown()
             raise
         self.side.publish_map(lab.world.static_map(), stamp=self._stamp())
-        self._publish_state()
+        if self.lockstep is None or not self.lockstep.warming_up(self.sim_time()):
+            self._publish_state()
 
     # ---- clocks -------------------------------------------------------------------------
     def sim_time(self) -> float:
@@ -227,9 +248,11 @@ class SimBridge:
     def _publish_state(self) -> None:
         sim, stamp = self._sim, self._stamp()
         pos, vel = self._joints.report(sim)
+        self.actuation.set_joint_report(pos, vel)
         self.side.publish_joint_states(pos, stamp=stamp, velocities=vel)
         self.side.publish_odometry(sim.odometry_pose(), sim.measured_velocity(), stamp=stamp)
         self.side.publish_map_pose(sim.estimated_pose(), stamp=stamp)
+        self.transforms.publish(sim.odometry_pose(), sim.estimated_pose(), pos, stamp)
         self._state_wall = time.perf_counter()
         self._publish_clock()
 
@@ -249,10 +272,11 @@ class SimBridge:
             frame = self.lab.robot.rgbd()
             if frame is not None:
                 stamp = self._stamp()
-                self.side.publish_rgbd(dataclasses.replace(frame, stamp=stamp))
+                self.side.publish_rgbd(dataclasses.replace(frame, stamp=stamp),
+                                       frame_id=self.transforms.camera_frame)
                 if frame.segmentation is not None:
                     self._seg_pub.publish(numpy_to_image(np.asarray(frame.segmentation, np.int32),
-                                                         "32SC1", self.ros.frames.camera, stamp))
+                                                         "32SC1", self.transforms.camera_frame, stamp))
                     labels = {str(k): list(v) for k, v in frame.instance_labels.items()}
                     self._labels_pub.publish(String(data=json.dumps({"stamp": stamp,
                                                                      "labels": labels})))
@@ -312,7 +336,11 @@ class SimBridge:
                          + (" (slipped)" if any(self._sim.grasp_slipped(a) for a in self._held - held)
                             else ""))
             self._held = held
+        if self.lockstep is not None and self.lockstep.warming_up(self.sim_time()):
+            return  # before the lockstep's start the robot is not on: it publishes nothing
         self._publish_state()
+        self.actuation.update()  # the base controller's cmd_vel watchdog
+        self.side.update()  # the action servers: feedback, or the goals' results
         self._publish_scene_updates()
         self._publish_touchscreen()
         self._publish_due()
@@ -407,6 +435,11 @@ class SimBridge:
         """Destroys the nodes (and the context when the bridge owns it); the lab stays open."""
         if self._shut:
             return
+        try:  # the running goals end ABORTED, their results sent before the nodes go
+            self.side.abort_goals()
+            self._spin_until(time.perf_counter() + 0.05)
+        except Exception:  # closing must not raise
+            pass
         self._shut = self._closed = True
         try:
             self.executor.shutdown(timeout_sec=1.0)

@@ -53,8 +53,10 @@ class SimCameraFeed:
       (:data:`SEGMENTATION_TOPIC`): in simulation the renderer's segmentation plays the onboard
       instance detector, as in process;
     - a frame taken before the robot's last motion (base or head moving, from odometry and joint
-      states) is withheld (``None``): the backend computes the camera pose from the *current*
-      head joints and base pose, so an older frame would put the object in the wrong place.
+      states) is withheld (``None``): the camera's pose in ``base_link`` is TF's at the image's
+      stamp, but the tree places what it sees with the *current* base pose, so a frame from
+      before a base motion would put the object in the wrong place, and one from before the head
+      stopped is not the view the tree turned the head for.
 
     Args:
         robot: The backend.

@@ -11,10 +11,10 @@ Published (reliable QoS unless said otherwise):
 
 - ``topics.joint_states`` (``sensor_msgs/JointState``), ``topics.odom`` (``nav_msgs/Odometry``,
   ``odom`` -> ``base_link``), ``topics.map_pose`` (``geometry_msgs/PoseWithCovarianceStamped`` in
-  ``map``, as AMCL would);
+  ``map``, latched when ``qos.map_pose_transient_local``, as AMCL publishes it);
 - ``topics.scan`` (``sensor_msgs/LaserScan``), ``topics.rgb`` / ``topics.depth``
-  (``sensor_msgs/Image``, ``rgb8`` / ``32FC1`` metres) and ``topics.camera_info``
-  (``sensor_msgs/CameraInfo``);
+  (``sensor_msgs/Image``, ``rgb8`` / ``32FC1`` metres, NaN where invalid) and
+  ``topics.camera_info`` (``sensor_msgs/CameraInfo``), in the camera's optical frame;
 - ``topics.map`` (``nav_msgs/OccupancyGrid``, latched when ``qos.map_transient_local``).
 
 Subscribed (reliable), each only when its callback is given: ``topics.cmd_vel``
@@ -25,7 +25,12 @@ Subscribed (reliable), each only when its callback is given: ``topics.cmd_vel``
 
 Served: ``topics.compliance_service`` (``std_srvs/SetBool``) -> ``on_compliance``; the response
 is ``success`` with ``message`` ``applied`` / ``refused``, or not ``success`` with the exception's
-text when the callback raised (a service always answers).
+text when the callback raised (a service always answers). Actions, each only when its target is
+given: ``navigation.action`` (``nav2_msgs/NavigateToPose``) over ``navigation``
+(:mod:`~anticipate.sim.ros2.navigate_server`), and every controller's
+``control_msgs/FollowJointTrajectory`` over ``joints``
+(:mod:`~anticipate.sim.ros2.trajectory_servers`); the host calls :meth:`RobotSideNode.update`
+in its loop to advance them.
 
 A malformed command is ignored, counted in :attr:`RobotSideNode.rejected` and warned about.
 """
@@ -59,12 +64,15 @@ from anticipate.robot.ros2.messages import (
 from anticipate.robot.ros2.node_base import HostedNode
 from anticipate.robot.ros2.sensor_messages import (
     cloud_to_xyz,
+    depth_to_image,
     intrinsics_to_camera_info,
     laser_scan_to_msg,
     numpy_to_image,
     static_map_to_grid,
 )
 from anticipate.scene import StaticMap
+from anticipate.sim.ros2.navigate_server import NavigateToPoseServer, NavigationTarget
+from anticipate.sim.ros2.trajectory_servers import JointTarget, TrajectoryServers
 
 __all__ = ["RobotSideNode"]
 
@@ -85,6 +93,10 @@ class RobotSideNode(HostedNode):
         on_compliance: Called with ``(enabled, payload_kg)``; returns whether it was applied.
             None: no compliance service is offered.
         on_virtual_cloud: Called with the ``(N, 3)`` virtual obstacle points in ``base_link``.
+        navigation: The navigator a ``NavigateToPose`` server drives (None: no server).
+        joints: The joints ``FollowJointTrajectory`` servers move (None: no servers).
+        clock: The robot clock of the action servers (None: the node's clock), s.
+        on_rejected: Also called with the reason of every rejected command.
     """
 
     def __init__(self, ros: Ros2Config | None = None, *, node_name: str = "anticipate_robot_side",
@@ -93,8 +105,12 @@ class RobotSideNode(HostedNode):
                  on_goal: Callable[[np.ndarray], None] | None = None,
                  on_trajectory: TrajectoryCallback | None = None,
                  on_compliance: Callable[[bool, float], bool] | None = None,
-                 on_virtual_cloud: Callable[[np.ndarray], None] | None = None) -> None:
+                 on_virtual_cloud: Callable[[np.ndarray], None] | None = None,
+                 navigation: NavigationTarget | None = None, joints: JointTarget | None = None,
+                 clock: Callable[[], float] | None = None,
+                 on_rejected: Callable[[str], None] | None = None) -> None:
         self.ros = ros or Ros2Config()
+        self._on_rejected = on_rejected
         self.payload_kg = 0.0
         self.rejected = 0
         """Received commands that were malformed and ignored."""
@@ -106,7 +122,8 @@ class RobotSideNode(HostedNode):
         self._pubs = {
             "joints": node.create_publisher(JointState, t.joint_states, reliable),
             "odom": node.create_publisher(Odometry, t.odom, reliable),
-            "map_pose": node.create_publisher(PoseWithCovarianceStamped, t.map_pose, reliable),
+            "map_pose": node.create_publisher(PoseWithCovarianceStamped, t.map_pose,
+                                              qos.latched(self.ros.qos.map_pose_transient_local)),
             "scan": node.create_publisher(LaserScanMsg, t.scan, reliable),
             "rgb": node.create_publisher(Image, t.rgb, reliable),
             "depth": node.create_publisher(Image, t.depth, reliable),
@@ -120,9 +137,7 @@ class RobotSideNode(HostedNode):
                 try:
                     fn(msg)
                 except (MalformedMessage, ValueError) as exc:
-                    self.rejected += 1
-                    node.get_logger().warning(f"ignored a malformed command: {exc}",
-                                              throttle_duration_sec=2.0)
+                    self.reject(f"ignored a malformed command: {exc}")
             return cb
 
         cmd_type = TwistStamped if t.cmd_vel_stamped else Twist
@@ -157,6 +172,43 @@ class RobotSideNode(HostedNode):
                 response.success = ok
                 return response
             node.create_service(SetBool, t.compliance_service, serve)
+        clock = clock or self.now
+        self.navigation_server = None if navigation is None else NavigateToPoseServer(
+            node, self.ros, navigation, clock, self.reject)
+        """The ``NavigateToPose`` server (None without ``navigation``)."""
+        self.trajectory_servers = None if joints is None else TrajectoryServers(
+            node, self.ros, joints, clock, self.reject)
+        """The ``FollowJointTrajectory`` servers (None without ``joints``)."""
+
+    def reject(self, text: str) -> None:
+        """Counts a rejected command in :attr:`rejected` and warns (throttled)."""
+        self.rejected += 1
+        self.node.get_logger().warning(text, throttle_duration_sec=2.0)
+        if self._on_rejected is not None:
+            self._on_rejected(text)
+
+    def update(self) -> None:
+        """Advances the action servers: feedback of the running goals, or their results."""
+        if self.navigation_server is not None:
+            self.navigation_server.update()
+        if self.trajectory_servers is not None:
+            self.trajectory_servers.update()
+
+    def abort_goals(self) -> None:
+        """Aborts every running action goal (the robot side stops); the results go out at the
+        executor's next spin."""
+        for server in (self.navigation_server, self.trajectory_servers):
+            if server is not None:
+                server.abort_all()
+
+    def close(self) -> None:
+        """Aborts the running goals (and, with an executor of its own, sends their results),
+        then closes the node (see :class:`HostedNode`)."""
+        if not self._closed:
+            self.abort_goals()
+            if self.executor is not None:
+                self.spin(0.05)
+        super().close()
 
     def _on_payload(self, msg: Float64) -> None:
         if np.isfinite(msg.data):
@@ -183,12 +235,12 @@ class RobotSideNode(HostedNode):
     def publish_scan(self, scan: LaserScan, frame_id: str = "base_laser_link") -> None:
         self._pubs["scan"].publish(laser_scan_to_msg(scan, frame_id))
 
-    def publish_rgbd(self, frame: RGBDFrame) -> None:
-        """Colour (rgb8), depth (32FC1, metres) and camera info of one head-camera frame."""
-        cam = self.ros.frames.camera
+    def publish_rgbd(self, frame: RGBDFrame, frame_id: str | None = None) -> None:
+        """Colour (rgb8), depth (32FC1, metres, NaN where invalid) and camera info of one
+        head-camera frame, in the optical frame ``frame_id`` (None: ``frames.camera``)."""
+        cam = frame_id or self.ros.frames.camera
         self._pubs["rgb"].publish(numpy_to_image(frame.rgb, "rgb8", cam, frame.stamp))
-        depth = np.nan_to_num(np.asarray(frame.depth, dtype=np.float32), nan=0.0)
-        self._pubs["depth"].publish(numpy_to_image(depth, "32FC1", cam, frame.stamp))
+        self._pubs["depth"].publish(depth_to_image(frame.depth, cam, frame.stamp))
         self._pubs["info"].publish(intrinsics_to_camera_info(frame.intrinsics, cam, frame.stamp))
 
     def publish_map(self, static_map: StaticMap, stamp: float | None = None) -> None:

@@ -2,9 +2,9 @@
 # sim-bridge` serves it: the same topics and joints as robot/ros2/ros2_defaults.yaml, the model's
 # own head and laser geometry. Use it on the backend's side: `anticipate run --backend ros2
 # --ros-config sim`.
-head:
+frames: {camera: head_camera_optical_frame}   # the model's optical frame (TF from the bridge)
+head:                                # look-at aims with these; the camera pose comes from TF
   pan_origin: [-0.02, 0.0, 1.24]     # head_2 (tilt) axis on the pan axis, base_link
-  camera_offset: [0.08, 0.0, 0.07]   # optical frame origin in the tilt frame
   tilt_sign: -1.0                    # positive head_2_joint looks down in the model
   pan_limits: [-1.24, 1.24]
   tilt_limits: [-0.98, 1.2]

@@ -5,10 +5,12 @@
 
      With anticipation (the paper): clear the task -> ready to drive (arms stowed) -> wait for the
      person -> Alg. 2 anticipates the pickup pose while the navigation follows it -> grasp (retried
-     with re-perception) -> compliance on -> carry (Alg. 3) -> place -> update the layout -> arms
-     home. The baseline: the touchscreen entry, then navigation, then the same with Alg. 3 without
-     the goal term. A person who lets go mid-carry: the arms release the table safely and the task
-     fails with co_carrier_released. -->
+     with re-perception) -> compliance on -> carry (Alg. 3) -> place and check the table where it
+     rests -> update the layout -> arms home. The baseline: the touchscreen entry, then navigation,
+     then the same with Alg. 3 without the goal term. A person who lets go mid-carry: the arms
+     release the table safely and the task fails with co_carrier_released; the table was set down
+     before its slot, and the next attempt (the mission's tree.task_attempts) fetches it again
+     from where it stands (the person waited for there, Alg. 2 on that table alone). -->
 <root BTCPP_format="4" main_tree_to_execute="TableTask">
   <include path="navigation.xml"/>
 
@@ -44,7 +46,7 @@
       <SubTree ID="Grasp" name="Grasp table" cls="table"/>
       <EnableCompliance name="Compliance on"/>
       <SubTree ID="CarryOrRelease" anticipation="false"/>
-      <SubTree ID="PlaceTable"/>
+      <SubTree ID="PlaceTable" tolerance="{@config.tree.baseline_slot_radius}" yaw_tolerance="3.1416 rad"/>
       <UpdateLayout name="Update layout"/>
       <SubTree ID="ArmsHome" name="Arms home"/>
     </Sequence>
@@ -71,13 +73,30 @@
   </BehaviorTree>
 
   <!-- Placing is the grasp in reverse: stiff arms, open, move the hands down (the table's edge
-       rests on them) and retract along the approach; the arms go home after the layout update. -->
+       rests on them) and retract along the approach; then the table is checked where it rests
+       (TableCheck); the arms go home after the layout update. -->
   <BehaviorTree ID="PlaceTable">
     <Sequence name="Place table">
       <StopBase name="Stop"/>
       <DisableCompliance name="Compliance off"/>
       <SubTree ID="OpenGrippers" name="Open grippers"/>
       <RetractFromGrasp name="Retract" lower="true"/>
+      <SubTree ID="TableCheck" _autoremap="true"/>
+    </Sequence>
+  </BehaviorTree>
+
+  <!-- The released table checked where it rests, as a chair is: the base backs off so the
+       external views see it, then the sensor network's estimates taken since (the head camera's
+       when those are missing or put it off its slot) must put it within tolerance / yaw_tolerance
+       of its slot (PlaceTable's ports). Off it, or seen by
+       nothing: the task fails (placement_off_slot, placement_unverified), nothing is recorded as
+       placed, and the next attempt fetches the table again from where it stands. -->
+  <BehaviorTree ID="TableCheck">
+    <Sequence name="Check the table">
+      <ForceSuccess name="Back off if it can">
+        <BackAway name="Back off the table"/>
+      </ForceSuccess>
+      <VerifyPlacement name="Table on its slot?" tolerance="{tolerance}" yaw_tolerance="{yaw_tolerance}"/>
     </Sequence>
   </BehaviorTree>
 
@@ -139,6 +158,10 @@
     </SubTree>
     <SubTree ID="CarryOrRelease">
       <input_port name="anticipation">Alg. 3 with the goal term (true) or the baseline (false)</input_port>
+    </SubTree>
+    <SubTree ID="PlaceTable">
+      <input_port name="tolerance" default="0.08">The released table seen farther from its slot is off it, m: the placement target (5 cm) plus the scene model's error of a table at rest; the baseline's is where its carry ends (tree.baseline_slot_radius)</input_port>
+      <input_port name="yaw_tolerance" default="0.07">... or with a larger yaw error, rad (4 deg; the baseline has none: pi)</input_port>
     </SubTree>
   </TreeNodesModel>
 </root>
