@@ -1,11 +1,14 @@
 """A NavigateToPose client that knows nothing of this project: only rclpy and the generated
-``nav2_msgs`` and ``action_msgs`` types, as any ROS 2 program (or ``ros2 action send_goal``) would.
+``nav2_msgs``, ``action_msgs`` and ``tf2_msgs`` types, as any ROS 2 program (or ``ros2 action
+send_goal``) would.
 
 ``python outside_nav_client.py X Y THETA [X Y THETA ...]`` sends each goal in ``map`` to
 ``/navigate_to_pose`` in turn, waits for its result and prints one JSON line per goal: the goal,
 the number of feedback messages, the first and last ``distance_remaining``, the final status
-name, ``error_code``, ``error_msg``, and whether any project module was loaded. Exit status 0 when
-every goal got a result, 1 otherwise. ``tests/test_ros2_outside_client.py`` runs it against
+name, ``error_code``, ``error_msg``, and whether any project module was loaded; then one JSON line
+``{"tf": [[parent, child], ...], "tf_static": [...]}`` of the transforms it received on ``/tf``
+and on ``/tf_static`` (transient local, as tf2 subscribes it). Exit status 0 when every goal got a
+result, 1 otherwise. ``tests/test_ros2_outside_client.py`` runs it against
 ``anticipate sim-bridge``; the domain comes from ``ROS_DOMAIN_ID``.
 """
 
@@ -20,6 +23,8 @@ import rclpy
 from action_msgs.msg import GoalStatus
 from nav2_msgs.action import NavigateToPose
 from rclpy.action import ActionClient
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from tf2_msgs.msg import TFMessage
 
 TIMEOUT = 120.0
 """Wall seconds for the server to appear and for each goal to end."""
@@ -46,6 +51,15 @@ def main(argv: list[str]) -> int:
     rclpy.init()
     node = rclpy.create_node("outside_nav_client")
     client = ActionClient(node, NavigateToPose, "/navigate_to_pose")
+    edges: dict[str, set[tuple[str, str]]] = {"tf": set(), "tf_static": set()}
+
+    def collect(key: str):
+        return lambda msg: edges[key].update((t.header.frame_id, t.child_frame_id) for t in msg.transforms)
+
+    node.create_subscription(TFMessage, "/tf", collect("tf"), 100)
+    node.create_subscription(TFMessage, "/tf_static", collect("tf_static"),
+                             QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                        durability=DurabilityPolicy.TRANSIENT_LOCAL))
     ok = spin_until(node, client.server_is_ready)
     for x, y, theta in goals if ok else []:
         goal = NavigateToPose.Goal()
@@ -71,6 +85,8 @@ def main(argv: list[str]) -> int:
                           "error_msg": response.result.error_msg,
                           "project_loaded": any(m.split(".")[0] == "anticipate" for m in sys.modules)}),
               flush=True)
+    ok = spin_until(node, lambda: edges["tf"] and edges["tf_static"]) and ok
+    print(json.dumps({key: sorted(map(list, pairs)) for key, pairs in edges.items()}), flush=True)
     node.destroy_node()
     rclpy.shutdown()
     return 0 if ok else 1

@@ -33,6 +33,7 @@ from anticipate.robot.ros2 import qos
 from anticipate.robot.ros2 import sensor_messages as sm
 from anticipate.robot.ros2.backend import Ros2Robot, Ros2TimeoutError
 from anticipate.robot.ros2.config import Ros2Config, apply_ros2_overrides
+from anticipate.robot.ros2.node_base import destroy_node
 from anticipate.robot.ros2.tf_broadcast import TfBroadcaster
 from anticipate.scene import StaticMap
 from anticipate.sim.ros2.action_goals import end_goal, unexpected_execute
@@ -132,7 +133,7 @@ class Peer:
 
     def close(self):
         self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
+        destroy_node(self.node)  # with its action servers
         self.context.try_shutdown()
 
 

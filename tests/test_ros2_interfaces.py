@@ -38,6 +38,7 @@ from trajectory_msgs.msg import JointTrajectoryPoint
 from unique_identifier_msgs.msg import UUID
 
 from _ros_env import EVENT_TIMEOUT, loopback_domain
+from anticipate.robot.ros2.node_base import destroy_node
 
 pytestmark = pytest.mark.ros2
 
@@ -68,7 +69,7 @@ class Side:
     def close(self) -> None:
         self.executor.shutdown(timeout_sec=EVENT_TIMEOUT)
         self.thread.join(EVENT_TIMEOUT)
-        self.node.destroy_node()
+        destroy_node(self.node)  # with its action servers and clients
 
 
 @pytest.fixture

@@ -61,9 +61,13 @@ def test_an_outside_client_sends_a_goal_and_gets_feedback_and_results(tmp_path):
             bridge.wait()
     print(log.read_text()[-1500:])
     assert client.returncode == 0, client.stdout + client.stderr
-    reached, walled = (json.loads(line) for line in client.stdout.splitlines() if line.startswith("{"))
+    reached, walled, frames = (json.loads(line) for line in client.stdout.splitlines()
+                               if line.startswith("{"))
     assert not reached["project_loaded"] and not walled["project_loaded"]
     assert reached["status"] == "SUCCEEDED", reached
     assert reached["feedback"] >= 3 and reached["first_distance"] > 1.0 > reached["last_distance"], reached
     assert walled["status"] == "ABORTED" and walled["error_code"] == 206, walled  # GOAL_OCCUPIED
     assert "goal_in_collision" in walled["error_msg"]
+    # TF as robot_state_publisher and AMCL serve it, read without the project
+    assert ["odom", "base_link"] in frames["tf"] and ["map", "odom"] in frames["tf"], frames
+    assert any(child == "head_camera_optical_frame" for _, child in frames["tf_static"]), frames

@@ -81,7 +81,7 @@ from anticipate.robot.ros2.messages import make_navigate_to_pose_goal, make_pose
 from anticipate.robot.ros2.nav_action import NavigateToPoseNavigation
 from anticipate.robot.ros2.nav_goal_pose import GoalPoseNavigation
 from anticipate.robot.ros2.navigation import NavigationGoalHandle
-from anticipate.robot.ros2.node_base import ThrottledWarnings, init_context
+from anticipate.robot.ros2.node_base import ThrottledWarnings, destroy_node, init_context
 from anticipate.robot.ros2.preflight import Finding, check_graph
 from anticipate.robot.ros2.sensor_messages import xyz_to_cloud
 from anticipate.robot.ros2.state import StateSubscriptions
@@ -494,7 +494,7 @@ class Ros2Robot(RobotInterface):
         self.executor.shutdown(timeout_sec=1.0)
         if self._thread is not None:
             self._thread.join(timeout=2.0)
-        self.node.destroy_node()
+        destroy_node(self.node)
         self.context.try_shutdown()
 
     def __enter__(self) -> Ros2Robot:

@@ -5,7 +5,8 @@ network process, a test's stand-in robot) and inside the sim bridge, which owns 
 one executor for all its nodes. :class:`HostedNode` holds that life cycle once: pass ``context=``
 to join a host (then add :attr:`HostedNode.node` to the host's executor), or leave it out to own a
 context on ``domain_id`` and :meth:`HostedNode.spin` it. :func:`init_context` is the one place a
-context is created (after :func:`~anticipate.robot.ros2.environment.prepare_environment`).
+context is created (after :func:`~anticipate.robot.ros2.environment.prepare_environment`), and
+:func:`destroy_node` the one way a node is destroyed.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from rclpy.node import Node
 
 from anticipate.robot.ros2.environment import prepare_environment
 
-__all__ = ["init_context", "HostedNode", "ThrottledWarnings"]
+__all__ = ["init_context", "destroy_node", "HostedNode", "ThrottledWarnings"]
 
 
 def init_context(domain_id: int | None = None) -> Context:
@@ -31,6 +32,21 @@ def init_context(domain_id: int | None = None) -> Context:
     context = Context()
     rclpy.init(context=context, domain_id=domain_id)
     return context
+
+
+def destroy_node(node: Node) -> None:
+    """Destroys ``node`` with its action clients and servers.
+
+    ``Node.destroy_node`` leaves the node's waitables (rclpy's action clients and servers) alone,
+    and their handles keep the node's handle alive: the node is then destroyed whenever the
+    garbage collector reaches the cycle, later and in another test or thread, where Fast DDS's
+    participant teardown was seen to spin forever. Destroying them first ends the node here.
+    """
+    for waitable in list(node.waitables):
+        destroy = getattr(waitable, "destroy", None)
+        if destroy is not None:
+            destroy()
+    node.destroy_node()
 
 
 class ThrottledWarnings:
@@ -107,6 +123,6 @@ class HostedNode:
         self._closed = True
         if self.executor is not None:
             self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
+        destroy_node(self.node)
         if self._owns_context:
             self.context.try_shutdown()
