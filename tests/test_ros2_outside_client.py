@@ -9,7 +9,6 @@ with the planner's GOAL_OCCUPIED code), each answered over real DDS on loopback.
 from __future__ import annotations
 
 import json
-import os
 import re
 import subprocess
 import sys
@@ -17,12 +16,12 @@ from pathlib import Path
 
 import pytest
 
+from _ros_procs import ROOT, subprocess_env
 from _ros_scenarios import room
 
 pytestmark = pytest.mark.ros2
 
 DOMAIN_ID = 75
-ROOT = Path(__file__).resolve().parents[1]
 CLIENT = Path(__file__).with_name("outside_nav_client.py")
 
 SCENARIO = room("A 6 x 5 m room, nothing in it (outside client test).", "outside_client_test",
@@ -31,12 +30,6 @@ robot:
   model: tiago
   start: [2.0, 2.5, 0.0]
 """
-
-
-def _env() -> dict:
-    env = dict(os.environ)
-    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(DOMAIN_ID), PYTHONUNBUFFERED="1")
-    return env
 
 
 def test_an_outside_client_sends_a_goal_and_gets_feedback_and_results(tmp_path):
@@ -48,10 +41,11 @@ def test_an_outside_client_sends_a_goal_and_gets_feedback_and_results(tmp_path):
         bridge = subprocess.Popen([sys.executable, "-m", "anticipate.app.cli", "sim-bridge", "--scenario",
                                    str(scenario), "--rtf-limit", "2", "--camera-rate", "0",
                                    "--report-every", "0", "--duration", "600"],
-                                  cwd=ROOT, env=_env(), stdout=out, stderr=subprocess.STDOUT)
+                                  cwd=ROOT, env=subprocess_env(DOMAIN_ID), stdout=out, stderr=subprocess.STDOUT)
     try:
         client = subprocess.run([sys.executable, str(CLIENT), "3.5", "3.0", "1.57", "0.05", "2.5", "0.0"],
-                                cwd=tmp_path, env=_env(), capture_output=True, text=True, timeout=400)
+                                cwd=tmp_path, env=subprocess_env(DOMAIN_ID), capture_output=True, text=True,
+                                timeout=400)
     finally:
         bridge.terminate()
         try:

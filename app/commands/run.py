@@ -175,9 +175,12 @@ def _snapshot(runner, tick: int) -> str:
 
 
 def _simulated_clock(robot, timeout: float | None) -> bool:
-    """Whether the robot's state is stamped on a simulator's clock: its odometry's stamp is far
-    from the wall clock (a simulated clock starts near 0). Then ``/clock`` must be there; its
-    publisher may be discovered after the state arrived, so this waits for it (bounded)."""
+    """Whether the robot runs on a simulated clock: ``/clock`` is published (e.g. a bag played
+    with ``--clock``), or the state is stamped far from the wall clock (a simulator's clock starts
+    near 0). In the second case ``/clock``'s publisher may be discovered after the state arrived,
+    so this waits for it (bounded)."""
+    if robot.node.count_publishers("/clock") > 0:
+        return True
     stamp = robot.subscriptions.odom[2]
     if abs(stamp - time.time()) < 3600.0:
         return False
