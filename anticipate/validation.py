@@ -226,6 +226,14 @@ def _join(prefix: str, key: str) -> str:
     return f"{prefix}{key}" if key.startswith("[") else f"{prefix}.{key}"
 
 
+def _shown(key: Any) -> str:
+    """A key of the data as the dotted key of a message shows it: as written when it is plain
+    printable text, else quoted (a newline or control character in a key would break the one line)."""
+    if isinstance(key, str):
+        return key if key and key.isprintable() and key.strip() == key else repr(key)
+    return str(key)
+
+
 def _file_key(f: dataclasses.Field) -> str:
     rule = rule_of(f)
     return rule.key if rule is not None and rule.key else f.name
@@ -246,7 +254,7 @@ def _build(cls: Any, data: Any, where: str, ctx: _Context, base: Any,
     by_key = {_file_key(f): f for f in fields}
     for key in data:
         if not isinstance(key, str) or key not in by_key:
-            ctx.fail(_join(where, str(key)), f"unknown key (known: {', '.join(sorted(by_key))})")
+            ctx.fail(_join(where, _shown(key)), f"unknown key (known: {', '.join(sorted(by_key))})")
     if base is None:
         for key, f in by_key.items():
             rule = rule_of(f)
@@ -391,12 +399,14 @@ def _entries(value: Any, hint: Any, rule: Rule, where: str, ctx: _Context) -> di
     out = {}
     for k, v in value.items():
         if not isinstance(k, str):
-            ctx.fail(_join(where, str(k)), f"expected a string key, got {describe(k)}")
-        out[k] = _convert(v, hint, item_rule, _join(where, k), ctx)
+            ctx.fail(_join(where, _shown(k)), f"expected a string key, got {describe(k)}")
+        out[k] = _convert(v, hint, item_rule, _join(where, _shown(k)), ctx)
     return out
 
 
 def _fmt(x: float) -> str:
+    if isinstance(x, int) and abs(x) >= 10**15:  # beyond a float's range too: its order of magnitude
+        return f"~1e{int(abs(x).bit_length() * math.log10(2))}"
     if float(x).is_integer() and abs(x) < 1e15:
         return str(int(x))
     return f"{x:g}"

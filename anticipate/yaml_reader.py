@@ -35,7 +35,9 @@ class _TooDeep(yaml.YAMLError):
 
 class _BoundedLoader(yaml.SafeLoader):
     """PyYAML's safe loader that stops composing at :data:`MAX_DEPTH` levels (its composer
-    recurses once per level and would exhaust the interpreter's stack on a deep file)."""
+    recurses once per level and would exhaust the interpreter's stack on a deep file) and turns
+    a constructor's error on a value (``!!float ''``, ``!!bool maybe``, an integer of more digits
+    than Python converts) into a YAML error at that value."""
 
     def __init__(self, stream: str) -> None:
         super().__init__(stream)
@@ -51,6 +53,19 @@ class _BoundedLoader(yaml.SafeLoader):
         finally:
             self._depth -= 1
 
+    def construct_object(self, node: Any, deep: bool = False) -> Any:
+        try:
+            return super().construct_object(node, deep)
+        except yaml.YAMLError:
+            raise
+        except Exception as exc:  # PyYAML's constructors raise IndexError, KeyError... on what passes its patterns
+            text = str(node.value)
+            what = repr(text if len(text) <= 40 else text[:37] + "...") if isinstance(node, yaml.ScalarNode) \
+                else f"this {node.id}"
+            tag = str(node.tag).rsplit(":", 1)[-1]
+            raise yaml.constructor.ConstructorError(
+                None, None, f"{what} is no valid {tag} ({type(exc).__name__})", node.start_mark) from None
+
 
 def _where(mark: Any) -> str:
     return f"line {mark.line + 1}, column {mark.column + 1}" if mark is not None else "top level"
@@ -64,6 +79,9 @@ def read_input_text(path: str | Path, *, error: type[UserError], source: str | N
     """
     name = str(path) if source is None else source
     try:
+        # a FIFO or a device (an include of /dev/stdin) would block the read or never end
+        if Path(path).exists() and not Path(path).is_dir() and not Path(path).is_file():
+            raise error(f"{name}: cannot read: not a regular file")
         with Path(path).open("rb") as stream:
             raw = stream.read(MAX_FILE_BYTES + 1)
     except FileNotFoundError:
@@ -98,7 +116,12 @@ def load_yaml_mapping(path: str | Path, *, error: type[ValidationError], source:
     """
     name = str(path) if source is None else source
     text = read_input_text(path, error=error, source=name)
-    loader = _BoundedLoader(text)
+    try:
+        loader = _BoundedLoader(text)  # checks the text's characters first
+    except yaml.reader.ReaderError as exc:
+        line, column = text.count("\n", 0, exc.position) + 1, exc.position - text.rfind("\n", 0, exc.position)
+        raise error(f"{name}: line {line}, column {column}: not valid YAML: character "
+                    f"#x{exc.character:04x}: {exc.reason}") from None
     try:
         data = loader.get_single_data()
     except _TooDeep as exc:

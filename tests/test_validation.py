@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import typing
 from dataclasses import dataclass
 from pathlib import Path
@@ -204,6 +205,10 @@ def test_nesting_depth_stops_before_the_recursion_limit(tmp_path):
 def test_file_size(tmp_path):
     path = _write(tmp_path, "# " + "x" * MAX_FILE_BYTES + "\n", "big.yaml")
     assert _message(lambda: load_scenario(path)) == f"{path}: too large: more than {MAX_FILE_BYTES} bytes"
+
+    fifo = tmp_path / "fifo.yaml"
+    os.mkfifo(fifo)  # reading it would block until a writer came: refused before it is opened
+    assert _message(lambda: load_scenario(fifo)) == f"{fifo}: cannot read: not a regular file"
 
 
 def test_camera_image_size(tmp_path):

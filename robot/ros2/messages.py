@@ -118,7 +118,7 @@ def yaw_to_quaternion(yaw: float) -> Quaternion:
 def quaternion_to_yaw(q: Quaternion, what: str = "orientation") -> float:
     """Yaw of a quaternion; raises on NaN or a quaternion far from unit length."""
     x, y, z, w = require_finite([q.x, q.y, q.z, q.w], what)
-    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    norm = math.hypot(x, y, z, w)  # no overflow for components beyond 1e154
     if not 0.9 < norm < 1.1:
         raise MalformedMessage(f"{what}: quaternion norm {norm:.3f} is not 1")
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))

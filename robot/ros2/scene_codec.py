@@ -10,9 +10,11 @@ Encoding (the scene model of paper Eqs. 1-3):
   as is; any PointCloud2 tool can read it.
 - **Objects**: ``geometry_msgs/PoseArray`` (RViz-visible poses on the ground plane) plus a
   ``std_msgs/String`` JSON sidecar, same header stamp, with one entry per pose in the same order:
-  ``{"stamp": s, "frame_id": f, "objects": [{"id", "class", "size", "confidence", "mesh",
-  "covariance"}]}``. Standard messages have no typed object list (vision_msgs is not available);
-  JSON keeps ids and classes explicit and is trivially read from any language.
+  ``{"stamp": {"sec", "nanosec"}, "frame_id": f, "objects": [{"id", "class", "size",
+  "confidence", "mesh", "stamp", "covariance"}]}``, read with the bounds of every input
+  (:mod:`anticipate.validation`: a malformed sidecar names its first bad key). Standard messages
+  have no typed object list (vision_msgs is not available); JSON keeps ids and classes explicit
+  and is trivially read from any language.
 - **Robot**: ``geometry_msgs/PoseWithCovarianceStamped`` in ``map`` on a topic of its own
   (``/sensor_network/robot_pose``; AMCL is re-seeded from it only through
   :mod:`~anticipate.robot.ros2.initial_pose_relay`).
@@ -29,12 +31,15 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import PoseArray, PoseStamped, PoseWithCovarianceStamped
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 
+from anticipate.errors import ValidationError
 from anticipate.robot.model import TIAGO
 from anticipate.robot.ros2.messages import (
     MalformedMessage,
@@ -49,6 +54,18 @@ from anticipate.robot.ros2.messages import (
 )
 from anticipate.robot.ros2.sensor_messages import pack_cloud, unpack_cloud, xyz_to_cloud
 from anticipate.scene import NUM_KEYPOINTS, ObjectClass, Person, RobotModelState, SceneModel, SceneObject
+from anticipate.validation import (
+    REQUIRED,
+    Rule,
+    bounded,
+    choice,
+    describe,
+    from_mapping,
+    renamed,
+    ruled,
+    sequence,
+    vector,
+)
 
 __all__ = [
     "PERSON_CLOUD_DTYPE",
@@ -61,6 +78,7 @@ __all__ = [
     "encode_goal",
     "encode_virtual_cloud",
     "SceneAssembler",
+    "MAX_SIDECAR_OBJECTS",
 ]
 
 PERSON_CLOUD_DTYPE = np.dtype({
@@ -71,6 +89,9 @@ PERSON_CLOUD_DTYPE = np.dtype({
     "itemsize": 40,
 })
 """Point layout of the persons cloud: 38 bytes of fields, padded to 40."""
+
+MAX_SIDECAR_OBJECTS = 10_000
+"""Most objects of one objects message (a sidecar with more is refused)."""
 
 
 def _mean_var(cov: np.ndarray) -> float:
@@ -102,12 +123,25 @@ def encode_persons(persons: Sequence[Person], stamp: float, frame_id: str = "map
     return pack_cloud(points, frame_id, stamp)
 
 
+def _whole(values: np.ndarray, field: str) -> np.ndarray:
+    """The integer values of a cloud field (any datatype) as int64; a fraction is cut off.
+
+    Raises:
+        MalformedMessage: A value that is no finite number within +-2**53.
+    """
+    if values.dtype.kind == "f" and not np.all(np.isfinite(values) & (np.abs(values) <= 2.0**53)):
+        raise MalformedMessage(f"persons cloud: {field} is not a finite whole number")
+    return values.astype(np.int64)
+
+
 def decode_persons(msg: PointCloud2, num_keypoints: int = NUM_KEYPOINTS,
                    frame_id: str | None = "map") -> list[Person]:
     """Persons of a cloud made by :func:`encode_persons`, by ascending track id.
 
-    Missing keypoints are NaN rows. Raises :class:`MalformedMessage` on a wrong frame, missing
-    fields or a keypoint index ``>= num_keypoints``; points with NaN coordinates are skipped.
+    Missing keypoints are NaN rows. Raises :class:`MalformedMessage` on a wrong frame, a cloud
+    :func:`~anticipate.robot.ros2.sensor_messages.unpack_cloud` refuses (missing fields among
+    them), a track id or keypoint index that is no finite whole number, or a keypoint index
+    ``>= num_keypoints``; points with NaN coordinates are skipped.
     """
     if frame_id is not None:
         check_frame(msg.header, frame_id, "persons cloud")
@@ -115,15 +149,15 @@ def decode_persons(msg: PointCloud2, num_keypoints: int = NUM_KEYPOINTS,
     stamp = stamp_to_sec(msg.header.stamp)
     if len(arr) == 0:
         return []
-    kidx = arr["keypoint"].astype(int)
+    kidx = _whole(arr["keypoint"], "keypoint")
     if np.any(kidx < 0) or np.any(kidx >= num_keypoints):
         raise MalformedMessage(f"persons cloud: keypoint index out of 0..{num_keypoints - 1}")
     xyz = np.stack([arr["x"], arr["y"], arr["z"]], axis=1).astype(float)
     vel = np.stack([arr["vx"], arr["vy"], arr["vz"]], axis=1).astype(float)
     names = arr.dtype.names or ()
-    has_var = "pos_var" in names and "vel_var" in names
+    has_var = all(n in names and arr[n].ndim == 1 for n in ("pos_var", "vel_var"))  # else not used
     persons = []
-    tids = arr["track_id"].astype(np.int64)
+    tids = _whole(arr["track_id"], "track_id")
     for tid in np.unique(tids):
         rows = np.flatnonzero((tids == tid) & np.all(np.isfinite(xyz), axis=1))
         if len(rows) == 0:
@@ -163,43 +197,87 @@ def encode_objects(objects: Sequence[SceneObject], stamp: float, frame_id: str =
     return poses, String(data=json.dumps(meta, separators=(",", ":")))
 
 
-def decode_objects(poses: PoseArray, meta: String, frame_id: str | None = "map"
-                   ) -> list[SceneObject]:
-    """Objects from a ``PoseArray`` and its sidecar; they must carry the same stamp and count."""
-    if frame_id is not None:
-        check_frame(poses.header, frame_id, "objects PoseArray")
+class _SidecarError(ValidationError):
+    """A sidecar the validator rejected; :func:`_read_sidecar` raises it as :class:`MalformedMessage`."""
+
+
+@dataclass(frozen=True)
+class _SidecarStamp:
+    sec: int = bounded(REQUIRED, -(2**31), 2**31 - 1, unit="s")
+    nanosec: int = bounded(REQUIRED, 0, 2**32 - 1, unit="ns")
+
+
+_COVARIANCE = tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]
+
+
+@dataclass(frozen=True)
+class _SidecarObject:
+    """One entry of the sidecar's ``objects`` (the module docstring)."""
+
+    object_id: str = renamed(REQUIRED, "id")
+    cls: str = choice(REQUIRED, [c.value for c in ObjectClass], key="class")
+    size: tuple[float, float, float] = vector(REQUIRED, 1e-6, 1e3, what="numbers [length, width, height]",
+                                              unit="m")
+    confidence: float = bounded(1.0, 0.0, 1.0)
+    mesh: Any = ""
+    """The mesh's name (text, possibly empty: checked by :func:`_read_sidecar`)."""
+    stamp: float | None = bounded(None, 0.0, 2.0**32, unit="s")
+    """The estimate's time (None or 0: the header's)."""
+    covariance: _COVARIANCE | None = ruled(None, Rule(what="rows of 3 numbers"))
+
+
+@dataclass(frozen=True)
+class _Sidecar:
+    stamp: _SidecarStamp
+    frame_id: str
+    objects: tuple[_SidecarObject, ...] = sequence((), max_items=MAX_SIDECAR_OBJECTS, what="objects")
+
+
+def _read_sidecar(meta: String) -> _Sidecar:
+    """The sidecar's JSON, validated by :mod:`anticipate.validation` against the schema above.
+
+    Raises:
+        MalformedMessage: Not JSON (or nested too deep to parse), or not the schema.
+    """
     try:
         data = json.loads(meta.data)
-        entries = data["objects"]
-        sec, nsec = int(data["stamp"]["sec"]), int(data["stamp"]["nanosec"])
-    except (ValueError, KeyError, TypeError) as exc:
-        raise MalformedMessage(f"objects sidecar: not the expected JSON ({exc})") from None
-    if (sec, nsec) != (poses.header.stamp.sec, poses.header.stamp.nanosec):
+    except (ValueError, RecursionError) as exc:
+        raise MalformedMessage(f"objects sidecar: not JSON ({type(exc).__name__}: {exc})") from None
+    try:
+        sidecar = from_mapping(_Sidecar, data, source="objects sidecar", error=_SidecarError)
+    except _SidecarError as exc:
+        raise MalformedMessage(str(exc)) from None
+    for i, entry in enumerate(sidecar.objects):
+        if not isinstance(entry.mesh, str):
+            raise MalformedMessage(f"objects sidecar: objects[{i}].mesh: expected text, got {describe(entry.mesh)}")
+    return sidecar
+
+
+def _same_stamp(sidecar: _Sidecar, poses: PoseArray) -> bool:
+    return (sidecar.stamp.sec, sidecar.stamp.nanosec) == (poses.header.stamp.sec, poses.header.stamp.nanosec)
+
+
+def decode_objects(poses: PoseArray, meta: String, frame_id: str | None = "map"
+                   ) -> list[SceneObject]:
+    """Objects from a ``PoseArray`` and its sidecar; they must carry the same stamp and count.
+
+    Raises:
+        MalformedMessage: A wrong frame, a sidecar that is not the module docstring's JSON (the
+            dotted key of the first problem), another stamp or count than the poses', a bad pose.
+    """
+    if frame_id is not None:
+        check_frame(poses.header, frame_id, "objects PoseArray")
+    sidecar = _read_sidecar(meta)
+    if not _same_stamp(sidecar, poses):
         raise MalformedMessage("objects sidecar: stamp differs from the PoseArray's")
-    if not isinstance(entries, list) or len(entries) != len(poses.poses):
-        raise MalformedMessage(f"objects sidecar: {len(entries) if isinstance(entries, list) else '?'}"
-                               f" entries for {len(poses.poses)} poses")
+    if len(sidecar.objects) != len(poses.poses):
+        raise MalformedMessage(f"objects sidecar: {len(sidecar.objects)} entries for {len(poses.poses)} poses")
     stamp = stamp_to_sec(poses.header.stamp)
-    objects = []
-    for i, (pose, entry) in enumerate(zip(poses.poses, entries, strict=True)):
-        try:
-            size = tuple(float(v) for v in entry["size"])
-            if len(size) != 3 or not all(math.isfinite(v) and v > 0 for v in size):
-                raise ValueError("size must be 3 positive numbers")
-            cov = entry.get("covariance")
-            cov = np.eye(3) * 1e-4 if cov is None else np.asarray(cov, dtype=float)
-            if cov.shape != (3, 3) or not np.all(np.isfinite(cov)):
-                raise ValueError("covariance must be 3x3 finite")
-            objects.append(SceneObject(
-                object_id=str(entry["id"]), cls=ObjectClass(entry["class"]),
-                pose=pose_to_pose2d(pose, f"object {i}"), size=size,
-                stamp=float(entry.get("stamp") or stamp), covariance=cov,
-                confidence=float(entry.get("confidence", 1.0)), mesh=str(entry.get("mesh", ""))))
-        except (KeyError, TypeError, ValueError) as exc:
-            if isinstance(exc, MalformedMessage):
-                raise
-            raise MalformedMessage(f"objects sidecar: entry {i}: {exc}") from None
-    return objects
+    return [SceneObject(object_id=entry.object_id, cls=ObjectClass(entry.cls),
+                        pose=pose_to_pose2d(pose, f"object {i}"), size=entry.size, stamp=entry.stamp or stamp,
+                        covariance=np.eye(3) * 1e-4 if entry.covariance is None else np.array(entry.covariance),
+                        confidence=entry.confidence, mesh=entry.mesh)
+            for i, (pose, entry) in enumerate(zip(poses.poses, sidecar.objects, strict=True))]
 
 
 # ---- robot, goal, virtual cloud ------------------------------------------------------------
@@ -268,12 +346,10 @@ class SceneAssembler:
         if self._pending_poses is None or self._pending_meta is None:
             return
         try:
-            meta_stamp = json.loads(self._pending_meta.data)["stamp"]
-            same = (int(meta_stamp["sec"]), int(meta_stamp["nanosec"])) == (
-                self._pending_poses.header.stamp.sec, self._pending_poses.header.stamp.nanosec)
-        except (ValueError, KeyError, TypeError):
+            same = _same_stamp(_read_sidecar(self._pending_meta), self._pending_poses)
+        except MalformedMessage:
             self._pending_meta = None
-            raise MalformedMessage("objects sidecar: not the expected JSON") from None
+            raise
         if not same:
             return  # the partner of the newer one is still on its way
         poses, meta = self._pending_poses, self._pending_meta

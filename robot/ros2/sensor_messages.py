@@ -84,35 +84,46 @@ def pack_cloud(points: np.ndarray, frame_id: str, stamp: float) -> PointCloud2:
 def unpack_cloud(msg: PointCloud2, required: Sequence[str] = ()) -> np.ndarray:
     """A structured array of the cloud's points (all fields; ``count`` > 1 fields as subarrays).
 
+    Args:
+        msg: The cloud.
+        required: Fields the caller reads, each one value per point (``count`` 0 or 1).
+
     Raises:
-        MalformedMessage: Inconsistent sizes, a missing required field, an unknown datatype.
+        MalformedMessage: Inconsistent sizes, a field twice or beyond ``point_step``, a missing
+            or several-valued required field, an unknown datatype.
     """
-    n = int(msg.width) * int(msg.height)
-    names, formats, offsets = [], [], []
+    names, formats, offsets, counts = [], [], [], {}
     for f in msg.fields:
         base = POINTFIELD_DTYPES.get(f.datatype)
         if base is None:
-            raise MalformedMessage(f"PointCloud2: field {f.name} has unknown datatype {f.datatype}")
+            raise MalformedMessage(f"PointCloud2: field {f.name!r} has unknown datatype {f.datatype}")
+        if f.name in counts:
+            raise MalformedMessage(f"PointCloud2: field {f.name!r} twice")
         base = base.newbyteorder(">" if msg.is_bigendian else "<")
         names.append(f.name)
         formats.append((base, (f.count,)) if f.count > 1 else base)
         offsets.append(f.offset)
-    missing = [r for r in required if r not in names]
+        counts[f.name] = f.count
+    missing = [r for r in required if r not in counts]
     if missing:
         raise MalformedMessage(f"PointCloud2: missing field(s) {', '.join(missing)}")
-    if n == 0:
-        return np.zeros(0, dtype=np.dtype({"names": names, "formats": formats, "offsets": offsets,
-                                           "itemsize": max(int(msg.point_step), 1)}))
+    several = [r for r in required if counts[r] > 1]
+    if several:
+        raise MalformedMessage(f"PointCloud2: field(s) {', '.join(several)} with several values per point")
+    width, height, point_step, row_step = int(msg.width), int(msg.height), int(msg.point_step), int(msg.row_step)
     try:
-        dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets,
-                          "itemsize": int(msg.point_step)})
-    except ValueError as exc:
-        raise MalformedMessage(f"PointCloud2: fields do not fit point_step: {exc}") from None
-    if msg.row_step < msg.width * msg.point_step or len(msg.data) < msg.row_step * msg.height:
-        raise MalformedMessage(f"PointCloud2: {len(msg.data)} bytes for {msg.height} rows of "
-                               f"{msg.row_step} bytes")
-    buf = np.frombuffer(msg.data, dtype=np.uint8)[: msg.row_step * msg.height]
-    rows = buf.reshape(msg.height, msg.row_step)[:, : msg.width * msg.point_step]
+        dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": point_step})
+    except (ValueError, TypeError) as exc:
+        raise MalformedMessage(f"PointCloud2: fields do not fit point_step {point_step}: {exc}") from None
+    if width * height == 0:
+        return np.zeros(0, dtype=dtype)
+    if point_step == 0:
+        raise MalformedMessage(f"PointCloud2: {width}x{height} points of point_step 0")
+    if row_step < width * point_step or len(msg.data) < row_step * height:
+        raise MalformedMessage(f"PointCloud2: {len(msg.data)} bytes for {height} rows of "
+                               f"{row_step} bytes")
+    buf = np.frombuffer(msg.data, dtype=np.uint8)[: row_step * height]
+    rows = buf.reshape(height, row_step)[:, : width * point_step]
     return np.ascontiguousarray(rows).view(dtype).reshape(-1)
 
 
@@ -189,7 +200,14 @@ def image_to_numpy(msg: Image) -> np.ndarray:
 
 
 def image_to_rgb(msg: Image) -> np.ndarray:
-    """``(H, W, 3)`` uint8 RGB of a colour or mono image."""
+    """``(H, W, 3)`` uint8 RGB of an 8-bit colour or mono image.
+
+    Raises:
+        MalformedMessage: As :func:`image_to_numpy`, or an encoding of more than 8 bits (a depth
+            or 16-bit image is no colour image).
+    """
+    if msg.encoding in _ENCODINGS and _ENCODINGS[msg.encoding][0] is not np.uint8:
+        raise MalformedMessage(f"Image: {msg.encoding!r} is not an 8-bit colour or mono encoding")
     arr = image_to_numpy(msg)
     enc = msg.encoding
     if arr.ndim == 2:

@@ -93,12 +93,12 @@ def parse_touchscreen(text: str) -> dict | None:
     """
     try:
         data = json.loads(text)
-    except ValueError as exc:
-        raise MalformedMessage(f"touchscreen: not JSON ({exc})") from None
+    except (ValueError, RecursionError) as exc:
+        raise MalformedMessage(f"touchscreen: not JSON ({type(exc).__name__}: {exc})") from None
     if data is None or data == {}:
         return None
     if not isinstance(data, dict) or not isinstance(data.get("table"), str) \
-            or data.get("side") not in (1, -1):
+            or isinstance(data.get("side"), bool) or data.get("side") not in (1, -1):
         raise MalformedMessage(f"touchscreen: need {{'table': id, 'side': +1|-1}}, got {text[:80]!r}")
     return data
 

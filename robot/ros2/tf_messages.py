@@ -3,15 +3,16 @@ r"""``tf2_msgs/TFMessage`` to and from the frames of a :class:`~anticipate.robot
 Each ``geometry_msgs/TransformStamped`` of a message is the pose of ``child_frame_id`` in
 ``header.frame_id`` at ``header.stamp``. Reading follows tf2's rules: a leading slash of a frame
 name is dropped, a transform with a NaN or a quaternion far from unit length
-(:math:`|\lVert q \rVert^2 - 1| > 0.01`) is refused, the others of the message still apply.
+(:math:`|\lVert q \rVert^2 - 1| > 0.01`) is refused, the others of the message still apply; a
+translation beyond :data:`MAX_TRANSLATION` is refused too (composed, it would overflow).
 No node, no DDS.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 
-import numpy as np
 from geometry_msgs.msg import Transform, TransformStamped
 from tf2_msgs.msg import TFMessage
 
@@ -20,6 +21,7 @@ from anticipate.robot.ros2.tf_buffer import TfBuffer, TfError
 from anticipate.se3 import Matrix, matrix_pose, pose_matrix
 
 __all__ = [
+    "MAX_TRANSLATION",
     "transform_to_matrix",
     "apply_tf_message",
     "make_transform_stamped",
@@ -29,19 +31,26 @@ __all__ = [
 _QUATERNION_NORM2_TOLERANCE = 0.01
 """How far the squared norm of a message's quaternion may be from 1 (tf2's bound)."""
 
+MAX_TRANSLATION = 1e9
+"""Largest translation component a transform may have, m: beyond any robot's frames (an
+earth-centred frame is 6.4e6 m away), and a chain of such transforms composes without overflow."""
+
 
 def transform_to_matrix(transform: Transform, what: str = "transform") -> Matrix:
     """``(4, 4)`` matrix of a ``geometry_msgs/Transform``.
 
     Raises:
-        MalformedMessage: A NaN or infinity, or a quaternion far from unit length.
+        MalformedMessage: A NaN or infinity, a translation beyond :data:`MAX_TRANSLATION`, or a
+            quaternion far from unit length.
     """
     t, r = transform.translation, transform.rotation
     pos = require_finite([t.x, t.y, t.z], f"{what}.translation")
+    if max(abs(v) for v in pos) > MAX_TRANSLATION:
+        raise MalformedMessage(f"{what}.translation: beyond {MAX_TRANSLATION:g} m")
     quat = require_finite([r.x, r.y, r.z, r.w], f"{what}.rotation")
-    norm2 = float(quat @ quat)
-    if abs(norm2 - 1.0) > _QUATERNION_NORM2_TOLERANCE:
-        raise MalformedMessage(f"{what}.rotation: quaternion norm {np.sqrt(norm2):.3f} is not 1")
+    norm = math.hypot(*quat)  # no overflow for components beyond 1e154
+    if abs(norm * norm - 1.0) > _QUATERNION_NORM2_TOLERANCE:
+        raise MalformedMessage(f"{what}.rotation: quaternion norm {norm:.3f} is not 1")
     return pose_matrix(pos, quat)
 
 
