@@ -45,6 +45,7 @@ __all__ = [
     "PerceptionConfig",
     "BaselineConfig",
     "SafetyConfig",
+    "SeparationConfig",
     "TreeConfig",
     "Config",
     "load_config",
@@ -585,6 +586,41 @@ class SafetyConfig:
 
 
 @dataclass
+class SeparationConfig:
+    """The speed-and-separation guard on every base velocity (ISO/TS 15066;
+    :mod:`anticipate.robot.separation`, ``docs/architecture.md``).
+
+    The protective separation toward a person is
+    ``S_p(v_r) = v_h (T_r + T_s) + v_r T_r + B(v_r) + C + Z_d + Z_r`` with ``T_r`` one tree tick
+    (``1 / tree.tick_rate``) plus :attr:`backend_delay`, ``T_s = v_r / a`` and
+    ``B = v_r^2 / (2 a)`` from the base's deceleration ``a = robot.max_lin_acc`` (the limit the
+    base controller brakes at), ``C`` :attr:`intrusion_distance`, ``Z_d`` and ``Z_r`` the track's
+    and the localization's position uncertainty.
+    """
+
+    enabled: bool = True
+    """Apply the guard (off only for experiments that measure what it changes)."""
+    unknown_person_speed: float = bounded(1.6, 0.0, 10.0, unit="m/s")
+    """v_h of a track without a finite velocity, m/s (ISO 13855's walking speed, the value
+    ISO/TS 15066 uses when the speed is not measured)."""
+    backend_delay: float = bounded(0.1, 0.0, 5.0, unit="s")
+    """T_r beyond one tick: the backend's re-send period (20 Hz over ROS 2), transport and the
+    base controller's cycle, s."""
+    intrusion_distance: float = bounded(0.2, 0.0, 2.0, unit="m")
+    """C: how far a body part reaches beyond its nearest keypoint (a hand beyond its wrist), m."""
+    track_sigma_z: float = bounded(2.0, 0.0, 10.0)
+    """Z_d = this many standard deviations of the track's position (largest axis on the ground)."""
+    localization_sigma_z: float = bounded(2.0, 0.0, 10.0)
+    """Z_r = this many standard deviations of the robot's position estimate."""
+    resume_margin: float = bounded(0.1, 0.0, 2.0, unit="m")
+    """Hysteresis: after a stop the base resumes only once every person is this much farther
+    than S_p(0) (a track's noise would otherwise toggle stop and go), m."""
+    exempt_co_carrier: bool = True
+    """While co-carrying, the co-carrier's track is exempt (its hands are on the table: that
+    contact is the task); nobody else is."""
+
+
+@dataclass
 class TreeConfig:
     """Behavior-tree runner."""
 
@@ -629,6 +665,7 @@ class Config:
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     baseline: BaselineConfig = field(default_factory=BaselineConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
+    separation: SeparationConfig = field(default_factory=SeparationConfig)
     tree: TreeConfig = field(default_factory=TreeConfig)
 
 

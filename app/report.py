@@ -24,8 +24,10 @@ Keys: ``status``, ``failure`` (the sentence, null on success), ``tables_placed``
 not checked), ``warnings`` the trouble the task got past, e.g. a gripper open that timed out
 with nothing held), ``warnings`` (every placement's, ``slot: warning``), ``min_clearance_m``
 (null without ground truth or without anybody near), ``collisions``, ``sim_time_s``,
-``wall_time_s``, ``rtf``, ``ticks``, ``stalls``, ``ground_truth`` (whether the metrics came from
-ground truth), plus ``extra`` merged in.
+``wall_time_s``, ``rtf``, ``ticks``, ``stalls``, ``separation_limited_s`` (time the robot's
+speed-and-separation guard limited or stopped the base) and ``separation_stops`` (times it stopped
+a base that was asked to move), ``ground_truth`` (whether the metrics came from ground truth),
+plus ``extra`` merged in.
 """
 
 from __future__ import annotations
@@ -157,6 +159,8 @@ def build_report(result, lab=None, *, slots: Layout | Sequence[Slot] | None = No
         "rtf": _number(sim / wall, 3) if wall > 0 else None,
         "ticks": int(getattr(result, "ticks", 0)),
         "stalls": int(getattr(result, "stalls", 0)),
+        "separation_limited_s": _number(getattr(result, "separation_limited_s", 0.0), 2),
+        "separation_stops": int(getattr(result, "separation_stops", 0)),
         "ground_truth": bool(truth_known),
     }
     if extra:

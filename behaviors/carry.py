@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from py_trees.common import Access, Status
 
 from anticipate.behaviors.common import Keys, RobotBehaviour
@@ -15,9 +17,9 @@ from anticipate.control.carry import CarryController
 from anticipate.control.placement import object_in_base, robot_goal_for_slot, update_goal
 from anticipate.geometry import fold_pi, se2_compose
 from anticipate.robot.interface import RobotInterface, RobotState
-from anticipate.scene import Layout, ObjectClass, Slot
+from anticipate.scene import Layout, ObjectClass, Person, Slot
 
-__all__ = ["CarryCompliant", "ReportCarryFailure", "ee_positions"]
+__all__ = ["CarryCompliant", "ReportCarryFailure", "ee_positions", "far_end_person"]
 
 
 def ee_positions(robot: RobotInterface, state: RobotState | None = None) -> dict[str, NDArray[np.float64]]:
@@ -40,6 +42,13 @@ class CarryCompliant(RobotBehaviour):
     the hands is the perceived pose (for a table: from the near edge it is held by), moved with
     the compliant hands. The base is stopped on every exit.
 
+    The co-carrier is exempt from the robot's speed-and-separation guard while the carry runs
+    (``set_separation_exempt``, cleared on every exit; nobody else is): the person at the
+    carried object's far end (:func:`far_end_person`, looked for again whenever that track is
+    gone from the scene model: a partner's track may be re-created). A guard that stops the base
+    for someone else leaves the carry running: the base stands, the arms stay compliant, and the
+    carry goes on once that person is clear.
+
     Baseline (``anticipation=False``): no goal term and no direct approach; the slot is the one
     nearest to the carried object, and the carry ends when the person's hands have been at rest
     for ``tree.baseline_rest_time`` with the object within ``tree.baseline_slot_radius`` of it.
@@ -48,7 +57,8 @@ class CarryCompliant(RobotBehaviour):
     class's pickup area; writes ``/task/slot`` and ``/task/place_goal`` on every tick.
 
     Robot: ``state()``, ``scene_model()``, ``grasp_detected``, ``set_base_velocity``,
-    ``stop_base``, ``look_at`` (at most every ``tree.look_at_period`` unless the goal moved).
+    ``stop_base``, ``look_at`` (at most every ``tree.look_at_period`` unless the goal moved),
+    ``set_separation_exempt``.
 
     Status:
         * RUNNING: while carrying (or holding still while the load is off the hands for less than
@@ -90,6 +100,8 @@ class CarryCompliant(RobotBehaviour):
         self.last_object_pose: NDArray[np.float64] | None = None
         """Where the carried object was at the last tick, ``map`` (the robot pose and the held
         offset)."""
+        self.partner: int | None = None
+        """The co-carrier's track, exempt from the separation guard while the carry runs."""
 
     def initialise(self) -> None:
         super().initialise()
@@ -107,6 +119,7 @@ class CarryCompliant(RobotBehaviour):
         self._look = None
         self._rest_since = None
         self.last_failure = None
+        self.partner = None
         self._partner_seen = False
         self._unheld_since = None
         self._length = float(obj.size[0]) if obj is not None and obj.size else None
@@ -152,6 +165,15 @@ class CarryCompliant(RobotBehaviour):
                                       occluded_within=self.config.carry.partner_body_distance)
         self._partner_seen = self._partner_seen or holding
         return holding or not self._partner_seen
+
+    def _exempt_partner(self, object_pose: NDArray[np.float64], robot_pose: NDArray[np.float64]) -> None:
+        """Keeps the co-carrier (:attr:`partner`) exempt from the separation guard."""
+        persons = list(getattr(self.robot.scene_model(), "persons", None) or [])
+        if self.partner is None or all(p.track_id != self.partner for p in persons):
+            found = far_end_person(persons, object_pose, self._length, robot_pose[:2],
+                                   self.config.carry.partner_body_distance)
+            self.partner = found if found is not None else self.partner
+        self.robot.set_separation_exempt(() if self.partner is None else (self.partner,))
 
     def _look_at(self, point: NDArray[np.float64] | None) -> None:
         if point is None:
@@ -205,6 +227,7 @@ class CarryCompliant(RobotBehaviour):
         grasp_ok = all(self.robot.grasp_detected(arm) for arm in self.robot.arms)
         obj = se2_compose(state.pose, offset)
         self.last_object_pose = obj
+        self._exempt_partner(obj, state.pose)
         near = float(np.hypot(obj[0] - slot.x, obj[1] - slot.y)) < self.config.tree.baseline_slot_radius
         holding = self._partner_holding(obj, state.pose)
         if holding:
@@ -255,8 +278,34 @@ class CarryCompliant(RobotBehaviour):
         return super().fail(failure, message)
 
     def terminate(self, new_status: Status) -> None:
-        if self.has_robot and new_status is Status.INVALID:
+        if not self.has_robot:
+            return
+        self.robot.set_separation_exempt(())
+        if new_status is Status.INVALID:
             self.robot.stop_base()
+
+
+def far_end_person(persons: Sequence[Person], object_pose: ArrayLike, length: float | None,
+                   robot_xy: ArrayLike, within: float) -> int | None:
+    """The track of the person whose nearest keypoint is nearest to the midpoint of the carried
+    object's far end edge (the end away from the robot), within ``within`` m; None without one
+    (or without the object's ``length``)."""
+    pose = np.asarray(object_pose, dtype=float).reshape(-1)
+    rxy = np.asarray(robot_xy, dtype=float).reshape(-1)[:2]
+    if length is None or pose.size < 3 or not (np.all(np.isfinite(pose[:3])) and np.all(np.isfinite(rxy))):
+        return None
+    axis = np.array([np.cos(pose[2]), np.sin(pose[2])])
+    far = max((pose[:2] + 0.5 * length * axis, pose[:2] - 0.5 * length * axis),
+              key=lambda e: float(np.hypot(*(e - rxy))))
+    best: tuple[float, int] | None = None
+    for person in persons:
+        kp = np.asarray(person.keypoints, dtype=float).reshape(-1, 3)[:, :2]
+        kp = kp[np.all(np.isfinite(kp), axis=1)]
+        if len(kp):
+            d = float(np.min(np.hypot(*(kp - far).T)))
+            if d <= within and (best is None or d < best[0]):
+                best = (d, int(person.track_id))
+    return None if best is None else best[1]
 
 
 @ports(Port("carry", CarryCompliant))

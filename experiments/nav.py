@@ -1,12 +1,15 @@
 """``anticipate bench nav``: navigation past an occluding corner (paper Sec. IV-A, Table I).
 
-For each robot model (``tiago``, ``hsr``) and seed, three runs of the ``corner`` scenario:
+For each robot model (``tiago``, ``hsr``) and seed, five runs of the ``corner`` scenario:
 
 1. without a person (the reference time to goal, and the robot's nominal timeline);
 2. with the person and anticipation (the built-in tree ``corner_run``, ``trees/xml/corner_run.xml``:
    the navigation with Algorithm 1's virtual cloud of predicted persons in the local cost map);
 3. with the person, without anticipation (the same navigator; the cost map holds only the
-   robot's own laser).
+   robot's own laser);
+4. and 5. the same two with the speed-and-separation guard off (``separation.enabled: false``;
+   arms ``anticipation_guard_off``, ``baseline_guard_off``): what the guard changes. Runs 1-3
+   have it on, as every run of the project.
 
 The seed varies the person (:func:`crossing_plan`): walking speed (0.8-1.6 m/s), crossing angle
 (the line of the walk), and timing - the person steps out from behind the occluder when the
@@ -16,7 +19,7 @@ robot's path. Everything else is equal between the two arms of a seed.
 Metrics come from GROUND TRUTH only (the robot's true pose, the person's
 simulated keypoints): clearance = min over the run of the distance from the robot's centre to the
 nearest ground-projected keypoint, minus the robot radius; a collision is clearance <= 0; time to
-goal; path length.
+goal; path length; from the robot's own guard, the time it limited the base and its stops.
 """
 
 from __future__ import annotations
@@ -39,13 +42,15 @@ from anticipate.experiments.common import format_table, progress, write_bench_js
 from anticipate.experiments.runner import execute_runs, executor_from_args
 from anticipate.experiments.runs import RunResult, RunSpec, parse_subset, runs_path, select_subset
 from anticipate.scenario import load_scenario
-from anticipate.scenario_specs import PERSON_SPEED_RANGE, PersonSpec, Scenario, WaypointSpec
+from anticipate.scenario_specs import PersonSpec, Scenario, WaypointSpec
 from anticipate.sim.lab import build_lab
 from anticipate.trees.builtin import load_builtin
 
 __all__ = [
     "ROBOTS",
     "ARMS",
+    "GUARD_OFF",
+    "ALL_ARMS",
     "DEFAULT_RUNS",
     "NAV_BENCH_OVERRIDES",
     "CrossingPlan",
@@ -63,6 +68,9 @@ __all__ = [
 
 ROBOTS = ("tiago", "hsr")
 ARMS = ("anticipation", "baseline")
+GUARD_OFF = "_guard_off"
+"""Suffix of an arm run with the speed-and-separation guard off."""
+ALL_ARMS = (*ARMS, *(arm + GUARD_OFF for arm in ARMS))
 DEFAULT_RUNS = 20
 
 NAV_BENCH_OVERRIDES: dict[str, Any] = {"alg1": {"safety_margin": 0.8}}
@@ -70,8 +78,8 @@ NAV_BENCH_OVERRIDES: dict[str, Any] = {"alg1": {"safety_margin": 0.8}}
 0.8 m of clearance with anticipation: Algorithm 1's safety margin is that distance (the paper's
 0.3 m default kept the paper's TIAGo at 0.50 m worst case); the baseline never uses it."""
 
-SPEED_RANGE = PERSON_SPEED_RANGE
-"""Walking speed of the person, m/s: any speed a scenario's walker may have."""
+SPEED_RANGE = (0.8, 1.6)
+"""Walking speed of the person, m/s: a walk (the paper's runs; a scenario's walker may also run)."""
 LEAD_RANGE = (1.0, 2.0)
 """Distance of the robot (on its nominal timeline) before the crossing point when the person
 steps out from behind the occluder, m."""
@@ -126,6 +134,8 @@ class RunRecord:
     person_lead_m: float = math.nan
     crossing_angle_deg: float = math.nan
     person_start_time_s: float = math.nan
+    separation_limited_s: float = 0.0
+    separation_stops: int = 0
     timeline: list = field(default_factory=list, repr=False)
 
     def as_dict(self) -> dict:
@@ -294,7 +304,7 @@ def scenario_without_people(scenario: Scenario, robot: str | None = None) -> Sce
 
 # ---- one run -------------------------------------------------------------------------------
 def run_corner(scenario: Scenario, config: Config, *, anticipation: bool, seed: int,
-               arm: str | None = None, max_time: float | None = None) -> RunRecord:
+               arm: str | None = None, max_time: float | None = None, guard: bool = True) -> RunRecord:
     """Runs the robot from its start to ``scenario.robot.goal``; ground-truth metrics.
 
     Args:
@@ -302,12 +312,15 @@ def run_corner(scenario: Scenario, config: Config, *, anticipation: bool, seed: 
         config: The config.
         anticipation: Run Algorithm 1 (:class:`ProjectPredictedPersons`) beside the navigation.
         seed: World seed (sensor noise, odometry drift).
-        arm: Label of the record (default from ``anticipation`` and whether people exist).
+        arm: Label of the record (default from ``anticipation``, ``guard`` and whether people exist).
         max_time: Simulated time limit, s (default: the scenario's).
+        guard: The speed-and-separation guard on (``separation.enabled``).
     """
 
     if arm is None:
         arm = "no_person" if not scenario.people else ("anticipation" if anticipation else "baseline")
+        arm += "" if guard or not scenario.people else GUARD_OFF
+    config = dataclasses.replace(config, separation=dataclasses.replace(config.separation, enabled=guard))
     goal = np.asarray(scenario.robot.goal, dtype=float)
     w0 = time.perf_counter()
     lab = build_lab(scenario, config, seed=seed, cocarrier=False)
@@ -337,7 +350,8 @@ def run_corner(scenario: Scenario, config: Config, *, anticipation: bool, seed: 
             reached=reached, time_to_goal_s=float(sim_time) if reached else math.nan,
             path_length_m=float(path.length), clearance_m=float(clearance.min_clearance),
             collisions=int(clearance.collisions), wall_time_s=time.perf_counter() - w0,
-            timeline=timeline)
+            separation_limited_s=float(result.separation_limited_s),
+            separation_stops=int(result.separation_stops), timeline=timeline)
     finally:
         lab.close()
 
@@ -353,7 +367,7 @@ def summarise_runs(records: list[RunRecord]) -> dict[str, float]:
     """The flat ``metrics`` (and a few more) from the person runs."""
     metrics: dict[str, float] = {}
     for robot in ROBOTS:
-        for arm in ARMS:
+        for arm in ALL_ARMS:
             rs = [r for r in records if r.robot == robot and r.arm == arm]
             key = f"{robot}_{arm}"
             clear = np.array([r.clearance_m for r in rs], dtype=float)
@@ -379,12 +393,16 @@ def summarise_runs(records: list[RunRecord]) -> dict[str, float]:
             metrics[f"{key}_time_to_goal_mean_s"] = float(times.mean()) if times.size else nan
             metrics[f"{key}_path_length_mean_m"] = float(lengths.mean()) if lengths.size else nan
             metrics[f"{key}_reached"] = float(sum(r.reached for r in rs))
+            limited = np.array([r.separation_limited_s for r in rs], dtype=float)
+            metrics[f"{key}_separation_limited_mean_s"] = float(limited.mean()) if limited.size else nan
+            metrics[f"{key}_separation_stops"] = float(sum(r.separation_stops for r in rs))
     return metrics
 
 
-def _table(metrics: dict[str, float]) -> str:
-    cols = [(robot, arm) for robot in ROBOTS for arm in ARMS]
-    header = ["", *[f"{robot} {'antic.' if arm == 'anticipation' else 'baseline'}"
+def _table(metrics: dict[str, float], suffix: str = "") -> str:
+    """The table of the arms with the guard (``suffix`` "") or without it (:data:`GUARD_OFF`)."""
+    cols = [(robot, arm + suffix) for robot in ROBOTS for arm in ARMS]
+    header = ["", *[f"{robot} {'antic.' if arm.startswith('anticipation') else 'baseline'}"
                     for robot, arm in cols]]
     rows: list[list[object]] = [
         ["clearance avg. [m]", *[metrics[f"{r}_{a}_clearance_mean_m"] for r, a in cols]],
@@ -396,20 +414,23 @@ def _table(metrics: dict[str, float]) -> str:
         ["path length avg. [m]", *[metrics[f"{r}_{a}_path_length_mean_m"] for r, a in cols]],
         ["reached / runs", *[f"{int(metrics[f'{r}_{a}_reached'])}/{int(metrics[f'{r}_{a}_runs'])}"
                              for r, a in cols]],
+        ["guard limited avg. [s]", *[metrics[f"{r}_{a}_separation_limited_mean_s"] for r, a in cols]],
+        ["guard stops", *[int(metrics[f"{r}_{a}_separation_stops"]) for r, a in cols]],
     ]
     return format_table(header, rows)
 
 
 def run_seed(scenario_ref: str, config_path: str | None, robot: str,
              seed: int) -> tuple[dict, list[RunRecord], str]:
-    """The three runs of one robot and seed: alone, with anticipation, baseline.
+    """The five runs of one robot and seed: alone, then with anticipation and the baseline, each
+    with the separation guard and without it.
 
     Takes the scenario's name or path and the config's path (not the objects), so that it runs
     in a worker process.
 
     Returns:
-        ``(reference run as a dict, [anticipation record, baseline record], progress line)``;
-        no records when the run without a person did not reach the goal.
+        ``(reference run as a dict, the records in :data:`ALL_ARMS` order, progress line)``; no
+        records when the run without a person did not reach the goal.
     """
     scenario = load_scenario(scenario_ref)
     config = bench_config(config_path)
@@ -424,8 +445,9 @@ def run_seed(scenario_ref: str, config_path: str | None, robot: str,
     crossing = scenario_with_crossing(scenario, plan, np.asarray(ref.timeline, dtype=float), robot)
     start_time = _crosser(crossing).start_time
     records, parts = [], [f"{head}; alone {ref.time_to_goal_s:.1f} s"]
-    for arm in ARMS:
-        rec = run_corner(crossing, config, anticipation=(arm == "anticipation"), seed=seed, arm=arm)
+    for arm in ALL_ARMS:
+        rec = run_corner(crossing, config, anticipation=arm.startswith("anticipation"), seed=seed, arm=arm,
+                         guard=not arm.endswith(GUARD_OFF))
         rec.time_ratio = rec.time_to_goal_s / ref.time_to_goal_s if rec.reached else math.inf
         rec.person_speed_mps = plan.speed
         rec.person_lead_m = plan.lead
@@ -434,7 +456,7 @@ def run_seed(scenario_ref: str, config_path: str | None, robot: str,
         rec.timeline = []
         records.append(rec)
         parts.append(f"{arm} clearance {rec.clearance_m:.2f} m, {rec.collisions} coll., "
-                     f"{rec.time_to_goal_s:.1f} s ({rec.status})")
+                     f"{rec.time_to_goal_s:.1f} s ({rec.status}), guard {rec.separation_limited_s:.1f} s")
     ref_dict = ref.as_dict()
     return ref_dict, records, "; ".join(parts)
 
@@ -466,7 +488,8 @@ def run(args: Any) -> dict:
              for robot in ROBOTS for seed in range(first_seed, first_seed + runs)]
     specs = select_subset(specs, parse_subset(getattr(args, "runs_subset", None)))
     executor = executor_from_args(args)
-    progress(f"bench nav: {len(specs)} robot x seed cases, 3 runs each, {executor.name} executor")
+    progress(f"bench nav: {len(specs)} robot x seed cases, {1 + len(ALL_ARMS)} runs each, "
+             f"{executor.name} executor")
     w0 = time.perf_counter()
     header = provenance("anticipate.bench", scenario=scenario, scenario_name=scenario.name, config=config,
                         seed=first_seed)
@@ -485,8 +508,10 @@ def run(args: Any) -> dict:
     metrics = summarise_runs(records)
     metrics["cases_failed"] = float(len(failed))
     print("Navigation past an occluding corner (ground truth; clearance = distance to the nearest "
-          "keypoint - robot radius)")
+          "keypoint - robot radius), with the speed-and-separation guard")
     print(_table(metrics))
+    print("The same without the guard (separation.enabled: false)")
+    print(_table(metrics, GUARD_OFF))
     return write_bench_json(getattr(args, "out", None), "nav", metrics,
                             scenario=scenario.name, config=config, seed=first_seed, scenario_data=scenario,
                             runs_per_condition=runs, first_seed=first_seed,

@@ -16,13 +16,14 @@ from __future__ import annotations
 
 import abc
 import enum
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from anticipate.robot.model import TIAGO
+from anticipate.robot.separation import SeparationStatus
 from anticipate.scene import SceneModel, StaticMap
 
 __all__ = [
@@ -37,6 +38,7 @@ __all__ = [
     "LaserScan",
     "RobotState",
     "RobotInterface",
+    "SeparationStatus",
 ]
 
 ARMS: tuple[str, str] = ("left", "right")
@@ -257,7 +259,8 @@ class RobotInterface(abc.ABC):
     @abc.abstractmethod
     def set_base_velocity(self, vx: float, vy: float, omega: float) -> np.ndarray:
         """Commands the omnidirectional base in ``base_link``; returns the command after clipping
-        to the robot's limits. Stale state (no fresh pose) makes the backend send zero."""
+        to the robot's limits and the separation guard (see :meth:`separation_status`). Stale
+        state (no fresh pose) makes the backend send zero."""
 
     def stop_base(self) -> None:
         """Zero base velocity."""
@@ -270,6 +273,17 @@ class RobotInterface(abc.ABC):
         (laser plus the virtual obstacle cloud). A backend whose navigation can move a running
         goal returns a :class:`NavigationHandle`; one that cannot (a plain action server) returns
         an :class:`ActionHandle` and the caller restarts the navigation instead."""
+
+    @abc.abstractmethod
+    def separation_status(self) -> SeparationStatus:
+        """The speed-and-separation guard (:mod:`anticipate.robot.separation`) that every base
+        velocity this backend commands passes through, its own navigation's too: its state
+        (``clear``, ``limiting``, ``stopped``), the person it acts for and its counts."""
+
+    @abc.abstractmethod
+    def set_separation_exempt(self, track_ids: Iterable[int]) -> None:
+        """Leaves the persons of ``track_ids`` out of the guard (the co-carrier while co-carrying;
+        an empty iterable: nobody). Ignored when ``separation.exempt_co_carrier`` is off."""
 
     @abc.abstractmethod
     def publish_virtual_obstacles(self, points: np.ndarray, stamp: float) -> None:

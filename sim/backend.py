@@ -19,13 +19,17 @@ simulated time.
 
 Safety: a base command on stale state (no fresh pose for ``safety.stale_state_timeout``) is
 replaced by zero, and the base stops when no command arrives for ``safety.tick_stall_timeout``
-while no navigation runs.
+while no navigation runs. Every other base velocity, the tree's direct commands (re-checked every
+control period while they hold) and the navigator's output alike, passes through the
+speed-and-separation guard (:class:`~anticipate.robot.separation.SeparationGuard`, its state in
+:meth:`PyBulletRobot.separation_status`) against the persons of the robot's scene model and its
+believed pose (the scene model's robot covariance for ``Z_r``), never the ground truth.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -34,7 +38,7 @@ from anticipate.config import Config
 from anticipate.control.direct_navigator import DirectGoalNavigator
 from anticipate.control.navigator_protocol import NavigatorProtocol
 from anticipate.control.trajectory import CartesianPath, JointTrajectory, MotionLimits
-from anticipate.geometry import inverse_transform_points
+from anticipate.geometry import clip_planar_velocity, inverse_transform_points
 from anticipate.robot.interface import (
     ActionHandle,
     ActionState,
@@ -45,6 +49,7 @@ from anticipate.robot.interface import (
     RobotInterface,
     RobotState,
 )
+from anticipate.robot.separation import SeparationGuard, SeparationStatus
 from anticipate.scene import SceneModel, StaticMap
 from anticipate.sim.handles import ArmMotionHandle, GripperHandle, HeadHandle, SimNavigationHandle
 from anticipate.sim.robot import SimRobot
@@ -85,6 +90,9 @@ class PyBulletRobot(RobotInterface):
         self.scene_source = scene_source
         self.navigator: NavigatorProtocol = navigator or DirectGoalNavigator(self.config)
         self._nav_handle: SimNavigationHandle | None = None
+        self.separation = SeparationGuard.from_config(self.config, self.footprint_radius)
+        """The speed-and-separation guard of every base velocity."""
+        self._direct_cmd: np.ndarray | None = None  # the tree's direct command while it holds
         self._virtual_obstacles = (np.zeros((0, 3)), 0.0)
         self._last_cmd_time = world.time
         self._pose_stamp = world.time
@@ -117,8 +125,10 @@ class PyBulletRobot(RobotInterface):
 
     def _control(self, now: float) -> None:
         safety = self.config.safety
-        if self._stale(now):
+        stale = self._stale(now)
+        if stale:
             self.robot.set_base_velocity(0.0, 0.0, 0.0)
+            self._direct_cmd = None
             if self._nav_handle is not None:
                 return
         if self._nav_handle is not None:
@@ -128,13 +138,26 @@ class PyBulletRobot(RobotInterface):
                 self.robot.set_base_velocity(0.0, 0.0, 0.0)
             else:
                 cmd = self.navigator.update(self._control_period, self.state())
-                self.robot.set_base_velocity(*cmd)
+                self.robot.set_base_velocity(*self._guarded(cmd))
                 self._last_cmd_time = now
                 if self.navigator.status().state.done:
                     self._navigation_ended(self._nav_handle)
                     self.robot.set_base_velocity(0.0, 0.0, 0.0)
         elif now - self._last_cmd_time > safety.tick_stall_timeout:
             self.robot.set_base_velocity(0.0, 0.0, 0.0)
+            self._direct_cmd = None
+        elif not stale and self._direct_cmd is not None and np.any(self._direct_cmd):
+            # the tree's command holds until its next tick: the guard re-checks it meanwhile
+            self.robot.set_base_velocity(*self._guarded(self._direct_cmd))
+
+    def _guarded(self, cmd: ArrayLike) -> np.ndarray:
+        """``cmd`` clipped to the limits and through the separation guard, against the scene
+        model's persons and the believed pose."""
+        lim = self.config.robot
+        twist = clip_planar_velocity(cmd, lim.max_lin, lim.max_rot)
+        scene = self.scene_model()
+        cov = scene.robot.covariance if scene.robot is not None else None
+        return self.separation.limit(twist, self.now(), self.robot.estimated_pose(), cov, scene.persons)
 
     def _stale(self, now: float) -> bool:
         return now - self._pose_stamp > self.config.safety.stale_state_timeout
@@ -185,13 +208,24 @@ class PyBulletRobot(RobotInterface):
 
     # ---- base ------------------------------------------------------------------------------
     def set_base_velocity(self, vx: float, vy: float, omega: float) -> np.ndarray:
-        """Commands the base (``base_link``); cancels a running navigation; zero on stale state."""
+        """Commands the base (``base_link``); cancels a running navigation; zero on stale state;
+        limited by the separation guard (re-checked every control period until the next
+        command)."""
         if self._nav_handle is not None:
             self._nav_handle.cancel()
         self._last_cmd_time = self.now()
         if self._stale(self.now()):
+            self._direct_cmd = None
             return self.robot.set_base_velocity(0.0, 0.0, 0.0)
-        return self.robot.set_base_velocity(vx, vy, omega)
+        lim = self.config.robot
+        self._direct_cmd = clip_planar_velocity((vx, vy, omega), lim.max_lin, lim.max_rot)
+        return self.robot.set_base_velocity(*self._guarded(self._direct_cmd))
+
+    def separation_status(self) -> SeparationStatus:
+        return self.separation.status()
+
+    def set_separation_exempt(self, track_ids: Iterable[int]) -> None:
+        self.separation.set_exempt(track_ids)
 
     def navigate_to(self, goal: ArrayLike, *, tolerance: float | None = None,
                     yaw_tolerance: float | None = None) -> ActionHandle:
@@ -200,6 +234,7 @@ class PyBulletRobot(RobotInterface):
             return FinishedHandle(ActionStatus(ActionState.FAILED, 0.0, f"bad goal {target.tolist()}", "bad_goal"))
         if self._nav_handle is not None:
             self._nav_handle.cancel()
+        self._direct_cmd = None
         nav = self.config.nav
         self.navigator.start(target, nav.goal_tolerance if tolerance is None else float(tolerance),
                              nav.goal_yaw_tolerance if yaw_tolerance is None else float(yaw_tolerance))

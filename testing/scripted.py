@@ -5,7 +5,9 @@ implements :class:`~anticipate.robot.interface.RobotInterface` with the least be
 test tick a tree step by step and assert what the tree asks of the robot:
 
 - the clock advances only in :meth:`ScriptedRobot.spin` (fixed sub-steps of ``step`` seconds);
-- the base integrates the commanded velocity (clipped to the limits; zero on stale state);
+- the base integrates the commanded velocity (clipped to the limits; zero on stale state; through
+  the speed-and-separation guard, :class:`~anticipate.robot.separation.SeparationGuard`, against
+  the scripted persons, as a backend's);
   navigation drives straight toward its goal at ``nav_speed`` and turns at ``nav_turn_rate``
   (and holds still while the state is stale); it can be scripted to fail;
 - arm, gripper and head actions succeed after a scripted duration, or fail with a scripted name;
@@ -27,7 +29,7 @@ Typical use::
 from __future__ import annotations
 
 import collections
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,6 +47,7 @@ from anticipate.robot.interface import (
     RobotState,
 )
 from anticipate.robot.model import HOME_JOINTS, arm_targets
+from anticipate.robot.separation import SeparationGuard, SeparationStatus
 from anticipate.scene import (
     Area,
     Layout,
@@ -90,6 +93,8 @@ class ScriptedRobot(RobotInterface):
         self.time = 0.0
         self.commanded_velocity = np.zeros(3)
         self.measured_velocity = np.zeros(3)
+        self.separation = SeparationGuard.from_config(self.config, self.footprint_radius)
+        """The speed-and-separation guard of :meth:`set_base_velocity`."""
         self.velocity_commands: list[np.ndarray] = []
         self.objects: dict[str, SceneObject] = {}
         self.persons: dict[int, Person] = {}
@@ -311,9 +316,16 @@ class ScriptedRobot(RobotInterface):
         if speed > lim.max_lin:
             v[:2] *= lim.max_lin / speed
         v[2] = float(np.clip(v[2], -lim.max_rot, lim.max_rot))
+        v = self.separation.limit(v, self.time, self.pose, None, list(self.persons.values()))
         self.commanded_velocity = v
         self.velocity_commands.append(v.copy())
         return v.copy()
+
+    def separation_status(self) -> SeparationStatus:
+        return self.separation.status()
+
+    def set_separation_exempt(self, track_ids: Iterable[int]) -> None:
+        self.separation.set_exempt(track_ids)
 
     def navigate_to(self, goal: ArrayLike, *, tolerance: float | None = None,
                     yaw_tolerance: float | None = None) -> ScriptedNavigation:

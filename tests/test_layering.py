@@ -28,6 +28,7 @@ FORBIDDEN: dict[str, tuple[str, ...]] = {
     "robot/interface.py": ("anticipate.perception", "anticipate.control", *ABOVE_CONTROL, *MIDDLEWARE),
     "robot/model.py": ("anticipate.perception", "anticipate.control", *ABOVE_CONTROL, *MIDDLEWARE),
     "robot/models": ("anticipate.perception", "anticipate.control", *ABOVE_CONTROL, *MIDDLEWARE),
+    "robot/separation.py": ("anticipate.perception", "anticipate.control", *ABOVE_CONTROL, *MIDDLEWARE),
     "robot/ros2": ("anticipate.sim", "anticipate.behaviors", "anticipate.trees", "anticipate.app",
                    "anticipate.experiments", "anticipate.testing", "pybullet"),
     "perception": ("anticipate.control", *ABOVE_CONTROL, *MIDDLEWARE),

@@ -180,8 +180,9 @@ def test_failures_name_the_failing_leafs_path(tmp_path):
     _record(tmp_path / "ticks.jsonl", 300,
             robot_setup=lambda r: r.script_failure("navigate", "no_progress", after=1.0))
     text = failures_text(load_recording(tmp_path))
-    leaf = ("Mission / Safety guard / Arrange layout / Until the layout is empty / Next slot / Tables first / "
-            "Table task attempts / Table task / Approach while anticipating / Drive to the pickup pose / "
+    leaf = ("Mission / Safety guard / Separation guard / Arrange layout / Until the layout is empty / "
+            "Next slot / Tables first / Table task attempts / Table task / Approach while anticipating / "
+            "Drive to the pickup pose / "
             "Drive to the pickup pose: attempt / Drive to pickup_goal -- failed (no_progress)")
     assert leaf in text
     assert '/mission/failure = "no_progress"' in text

@@ -3,7 +3,8 @@
 BT.CPP v4 IDs map to py_trees nodes of the same semantics (``Sequence`` is py_trees'
 ``Sequence(memory=True)``...) or, where py_trees has none, to the nodes of
 :mod:`anticipate.trees.bt_nodes`. py_trees nodes the builders use that have no BT.CPP node of the
-same semantics have their own IDs (``PyRetry``, ``ParallelSuccessOnSelected``, ``SafetyGuard``...).
+same semantics have their own IDs (``PyRetry``, ``ParallelSuccessOnSelected``, ``SafetyGuard``,
+``SeparationMonitor``...).
 The table of every mapping is in ``docs/trees.md``.
 """
 
@@ -16,6 +17,7 @@ import py_trees
 from py_trees.common import ParallelPolicy
 
 from anticipate.behaviors.safety import SafetyGuard
+from anticipate.behaviors.separation import SeparationMonitor
 from anticipate.trees.bt_nodes import Parallel, Retry, RetryUntilSuccessful, Timeout, parallel_threshold
 from anticipate.trees.node_model import NodeModel, Runtime
 from anticipate.trees.port_types import NodeNames, PortError, PortModel
@@ -185,6 +187,10 @@ CONTROL_MODELS: tuple[NodeModel, ...] = (
               "Holds the child while the robot's pose is stale; fails with stale_state after tree.stale_state_abort.",
               lambda name, v, ch, rt: SafetyGuard(name, ch[0], rt.config),
               _none, _is(SafetyGuard), "``anticipate.behaviors.safety.SafetyGuard``"),
+    NodeModel("SeparationMonitor", "Decorator", (),
+              "The child's status; the robot's speed-and-separation guard (clear, limiting, stopped) as feedback.",
+              lambda name, v, ch, rt: SeparationMonitor(name, ch[0]),
+              _none, _is(SeparationMonitor), "``anticipate.behaviors.separation.SeparationMonitor``"),
     NodeModel("AlwaysSuccess", "Action", (), "SUCCESS at once.",
               lambda name, v, ch, rt: py_trees.behaviours.Success(name), _none,
               _is(py_trees.behaviours.Success), "``behaviours.Success``", builtin=True),

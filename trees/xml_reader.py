@@ -26,8 +26,8 @@
   ``AlwaysFailure`` are the py_trees nodes of the same semantics; ``Parallel``,
   ``RetryUntilSuccessful`` and ``Timeout`` are :mod:`anticipate.trees.bt_nodes` (py_trees' differ);
   py_trees' own semantics have their own IDs: ``PyRetry``, ``ParallelSuccessOnSelected``,
-  ``ParallelSuccessOnAll``, ``ParallelSuccessOnOne``, ``SafetyGuard``. (py_trees'
-  ``SuccessIsRunning``, ``FailureIsSuccess``, ``SuccessIsFailure`` are BT.CPP's
+  ``ParallelSuccessOnAll``, ``ParallelSuccessOnOne``, ``SafetyGuard``, ``SeparationMonitor``.
+  (py_trees' ``SuccessIsRunning``, ``FailureIsSuccess``, ``SuccessIsFailure`` are BT.CPP's
   ``KeepRunningUntilFailure``, ``ForceSuccess``, ``ForceFailure``.) BT.CPP IDs without a mapping
   and scripting attributes (``_skipIf``...) are rejected by name.
 - ``{key}`` names a blackboard entry. A key starting with ``/`` (the project's keys, e.g.

@@ -29,8 +29,20 @@ reliable QoS, :mod:`~anticipate.robot.ros2.qos`; actions with rclpy's default ac
 - ``compliance_payload`` (``std_msgs/Float64``), then the service ``compliance_service``
   (``std_srvs/SetBool``, called): see :mod:`~anticipate.robot.ros2.compliance`.
 
+Speed and separation (ISO/TS 15066): every published base command, each
+:meth:`~Ros2Robot.set_base_velocity` and each re-send, passes through the backend's
+:class:`~anticipate.robot.separation.SeparationGuard` (:meth:`Ros2Robot.separation_status`)
+against the persons of the scene model (the sensor network's tracks, people the laser does not
+see included), the ``map`` pose and the scene model's robot covariance. While Nav2 drives the base
+(``NavigateToPose`` or ``goal_pose``) the guard cannot scale Nav2's velocity: the command timer
+checks the odometry's velocity against it and pauses the navigation (goal cancelled, the handle
+RUNNING with "paused for the separation guard: ..."), then sends the same goal again once the
+base could drive at ``robot.max_lin`` toward everyone (``separation.resume_margin`` to spare).
+Nav2's ``/speed_limit`` (``nav2_msgs/SpeedLimit``) is not published: that message is not among
+the generated interfaces (``robot/ros2/interfaces/``), so "limiting" under Nav2 is a pause.
+
 Safety: no fresh odometry (or no ``map`` pose at all) for ``safety.stale_state_timeout`` makes
-every published base command zero; a caller that stops commanding for
+every published base command zero (before the guard); a caller that stops commanding for
 ``safety.tick_stall_timeout`` gets the base stopped (a few zero commands, then ``cmd_vel`` is left
 to Nav2), and a navigation nobody polls for that long is stopped; malformed or wrong-frame
 messages are dropped with a throttled warning and counted in :attr:`Ros2Robot.dropped`;
@@ -87,6 +99,7 @@ from anticipate.robot.ros2.sensor_messages import xyz_to_cloud
 from anticipate.robot.ros2.state import StateSubscriptions
 from anticipate.robot.ros2.trajectory_action import TrajectoryGoal
 from anticipate.robot.ros2.trajectory_sender import TrajectorySender
+from anticipate.robot.separation import SeparationGuard, SeparationStatus
 from anticipate.scene import SceneModel, StaticMap
 
 __all__ = ["Ros2TimeoutError", "Ros2Robot"]
@@ -125,6 +138,8 @@ class Ros2Robot(RobotInterface):
         self._cmd_active = False
         self._zero_repeats = 0
         self._nav: NavigationGoalHandle | None = None
+        self.separation = SeparationGuard.from_config(self.config, self.footprint_radius)
+        """The speed-and-separation guard of every base command."""
         self._last_touch = -math.inf
         self._virtual_points = np.zeros((0, 3))
         self._virtual_time = -math.inf
@@ -194,6 +209,8 @@ class Ros2Robot(RobotInterface):
                                             failure="tick_stall"), stop=True)
                 else:
                     nav.poll()  # stale state and lack of progress stop Nav2 between ticks too
+                    if nav.running:
+                        self._guard_navigation(nav)
             if not self._cmd_active:
                 return
             now = self.now()
@@ -214,12 +231,33 @@ class Ros2Robot(RobotInterface):
                 points = np.zeros((0, 3))
         self._cloud_pub.publish(xyz_to_cloud(points, self.ros.frames.base, self.now()))
 
+    def _guard_inputs(self) -> tuple[np.ndarray, np.ndarray | None, list]:
+        """The ``map`` pose (NaN before one), the robot covariance and the persons for the guard."""
+        pose = self.subscriptions.map_pose()
+        scene = self.subscriptions.scene_model()
+        cov = scene.robot.covariance if scene.robot is not None else None
+        return (np.full(3, np.nan) if pose is None else pose), cov, scene.persons
+
+    def _guard_navigation(self, nav: NavigationGoalHandle) -> None:
+        """Pauses or resumes Nav2's navigation for the separation guard (see the module docstring)."""
+        pose, cov, persons = self._guard_inputs()
+        odom = self.subscriptions.odom
+        velocity = np.zeros(3) if odom is None else odom[1]
+        if self.separation.hold_navigation(velocity, self.now(), pose, cov, persons, self.config.robot.max_lin):
+            st = self.separation.status()
+            who = "" if st.nearest_track is None else \
+                f"track {st.nearest_track} at {st.distance:.2f} m (needs {st.required:.2f} m)"
+            nav.pause(who or "no pose")
+        elif nav.paused:
+            nav.resume()
+
     # ---- publishing (the handles call these too) ----------------------------------------
     def _safe_command(self, cmd: np.ndarray) -> np.ndarray:
         if self.subscriptions.is_stale():
             self._warn("stale", "no fresh odometry / map pose: base command set to zero")
             return np.zeros(3)
-        return cmd
+        pose, cov, persons = self._guard_inputs()
+        return self.separation.limit(cmd, self.now(), pose, cov, persons)
 
     def _publish_cmd(self, cmd: np.ndarray) -> None:
         msg = make_twist(cmd, self.ros.topics.cmd_vel_stamped, self.ros.frames.base, self.now())
@@ -360,6 +398,14 @@ class Ros2Robot(RobotInterface):
         self._publish_cmd(sent)
         return sent.copy()
 
+    def separation_status(self) -> SeparationStatus:
+        with self._lock:
+            return self.separation.status()
+
+    def set_separation_exempt(self, track_ids: Iterable[int]) -> None:
+        with self._lock:
+            self.separation.set_exempt(track_ids)
+
     def navigate_to(self, goal: ArrayLike, *, tolerance: float | None = None,
                     yaw_tolerance: float | None = None) -> ActionHandle:
         self._touch()
@@ -398,6 +444,12 @@ class Ros2Robot(RobotInterface):
             self._virtual_time = min(float(stamp), now) if math.isfinite(stamp) else now
 
     # ---- arms and grippers ------------------------------------------------------------
+    def virtual_obstacles(self) -> tuple[np.ndarray, float]:
+        """The last cloud handed over by :meth:`publish_virtual_obstacles` (``base_link``) and its
+        stamp."""
+        with self._lock:
+            return self._virtual_points.copy(), self._virtual_time
+
     def arm_joint_names(self, arm: str) -> list[str]:
         return list(self.ros.joints.arms[arm])
 

@@ -23,7 +23,10 @@ Statuses, beyond the shared guards of :mod:`~anticipate.robot.ros2.navigation`:
 - ``FAILED`` ``nav_unavailable``: no action server for ``navigation.server_timeout`` (robot
   clock); the goal is sent as soon as the server is there until then;
 - ``FAILED`` ``no_progress``: the feedback's distance did not shrink for
-  ``navigation.no_progress_timeout`` (an extra guard; Nav2's recoveries come first).
+  ``navigation.no_progress_timeout`` (an extra guard; Nav2's recoveries come first);
+- ``RUNNING`` paused for the separation guard (see :mod:`~anticipate.robot.ros2.navigation`): the
+  goal is cancelled (its CANCELED result ignored) and a zero twist sent; the resume sends the
+  same goal anew.
 
 Responses and feedback arrive in the executor's callbacks (the backend's ``spin``), under the
 backend's lock.
@@ -97,6 +100,18 @@ class NavigateToPoseNavigation(NavigationGoalHandle):
             self._waiting = None  # a goal not accepted yet is cancelled when it is (_on_response)
         robot._publish_cmd(np.zeros(3))
 
+    def _pause_transport(self) -> None:
+        robot = self._robot
+        with robot._lock:
+            self._generation += 1  # the cancelled goal's result is not this navigation's end
+            if self._handle is not None:
+                self._handle.cancel_goal_async()
+            self._handle = None
+            self._remaining = None
+            self._waiting = None
+            self._succeeded_at = None
+        robot._publish_cmd(np.zeros(3))
+
     def _poll_transport(self, now: float, pose: np.ndarray) -> ActionStatus:
         robot = self._robot
         with robot._lock:
@@ -154,7 +169,9 @@ class NavigateToPoseNavigation(NavigationGoalHandle):
                                              failure="nav_rejected"), stop=False)
                 return
             if gen != self._generation:
-                return  # a goal moved since: Nav2 preempts this one with the newer
+                if self._paused is not None:
+                    handle.cancel_goal_async()  # accepted after the separation guard paused it
+                return  # else a goal moved since: Nav2 preempts this one with the newer
             if self._final is not None:
                 handle.cancel_goal_async()  # stopped before Nav2 accepted it
                 return

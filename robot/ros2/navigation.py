@@ -18,7 +18,12 @@ listed there. This module holds what they share:
     ``behaviour.nav_min_progress`` (nor, within the tolerance, the yaw error by 0.05 rad) for the
     transport's timeout; Nav2 is stopped;
 - ``CANCELLED``: :meth:`~NavigationGoalHandle.cancel` (Nav2 stopped), or superseded by a new
-  goal or a direct base command.
+  goal or a direct base command;
+- ``RUNNING`` "paused for the separation guard: ...": the backend's speed-and-separation guard
+  (:meth:`~anticipate.robot.separation.SeparationGuard.hold_navigation`) stopped Nav2 (the
+  transport's stop: the goal cancelled) because a person is too close for the speed Nav2
+  drives at; :meth:`~NavigationGoalHandle.resume` sends the same goal again once they are clear
+  (progress is measured afresh). A goal moved meanwhile is kept and sent on resume.
 
 The backend's command timer polls a running navigation between ticks too, so a stale state or a
 lack of progress stops Nav2 even while the tree is busy.
@@ -63,6 +68,7 @@ class NavigationGoalHandle(NavigationHandle, abc.ABC):
         self._best = self._start_dist
         self._best_yaw = math.pi
         self._last_progress = -math.inf
+        self._paused: str | None = None  # why the separation guard holds the navigation
         self.update_goal(goal)
 
     # ---- the transport's part --------------------------------------------------------------
@@ -77,6 +83,10 @@ class NavigationGoalHandle(NavigationHandle, abc.ABC):
     @abc.abstractmethod
     def _poll_transport(self, now: float, pose: np.ndarray) -> ActionStatus:
         """The status from the transport, at ``now`` with the fresh ``map`` pose ``pose``."""
+
+    def _pause_transport(self) -> None:
+        """Stops Nav2 for a pause (default: as :meth:`_stop`)."""
+        self._stop()
 
     # ---- shared -----------------------------------------------------------------------------
     @property
@@ -105,6 +115,8 @@ class NavigationGoalHandle(NavigationHandle, abc.ABC):
                 and abs(wrap_angle(new[2] - self._goal[2])) < threshold:
             return
         self._goal = new.copy()
+        if self._paused is not None:
+            return  # sent on resume
         self._send(self._goal)
         pose = robot.subscriptions.map_pose()
         self.restart_progress(float(np.hypot(*(self._goal[:2] - pose[:2]))) if pose is not None
@@ -132,7 +144,34 @@ class NavigationGoalHandle(NavigationHandle, abc.ABC):
             return self.finish(ActionStatus(ActionState.FAILED, 0.0,
                                             "no fresh robot pose: navigation stopped",
                                             failure="stale_state"), stop=True)
+        if self._paused is not None:
+            return ActionStatus(ActionState.RUNNING, self.progress(self.errors(pose)[0]),
+                                f"paused for the separation guard: {self._paused}")
         return self._poll_transport(robot.now(), pose)
+
+    @property
+    def paused(self) -> bool:
+        """The separation guard holds this navigation (Nav2 stopped)."""
+        return self._paused is not None and self._final is None
+
+    def pause(self, reason: str) -> None:
+        """Stops Nav2 for the separation guard (``reason``: what the status message says); the
+        handle stays RUNNING. No-op once done; a paused one only takes the new reason."""
+        if self._final is not None:
+            return
+        first = self._paused is None
+        self._paused = reason
+        if first:
+            self._pause_transport()
+
+    def resume(self) -> None:
+        """Sends the goal to Nav2 again after :meth:`pause` (no-op when not paused or done)."""
+        if self._final is not None or self._paused is None:
+            return
+        self._paused = None
+        self._send(self._goal)
+        pose = self._robot.subscriptions.map_pose()
+        self.restart_progress(self.errors(pose)[0] if pose is not None else float("inf"), pose)
 
     def errors(self, pose: np.ndarray) -> tuple[float, float]:
         """``(distance, yaw error)`` of ``pose`` from the goal, m and rad."""

@@ -146,6 +146,9 @@ class SimBridge:
         self.log = log
         self.report_every = report_every
         self._sim = lab.robot.robot  # the SimRobot: joints, odometry, head, grippers
+        # The bridge stands for the robot's own base controller, which has no person guard: the
+        # speed-and-separation guard is the ROS 2 backend's, which alone knows the co-carrier.
+        lab.robot.separation.enabled = False
         dt = float(lab.world.dt)
         self._chunk = max(1, int(round(1.0 / (max(state_rate, 1.0) * dt))))
         self._periods = {"scan": 1.0 / scan_rate if scan_rate > 0 else math.inf,

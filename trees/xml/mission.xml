@@ -6,9 +6,11 @@
      The Parallel's status is the guarded arrangement's; Alg. 1 (ProjectPredictedPersons) ticks first
      on every tick and keeps the predicted persons in the cost map. The safety guard holds the
      mission while the robot's state is stale and fails with stale_state after
-     tree.stale_state_abort. "Arrange layout" re-checks the layout on every tick: an empty layout
-     ends the mission; else the next slot's task (each retried up to tree.task_attempts times,
-     from the arms stowed), or no_object_for_slot (or the failed task's own reason).
+     tree.stale_state_abort; inside it the separation guard shows what the robot's
+     speed-and-separation guard does to the base (clear, limiting, stopped). "Arrange layout"
+     re-checks the layout on every tick: an empty layout ends the mission; else the next slot's
+     task (each retried up to tree.task_attempts times, from the arms stowed), or
+     no_object_for_slot (or the failed task's own reason).
      Blackboard inputs: anticipate.trees.mission.mission_blackboard. -->
 <root BTCPP_format="4" main_tree_to_execute="Mission">
   <include path="table_task.xml"/>
@@ -18,22 +20,24 @@
     <ParallelSuccessOnSelected name="Mission" selected="Safety guard" synchronise="false">
       <ProjectPredictedPersons name="Project predicted persons"/>
       <SafetyGuard name="Safety guard">
-        <ReactiveFallback name="Arrange layout">
-          <LayoutEmpty name="Layout empty?"/>
-          <KeepRunningUntilFailure name="Until the layout is empty">
-            <Fallback name="Next slot">
-              <Sequence name="Tables first">
-                <SlotAndObjectAvailable name="Table slot and table?" cls="table"
-                                        area_key="{/mission/table_pickup_area}"/>
-                <PyRetry name="Table task attempts" num_failures="{@config.tree.task_attempts}">
-                  <SubTree ID="TableTask"/>
-                </PyRetry>
-              </Sequence>
-              <SubTree ID="Chairs"/>
-              <SubTree ID="NothingToPlace"/>
-            </Fallback>
-          </KeepRunningUntilFailure>
-        </ReactiveFallback>
+        <SeparationMonitor name="Separation guard">
+          <ReactiveFallback name="Arrange layout">
+            <LayoutEmpty name="Layout empty?"/>
+            <KeepRunningUntilFailure name="Until the layout is empty">
+              <Fallback name="Next slot">
+                <Sequence name="Tables first">
+                  <SlotAndObjectAvailable name="Table slot and table?" cls="table"
+                                          area_key="{/mission/table_pickup_area}"/>
+                  <PyRetry name="Table task attempts" num_failures="{@config.tree.task_attempts}">
+                    <SubTree ID="TableTask"/>
+                  </PyRetry>
+                </Sequence>
+                <SubTree ID="Chairs"/>
+                <SubTree ID="NothingToPlace"/>
+              </Fallback>
+            </KeepRunningUntilFailure>
+          </ReactiveFallback>
+        </SeparationMonitor>
       </SafetyGuard>
     </ParallelSuccessOnSelected>
   </BehaviorTree>
@@ -41,22 +45,24 @@
   <BehaviorTree ID="MissionBaseline">
     <ParallelSuccessOnSelected name="Mission (baseline)" selected="Safety guard" synchronise="false">
       <SafetyGuard name="Safety guard">
-        <ReactiveFallback name="Arrange layout">
-          <LayoutEmpty name="Layout empty?"/>
-          <KeepRunningUntilFailure name="Until the layout is empty">
-            <Fallback name="Next slot">
-              <Sequence name="Tables first">
-                <SlotAndObjectAvailable name="Table slot and table?" cls="table"
-                                        area_key="{/mission/table_pickup_area}"/>
-                <PyRetry name="Table task attempts" num_failures="{@config.tree.task_attempts}">
-                  <SubTree ID="TableTaskBaseline"/>
-                </PyRetry>
-              </Sequence>
-              <SubTree ID="Chairs"/>
-              <SubTree ID="NothingToPlace"/>
-            </Fallback>
-          </KeepRunningUntilFailure>
-        </ReactiveFallback>
+        <SeparationMonitor name="Separation guard">
+          <ReactiveFallback name="Arrange layout">
+            <LayoutEmpty name="Layout empty?"/>
+            <KeepRunningUntilFailure name="Until the layout is empty">
+              <Fallback name="Next slot">
+                <Sequence name="Tables first">
+                  <SlotAndObjectAvailable name="Table slot and table?" cls="table"
+                                          area_key="{/mission/table_pickup_area}"/>
+                  <PyRetry name="Table task attempts" num_failures="{@config.tree.task_attempts}">
+                    <SubTree ID="TableTaskBaseline"/>
+                  </PyRetry>
+                </Sequence>
+                <SubTree ID="Chairs"/>
+                <SubTree ID="NothingToPlace"/>
+              </Fallback>
+            </KeepRunningUntilFailure>
+          </ReactiveFallback>
+        </SeparationMonitor>
       </SafetyGuard>
     </ParallelSuccessOnSelected>
   </BehaviorTree>

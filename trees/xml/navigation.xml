@@ -4,11 +4,14 @@
      Navigation (a SubTree): NavigateTo re-reads its goal every tick (replanning is the
      navigator's); when it fails, stop, let the cost map's marks expire, and try again, up to
      nav.max_recoveries times; then fail with the navigator's failure name (no_progress,
-     goal_in_collision...) in /mission/failure. Preempting it cancels the navigation. -->
+     goal_in_collision...) in /mission/failure. Preempting it cancels the navigation. Navigate
+     (the file's main tree) shows the robot's speed-and-separation guard above it. -->
 <root BTCPP_format="4" main_tree_to_execute="Navigate">
 
   <BehaviorTree ID="Navigate">
-    <SubTree ID="Navigation" name="Navigate" goal="{/task/nav_goal}" target="nav_goal"/>
+    <SeparationMonitor name="Separation guard">
+      <SubTree ID="Navigation" name="Navigate" goal="{/task/nav_goal}" target="nav_goal"/>
+    </SeparationMonitor>
   </BehaviorTree>
 
   <BehaviorTree ID="Navigation">
