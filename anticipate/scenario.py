@@ -9,7 +9,7 @@ and the geometry (:mod:`anticipate.scenario_checks`). Any problem raises :class:
 with ONE line ``"<file>: <dotted.key>: <what is wrong>"``, e.g.
 ``lab.yaml: furniture[2].pose: expected 3 numbers [x, y, theta], got 2``.
 
-The schema is documented in ``docs/scenarios.md``. The built-in scenarios ``lab``, ``corner`` and
+The schema is documented in ``docs/scenarios.md``. The built-in scenarios ``lab``, ``lab25``, ``corner`` and
 ``carry`` live in ``anticipate/scenarios/``.
 """
 
@@ -33,8 +33,10 @@ from anticipate.scenario_specs import (
     DEFAULT_WALL_HEIGHT,
     DEFAULT_WALL_THICKNESS,
     MAX_CAMERAS,
+    MAX_SEED,
     CameraSpec,
     FurnitureSpec,
+    GeneratorSpec,
     PersonSpec,
     RobotSpec,
     Scenario,
@@ -69,11 +71,8 @@ __all__ = [
 ]
 
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
-BUILTIN_SCENARIOS: tuple[str, ...] = ("lab", "corner", "carry")
+BUILTIN_SCENARIOS: tuple[str, ...] = ("lab", "lab25", "corner", "carry")
 """Names that :func:`load_scenario` resolves to the YAML files shipped with the package."""
-
-MAX_SEED = 2**32 - 1
-"""Largest random seed (of a file's ``seed`` and of a command's ``--seed``)."""
 
 TIME_LIMIT_RANGE: tuple[float, float] = (0.1, 86400.0)
 """Bounds of a run's simulated time limit (a file's ``limits.time_s``, a command's ``--max-time``), s."""
@@ -194,6 +193,8 @@ class ScenarioFile:
     areas: AreasSpec = field(default_factory=AreasSpec)
     slots: tuple[SlotSpec, ...] = sequence((), max_items=MAX_SLOTS, what="slots", unique="slot_id")
     people: tuple[PersonSpec, ...] = sequence((), max_items=MAX_PEOPLE, what="people", unique="person_id")
+    generator: GeneratorSpec | None = None
+    """How ``anticipate scenario generate`` made the file (None: written by hand)."""
 
     def scenario(self, source: str, default_name: str) -> Scenario:
         """The :class:`Scenario` it describes (a co-carrier without ``params`` gets the defaults)."""
@@ -202,7 +203,7 @@ class ScenarioFile:
         return Scenario(name=self.name or default_name, source=source, seed=self.seed,
                         time_s=self.limits.time_s, walls=self.room.wall_specs(), cameras=self.cameras,
                         robot=self.robot, furniture=self.furniture, area_polygons=self.areas.polygons(),
-                        slots=self.slots, people=people)
+                        slots=self.slots, people=people, generator=self.generator)
 
 
 @dataclass(frozen=True)
@@ -217,7 +218,7 @@ class LayoutFile:
 
 
 def builtin_scenario_path(name: str) -> Path:
-    """Path of the built-in scenario ``name`` (``lab``, ``corner``, ``carry``)."""
+    """Path of the built-in scenario ``name`` (``lab``, ``lab25``, ``corner``, ``carry``)."""
     return SCENARIO_DIR / f"{name}.yaml"
 
 
@@ -225,7 +226,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     """Reads and validates a scenario.
 
     Args:
-        name_or_path: A built-in name (``lab``, ``corner``, ``carry``) or a path to a YAML file.
+        name_or_path: A built-in name (``lab``, ``lab25``, ``corner``, ``carry``) or a path to a YAML file.
 
     Raises:
         ScenarioError: The file cannot be read, is too large or too deeply nested, is not YAML,

@@ -20,7 +20,8 @@ from anticipate.geometry import rectangle_corners
 from anticipate.scenario_specs import PERSON_RADIUS, Scenario, WallSpec
 from anticipate.validation import Invalid
 
-__all__ = ["OVERLAP_TOLERANCE", "PICKUP_AREA", "check_scenario"]
+__all__ = ["OVERLAP_TOLERANCE", "PICKUP_AREA", "check_scenario", "rectangles_overlap", "point_in_convex",
+           "convex_distance"]
 
 OVERLAP_TOLERANCE = 0.005
 """Two pieces of furniture may stand this close without counting as overlapping, m."""
@@ -39,7 +40,7 @@ def check_scenario(s: Scenario) -> None:
     for i, a in enumerate(s.furniture):
         for j in range(i + 1, len(s.furniture)):
             b = s.furniture[j]
-            if _rectangles_overlap(a.corners(), b.corners(), OVERLAP_TOLERANCE):
+            if rectangles_overlap(a.corners(), b.corners(), OVERLAP_TOLERANCE):
                 raise Invalid(f"furniture[{j}].pose",
                               f"{b.cls} {b.object_id!r} overlaps {a.cls} {a.object_id!r} (furniture[{i}])")
     for i, slot in enumerate(s.slots):
@@ -55,12 +56,12 @@ def check_scenario(s: Scenario) -> None:
         _circle_clear(robot.goal[:2], robot.radius, "robot.goal", "the robot goal", wall_boxes)
     furniture_boxes = [(f, f.corners()) for f in s.furniture]
     for f, corners in furniture_boxes:
-        if _circle_rect_distance(np.asarray(robot.start[:2]), corners) < robot.radius:
+        if convex_distance(np.asarray(robot.start[:2]), corners) < robot.radius:
             raise Invalid("robot.start", f"the robot overlaps {f.cls} {f.object_id!r}")
     for i, p in enumerate(s.people):
         _circle_clear(p.start[:2], PERSON_RADIUS, f"people[{i}].start", f"person {p.person_id!r}", wall_boxes)
         for f, corners in furniture_boxes:
-            if _circle_rect_distance(np.asarray(p.start[:2]), corners) < PERSON_RADIUS:
+            if convex_distance(np.asarray(p.start[:2]), corners) < PERSON_RADIUS:
                 raise Invalid(f"people[{i}].start", f"person {p.person_id!r} overlaps {f.cls} {f.object_id!r}")
         if math.dist(p.start[:2], robot.start[:2]) < PERSON_RADIUS + robot.radius:
             raise Invalid(f"people[{i}].start", f"person {p.person_id!r} overlaps the robot's start")
@@ -73,20 +74,26 @@ def check_scenario(s: Scenario) -> None:
                           f"waypoint of person {p.person_id!r}", wall_boxes)
     for i, c in enumerate(s.cameras):
         for _, w, corners in wall_boxes:
-            if c.position[2] < w.height and _point_in_convex(c.position[:2], corners):
+            if c.position[2] < w.height and point_in_convex(c.position[:2], corners):
                 raise Invalid(f"cameras[{i}].position", f"camera {c.name!r} is inside a wall")
+    unreachable = s.generator.unreachable if s.generator is not None else None
+    if unreachable is not None:
+        known = {slot.slot_id for slot in s.slots}
+        for k, slot_id in enumerate(unreachable.slots):
+            if slot_id not in known:
+                raise Invalid(f"generator.unreachable.slots[{k}]", f"no slot {slot_id!r}")
 
 
 def _clear_of_walls(corners: np.ndarray, key: str, what: str, wall_boxes: Sequence[_WallBox]) -> None:
     for i, w, wc in wall_boxes:
-        if _rectangles_overlap(corners, wc, 0.0):
+        if rectangles_overlap(corners, wc, 0.0):
             raise Invalid(key, f"{what} overlaps {_wall_name(w, i)}")
 
 
 def _circle_clear(xy: Sequence[float], radius: float, key: str, what: str,
                   wall_boxes: Sequence[_WallBox]) -> None:
     for i, w, wc in wall_boxes:
-        if _circle_rect_distance(np.asarray(xy, dtype=float), wc) < radius:
+        if convex_distance(np.asarray(xy, dtype=float), wc) < radius:
             raise Invalid(key, f"{what} at ({xy[0]:g}, {xy[1]:g}) is in or within {radius:g} m of "
                                f"{_wall_name(w, i)}")
 
@@ -96,8 +103,9 @@ def _wall_name(w: WallSpec, index: int) -> str:
     return (f"{kind} [[{w.start[0]:g}, {w.start[1]:g}], [{w.end[0]:g}, {w.end[1]:g}]]")
 
 
-def _rectangles_overlap(a: np.ndarray, b: np.ndarray, tolerance: float) -> bool:
-    """Separating-axis test of two convex quadrilaterals; ``tolerance`` m of overlap is allowed."""
+def rectangles_overlap(a: np.ndarray, b: np.ndarray, tolerance: float) -> bool:
+    """Separating-axis test of two convex polygons ``(N, 2)`` (rectangles: furniture, walls,
+    areas); ``tolerance`` m of overlap is allowed."""
     for poly in (a, b):
         for k in range(len(poly)):
             edge = poly[(k + 1) % len(poly)] - poly[k]
@@ -112,7 +120,8 @@ def _rectangles_overlap(a: np.ndarray, b: np.ndarray, tolerance: float) -> bool:
     return True
 
 
-def _point_in_convex(p: ArrayLike, poly: np.ndarray) -> bool:
+def point_in_convex(p: ArrayLike, poly: np.ndarray) -> bool:
+    """Whether ``p`` lies in (or on) the convex polygon ``poly`` ``(N, 2)``."""
     p = np.asarray(p, dtype=float)
     sign = 0.0
     for k in range(len(poly)):
@@ -126,9 +135,9 @@ def _point_in_convex(p: ArrayLike, poly: np.ndarray) -> bool:
     return True
 
 
-def _circle_rect_distance(p: np.ndarray, poly: np.ndarray) -> float:
-    """Distance from point ``p`` to a convex polygon (0 inside)."""
-    if _point_in_convex(p, poly):
+def convex_distance(p: np.ndarray, poly: np.ndarray) -> float:
+    """Distance from point ``p`` to the convex polygon ``poly`` ``(N, 2)`` (0 inside), m."""
+    if point_in_convex(p, poly):
         return 0.0
     best = math.inf
     for k in range(len(poly)):

@@ -20,11 +20,12 @@ from anticipate.config import MAX_IMAGE_PIXELS, MAX_IMAGE_SIDE, MIN_IMAGE_SIDE
 from anticipate.furniture import FURNITURE_MASS, FURNITURE_SIZE
 from anticipate.geometry import rectangle_corners
 from anticipate.robot.model import ROBOT_MODELS
-from anticipate.scene import Area, Layout, ObjectClass, Slot
+from anticipate.scene import Area, Layout, ObjectClass, Slot, StaticMap
 from anticipate.validation import REQUIRED, Invalid, Rule, bounded, choice, nested, renamed, ruled, sequence, vector
 
 __all__ = [
     "COORDINATE_LIMIT",
+    "MAX_SEED",
     "MAX_CAMERAS",
     "MAX_WAYPOINTS",
     "PERSON_RADIUS",
@@ -41,11 +42,19 @@ __all__ = [
     "SlotSpec",
     "WaypointSpec",
     "PersonSpec",
+    "GENERATED_SHAPES",
+    "GENERATED_ARRANGEMENTS",
+    "UNREACHABLE_KINDS",
+    "UnreachableSpec",
+    "GeneratorSpec",
     "Scenario",
 ]
 
 COORDINATE_LIMIT = 50.0
 """Every coordinate (and pose angle) of a scenario lies within +-this, m (rad)."""
+
+MAX_SEED = 2**32 - 1
+"""Largest random seed (of a file's ``seed``, a generator's seed and a command's ``--seed``)."""
 
 MAX_CAMERAS = 32
 """Most external cameras of a scenario."""
@@ -56,8 +65,8 @@ MAX_WAYPOINTS = 500
 PERSON_RADIUS = 0.25
 """Body radius of a person (starts are checked against walls, furniture and the robot), m."""
 
-PERSON_SPEED_RANGE = (0.8, 1.6)
-"""Walking speeds a scripted person may have, m/s."""
+PERSON_SPEED_RANGE = (0.8, 2.5)
+"""Speeds a scripted person may walk (or run) at, m/s."""
 
 PERSON_ROLES: tuple[str, ...] = ("scripted", "co-carrier")
 """``scripted``: walks its waypoints; ``co-carrier``: driven by the co-carrier's policy."""
@@ -214,7 +223,15 @@ class WaypointSpec:
 
     xy: tuple[float, float] = vector(REQUIRED, -_C, _C, what=_POINT, unit="m")
     speed: float = bounded(1.2, *PERSON_SPEED_RANGE, unit="m/s")
+    """Speed toward the waypoint, m/s (a walk about 1.2, a run up to 2.5)."""
     wait_s: float = bounded(0.0, 0.0, 3600.0, unit="s")
+    stop: bool = True
+    """Stop on the waypoint (False: walk on through it toward the next one without stopping)."""
+
+    def validate(self) -> None:
+        """A waypoint walked through has no wait."""
+        if not self.stop and self.wait_s > 0.0:
+            raise Invalid("stop", "a waypoint walked through (stop: false) has no wait_s")
 
 
 @dataclass(frozen=True)
@@ -228,6 +245,11 @@ class PersonSpec:
         waypoints: The scripted path, in order.
         start_time: Simulated time the scripted walk begins, s.
         loop: Repeat the waypoints forever (the walk returns to the first waypoint).
+        turn_back: At the last waypoint turn back and walk the waypoints in reverse to the first
+            and on to where the walk began (with ``loop``: back and forth forever).
+        avoid_robot: The person walks round the robot (False: it walks on as if the robot were
+            not there, a collision course for the robot to avoid; walls, furniture and people it
+            still walks round).
         params: The co-carrier's parameters (a co-carrier only; a file may name a preset with
             ``subject`` and override keys beside it).
     """
@@ -238,6 +260,8 @@ class PersonSpec:
     waypoints: tuple[WaypointSpec, ...] = sequence((), max_items=MAX_WAYPOINTS, what="waypoints")
     start_time: float = bounded(0.0, 0.0, 86400.0, unit="s")
     loop: bool = False
+    turn_back: bool = False
+    avoid_robot: bool = True
     params: CoCarrierParams | None = nested(None, base=preset_for)
 
     def validate(self) -> None:
@@ -248,6 +272,52 @@ class PersonSpec:
             raise Invalid("waypoints", "a co-carrier is driven by its policy: no waypoints")
         if self.params is not None and self.role != "co-carrier":
             raise Invalid("params", "only a co-carrier takes params")
+        if self.turn_back and self.role != "scripted":
+            raise Invalid("turn_back", "only a scripted person walks its waypoints back")
+
+
+GENERATED_SHAPES: tuple[str, ...] = ("rect", "L")
+"""Room shapes of a generated scenario: a rectangle or an L (a rectangle less one corner)."""
+
+GENERATED_ARRANGEMENTS: tuple[str, ...] = ("rows", "U", "L", "facing", "arbitrary")
+"""Slot arrangements of a generated scenario's layout."""
+
+UNREACHABLE_KINDS: tuple[str, ...] = ("walled_slot", "narrow_gap")
+"""How a generated scenario makes slots unreachable: low walls round one table slot, or the
+layout area behind a gap in a wall narrower than the robot."""
+
+
+@dataclass(frozen=True)
+class UnreachableSpec:
+    """``generator.unreachable``: the slots no robot can reach, and why.
+
+    Attributes:
+        kind: One of :data:`UNREACHABLE_KINDS`.
+        slots: Ids of the slots the robot cannot reach (their robot poses are walled off).
+    """
+
+    kind: str = choice(REQUIRED, UNREACHABLE_KINDS)
+    slots: tuple[str, ...] = sequence(REQUIRED, min_items=1, max_items=100, what="slot ids")
+
+
+@dataclass(frozen=True)
+class GeneratorSpec:
+    """``generator``: how ``anticipate scenario generate`` made the file (metadata; the run
+    ignores it, benches and tests read it).
+
+    Attributes:
+        seed: The generator's seed.
+        shape: Room shape, one of :data:`GENERATED_SHAPES`.
+        arrangement: Slot arrangement, one of :data:`GENERATED_ARRANGEMENTS`.
+        command: The command line that makes the same file again.
+        unreachable: The slots made unreachable on purpose (None: every slot is reachable).
+    """
+
+    seed: int = bounded(REQUIRED, 0, MAX_SEED)
+    shape: str = choice(REQUIRED, GENERATED_SHAPES)
+    arrangement: str = choice(REQUIRED, GENERATED_ARRANGEMENTS)
+    command: str | None = None
+    unreachable: UnreachableSpec | None = None
 
 
 @dataclass(frozen=True)
@@ -266,6 +336,7 @@ class Scenario:
         area_polygons: Area name -> polygon vertices.
         slots: The target layout.
         people: People in the scene.
+        generator: How the generator made it (None for a file written by hand).
     """
 
     name: str
@@ -279,6 +350,7 @@ class Scenario:
     area_polygons: Mapping[str, tuple[tuple[float, float], ...]] = field(hash=False)
     slots: tuple[SlotSpec, ...] = ()
     people: tuple[PersonSpec, ...] = ()
+    generator: GeneratorSpec | None = None
 
     def layout(self) -> Layout:
         """A fresh :class:`~anticipate.scene.Layout` of the scenario's slots (safe to mutate)."""
@@ -318,3 +390,25 @@ class Scenario:
         lo = allp.min(axis=0) - margin
         hi = allp.max(axis=0) + margin
         return float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1])
+
+    def static_map(self, resolution: float = 0.05) -> StaticMap:
+        """Occupancy grid of the walls and occluders (not furniture, people or the robot) over
+        :meth:`bounds` with a 0.5 m margin; a cell is occupied when its centre lies within half a
+        cell of a wall's box."""
+        x0, x1, y0, y1 = self.bounds(margin=0.5)
+        w = int(math.ceil((x1 - x0) / resolution))
+        h = int(math.ceil((y1 - y0) / resolution))
+        xs = x0 + (np.arange(w) + 0.5) * resolution
+        ys = y0 + (np.arange(h) + 0.5) * resolution
+        gx, gy = np.meshgrid(xs, ys)
+        occ = np.zeros((h, w), dtype=bool)
+        for wall in self.walls:
+            cx, cy, th = wall.pose
+            c, s = math.cos(th), math.sin(th)
+            dx, dy = gx - cx, gy - cy
+            along = c * dx + s * dy
+            across = -s * dx + c * dy
+            half_len = 0.5 * (wall.length + wall.thickness) + 0.5 * resolution
+            half_th = 0.5 * wall.thickness + 0.5 * resolution
+            occ |= (np.abs(along) <= half_len) & (np.abs(across) <= half_th)
+        return StaticMap(occupancy=occ, resolution=float(resolution), origin=(float(x0), float(y0)))

@@ -23,11 +23,11 @@ from numpy.typing import ArrayLike, DTypeLike
 
 from anticipate.perception.pointcloud import project_points
 from anticipate.robot.interface import CameraIntrinsics, RGBDFrame
+from anticipate.sim.view_geometry import CAMERA_FAR, CAMERA_NEAR, look_at_pose
 
 __all__ = [
     "LabelFn",
     "LabelIdFn",
-    "look_at_pose",
     "projection_matrix",
     "view_matrix",
     "linearise_depth",
@@ -71,24 +71,6 @@ def _takes_no_arguments(fn: Callable[..., object]) -> bool:
     required = [q for q in params if q.default is q.empty
                 and q.kind in (q.POSITIONAL_ONLY, q.POSITIONAL_OR_KEYWORD, q.VAR_POSITIONAL)]
     return not required and not any(q.kind is q.VAR_POSITIONAL for q in params)
-
-
-def look_at_pose(position: ArrayLike, target: ArrayLike, up: ArrayLike = (0.0, 0.0, 1.0)) -> np.ndarray:
-    """The 4x4 optical-frame pose of a camera at ``position`` looking at ``target``.
-
-    z points at the target, x to the image's right (horizontal when looking forward), y down.
-    """
-    pos = np.asarray(position, dtype=float)
-    z = np.asarray(target, dtype=float) - pos
-    z /= np.linalg.norm(z)
-    x = np.cross(z, np.asarray(up, dtype=float))
-    if np.linalg.norm(x) < 1e-6:  # looking straight down or up: pick any horizontal x
-        x = np.cross(z, np.array([0.0, 1.0, 0.0]))
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    T = np.eye(4)
-    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, y, z, pos
-    return T
 
 
 def projection_matrix(intrinsics: CameraIntrinsics, near: float, far: float) -> list[float]:
@@ -238,7 +220,7 @@ class ExternalCamera:
     """
 
     def __init__(self, name: str, position: ArrayLike, look_at: ArrayLike, fov: float,
-                 width: int, height: int, near: float = 0.1, far: float = 30.0) -> None:
+                 width: int, height: int, near: float = CAMERA_NEAR, far: float = CAMERA_FAR) -> None:
         self.name = name
         self.position = np.asarray(position, dtype=float)
         self.look_at = np.asarray(look_at, dtype=float)

@@ -1,10 +1,16 @@
-"""What an external camera sees of a piece of furniture: the geometry behind render decisions.
+"""What an external camera sees: the geometry behind render decisions and camera placement.
 
-Pure (numpy and OpenCV's convex-polygon routines, no simulator): the render-scheduling policy
-(:mod:`anticipate.sim.render_scheduling`) and the object pipeline
-(:mod:`anticipate.sim.object_pipeline`) ask it
+Pure (numpy and OpenCV's convex-polygon routines, no simulator): the simulated cameras
+(:class:`~anticipate.sim.cameras.ExternalCamera`), the render-scheduling policy
+(:mod:`anticipate.sim.render_scheduling`), the object pipeline
+(:mod:`anticipate.sim.object_pipeline`) and the scenario generator's camera placement
+(:mod:`anticipate.app.scenario_generator.coverage`) ask it
 
-* whether a camera sees a point or an object (:func:`sees_point`, :func:`sees`);
+* where a camera looks (:func:`look_at_pose`; :func:`camera_model` the camera of a scenario's
+  :class:`~anticipate.scenario_specs.CameraSpec`, with the clipping planes
+  :data:`CAMERA_NEAR`, :data:`CAMERA_FAR` of the simulated ones);
+* whether a camera sees points or an object (:func:`points_in_view`, :func:`sees_point`,
+  :func:`sees`): in its image, between its clipping planes;
 * how many pixels an object would cover in a view (:func:`expected_area`): the convex hull of its
   projected box, within the image or within a window of it;
 * which window of an image can hold some objects (:func:`view_window`), and the intrinsics and
@@ -22,18 +28,24 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Protocol
 
 import cv2
 import numpy as np
+from numpy.typing import ArrayLike
 
 from anticipate.geometry import rectangle_corners
 from anticipate.perception.pointcloud import project_points
 from anticipate.robot.interface import CameraIntrinsics
+from anticipate.scenario_specs import CameraSpec
 
 __all__ = [
     "Window",
+    "CAMERA_NEAR",
+    "CAMERA_FAR",
     "CameraModel",
+    "PinholeCamera",
     "Footprint",
     "MIN_OBJECT_AREA_PX",
     "MIN_MOTION_AREA_PX",
@@ -43,6 +55,9 @@ __all__ = [
     "WINDOW_PAD_PX",
     "WINDOW_MAX_FRACTION",
     "DEFAULT_HEIGHT",
+    "look_at_pose",
+    "camera_model",
+    "points_in_view",
     "sees_point",
     "sees",
     "expected_area",
@@ -85,6 +100,12 @@ WINDOW_MAX_FRACTION = 0.6
 DEFAULT_HEIGHT = 0.5
 """Height of an object whose size gives none, m."""
 
+CAMERA_NEAR = 0.1
+"""Near clipping plane of an external camera, m."""
+
+CAMERA_FAR = 30.0
+"""Far clipping plane of an external camera (its range), m."""
+
 
 class CameraModel(Protocol):
     """A fixed pinhole camera (the attributes of :class:`~anticipate.sim.cameras.ExternalCamera`).
@@ -108,6 +129,45 @@ class CameraModel(Protocol):
     far: float
 
 
+@dataclass
+class PinholeCamera:
+    """A fixed pinhole camera without a renderer (a :class:`CameraModel`): what
+    :func:`camera_model` makes of a scenario's camera."""
+
+    name: str
+    intrinsics: CameraIntrinsics
+    pose: np.ndarray
+    position: np.ndarray
+    fov: float
+    near: float = CAMERA_NEAR
+    far: float = CAMERA_FAR
+
+
+def look_at_pose(position: ArrayLike, target: ArrayLike, up: ArrayLike = (0.0, 0.0, 1.0)) -> np.ndarray:
+    """The 4x4 optical-frame pose of a camera at ``position`` looking at ``target``.
+
+    z points at the target, x to the image's right (horizontal when looking forward), y down.
+    """
+    pos = np.asarray(position, dtype=float)
+    z = np.asarray(target, dtype=float) - pos
+    z /= np.linalg.norm(z)
+    x = np.cross(z, np.asarray(up, dtype=float))
+    if np.linalg.norm(x) < 1e-6:  # looking straight down or up: pick any horizontal x
+        x = np.cross(z, np.array([0.0, 1.0, 0.0]))
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, y, z, pos
+    return T
+
+
+def camera_model(spec: CameraSpec) -> PinholeCamera:
+    """The camera a scenario's ``cameras`` entry describes, as the simulator builds it."""
+    return PinholeCamera(spec.name, CameraIntrinsics.from_fov(int(spec.width), int(spec.height), float(spec.fov)),
+                         look_at_pose(spec.position, spec.look_at), np.asarray(spec.position, dtype=float),
+                         float(spec.fov))
+
+
 class Footprint(Protocol):
     """An object's box: pose ``(x, y, theta)`` on the floor, ``size`` ``(length, width[, height])``
     and class name."""
@@ -126,12 +186,19 @@ def _height(size: tuple[float, ...]) -> float:
     return size[2] if len(size) > 2 else DEFAULT_HEIGHT
 
 
+def points_in_view(cam: CameraModel, points: ArrayLike) -> np.ndarray:
+    """``(N,)`` bool: which of the ``(N, 3)`` points project into ``cam``'s image between its
+    clipping planes (occlusion aside)."""
+    uv, d = project_points(np.asarray(points, float).reshape(-1, 3), cam.intrinsics, cam.pose)
+    with np.errstate(invalid="ignore"):
+        return (np.isfinite(uv[:, 0]) & (d > cam.near) & (d < cam.far)
+                & (uv[:, 0] >= 0) & (uv[:, 0] < cam.intrinsics.width)
+                & (uv[:, 1] >= 0) & (uv[:, 1] < cam.intrinsics.height))
+
+
 def sees_point(cam: CameraModel, point: np.ndarray) -> bool:
     """Whether ``point`` ``(3,)`` projects into ``cam``'s image between its clipping planes."""
-    uv, d = project_points(np.asarray(point, float)[None, :3], cam.intrinsics, cam.pose)
-    u, v = uv[0]
-    return bool(np.isfinite(u) and cam.near < d[0] < cam.far
-                and 0 <= u < cam.intrinsics.width and 0 <= v < cam.intrinsics.height)
+    return bool(points_in_view(cam, np.asarray(point, float)[:3])[0])
 
 
 def sees(cam: CameraModel, obj: Footprint) -> bool:

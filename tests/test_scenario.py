@@ -233,9 +233,9 @@ def test_robot_and_person_start_in_a_wall(tmp_path):
 
 def test_person_speed_out_of_range(tmp_path):
     d = _base()
-    d["people"][1]["waypoints"][1]["speed"] = 2.5
+    d["people"][1]["waypoints"][1]["speed"] = 3.0
     msg = _error(tmp_path, d)
-    assert msg.endswith(": people[1].waypoints[1].speed: must be between 0.8 and 1.6 m/s, got 2.5")
+    assert msg.endswith(": people[1].waypoints[1].speed: must be between 0.8 and 2.5 m/s, got 3")
 
 
 def test_unknown_class_and_robot_model(tmp_path):
