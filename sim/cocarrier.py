@@ -10,13 +10,14 @@ ground truth (the simulated person *is* the world: it may know where the tables 
                           --robot still for handover_patience or robot let go--> lower
     guide (either)        --no 5 cm of progress for stall_time--> settle (it gives up)
     lower --hands back at grip height--> release: done
-    any carrying state    --world.time >= let_go_at--> let_go (released mid-carry, walks off)
+    any carrying state    --world.time >= let_go_at or let_go()--> let_go (released mid-carry, walks off)
     done --repeat and tables left in the pickup area--> approach (the next table); a retreat that
-         a wall stops (no 5 cm of progress for STALL_TIME) ends where the person stands
+         a wall stops (not 5 cm nearer for STALL_TIME) ends where the person stands
 
-Walks (to its end of a table, stepping back) go round the furniture
-(:func:`anticipate.sim.walk_planning.plan_walk`): people here do not push tables or chairs out of
-their way.
+Its walks (to its end of a table, stepping back) are legs round the furniture
+(:func:`anticipate.sim.walk_planning.plan_walk`: round its own table to the end it wants), each
+walked like any person's walk, on a route round walls and furniture and avoiding the robot and
+the other people (:mod:`anticipate.sim.crowd`); while it carries, the carry alone moves it.
 
 The person's choices are seeded (``rng``): which table and which end in the pickup area, whether
 and where it changes its mind on the way (probability ``p_switch``: the other end or another
@@ -68,7 +69,7 @@ compliant arms. The body's own controller (:meth:`SimPerson.update`) runs every 
 _CARRYING = ("lift", "guide", "handover", "settle", "lower")
 
 STALL_TIME = 2.0
-"""A walk that made no 5 cm of progress for this long is over (a wall or furniture stopped the
+"""A walk that came no 5 cm nearer its end for this long is over (a wall or furniture stopped the
 person where it stands), s."""
 
 
@@ -137,6 +138,7 @@ class CoCarrier:
         self._still_since: float | None = None
         self._prev_table_pose: np.ndarray | None = None
         self._let_go_done = False
+        self._let_go_requested = False
         self._lifted = 0.0
         self._prev_robot_pose: np.ndarray | None = None
         self._hold_offset: np.ndarray | None = None
@@ -146,7 +148,7 @@ class CoCarrier:
         self._best_dist: float | None = None
         self._best_time = 0.0
         self._last_tick_time: float | None = None
-        self._walk_progress: tuple[np.ndarray, float] | None = None
+        self._walk_progress: tuple[np.ndarray, float, float] | None = None  # (goal, best distance, since)
         self._retreat_over = False
         self.rate = rate
         self._begin_approach()
@@ -395,6 +397,11 @@ class CoCarrier:
             self._log("switch_side", table=self.table_id, side=self.side)
         self._go_to_end()
 
+    def let_go(self) -> None:
+        """Fault injection: the person lets go at its next tick while carrying (as ``let_go_at``),
+        or when it next carries."""
+        self._let_go_requested = True
+
     # ---- the tick -----------------------------------------------------------------------
     def tick(self, dt: float) -> None:
         """Advances the policy by one world step of ``dt`` seconds.
@@ -416,7 +423,8 @@ class CoCarrier:
             dt = now - last
         self._last_tick_time = now
         let_go_at = self.params.let_go_at
-        if carrying and let_go_at is not None and now >= let_go_at and not self._let_go_done:
+        due = self._let_go_requested or (let_go_at is not None and now >= let_go_at)
+        if carrying and due and not self._let_go_done:
             self._let_go_done = True
             self.person.release()
             self._hold_offset = None
@@ -672,18 +680,24 @@ class CoCarrier:
         path = plan_walk(self._my_xy(), retreat, self._footprints())
         self._detours = path[:-1]
         self._walking_detour = False
-        self.person.walk_to(path[0], self.params.walk_speed)
+        self._retreat_leg(path[0])
         self._retreat_over = False
-        self._walk_progress = (self._my_xy(), self.now)
         self._set_state("done", table=self.table_id)
+
+    def _retreat_leg(self, xy: np.ndarray) -> None:
+        """Walks one leg of the retreat; its progress is measured toward the leg's end."""
+        self.person.walk_to(xy, self.params.walk_speed)
+        self._walk_progress = (np.asarray(xy, dtype=float), math.inf, self.now)
 
     def _tick_done(self, dt: float) -> None:
         if not self.person.arrived and not self._retreat_over:
-            # Stepping back: a wall behind it (a slot by the wall) stops it where it stands.
+            # Stepping back: a wall behind it (a slot by the wall) stops it where it stands, also
+            # when its walk slides along the wall (no 5 cm nearer to where it steps back to).
             me = self._my_xy()
-            ref, since = self._walk_progress or (me, self.now)
-            if float(np.hypot(*(me - ref))) > 0.05:
-                self._walk_progress = (me, self.now)
+            goal, best, since = self._walk_progress or (me, math.inf, self.now)
+            dist = float(np.hypot(*(me - goal)))
+            if dist < best - 0.05:
+                self._walk_progress = (goal, dist, self.now)
                 return
             if self.now - since < STALL_TIME:
                 return
@@ -694,8 +708,7 @@ class CoCarrier:
             self._t_state = self.now
             return
         if self._detours:
-            self.person.walk_to(self._detours.pop(0), self.params.walk_speed)
-            self._walk_progress = (self._my_xy(), self.now)
+            self._retreat_leg(self._detours.pop(0))
             return
         if self.params.repeat and self.now - self._t_state >= self.params.rest_time:
             if self.tables_in_area():

@@ -9,7 +9,8 @@ limit applies to the horizontal push only.
 
 The reference pose moves with a commanded velocity that approaches, at a bounded acceleration,
 the velocity the person's walking mode asks for (:class:`~anticipate.sim.walking.WalkController`:
-idle, goal-directed walking, scripted waypoints, or a velocity command while carrying). A leash
+idle, goal-directed walking, scripted waypoints, or a velocity command while carrying; walks follow
+the route and the avoidance of :mod:`anticipate.sim.crowd`). A leash
 keeps the reference within a few centimetres of the body, so a person blocked by a wall does not
 accumulate a pull that would make them jump once free.
 
@@ -153,15 +154,22 @@ class SimPerson:
         """``idle``, ``goal``, ``waypoints`` or ``velocity``."""
         return self._walk.mode
 
+    @property
+    def walk(self) -> WalkController:
+        """The walking controller (the crowd, :mod:`anticipate.sim.crowd`, gives it its route and
+        steering)."""
+        return self._walk
+
     # ---- commands ------------------------------------------------------------------------------
     def walk_to(self, xy: Sequence[float], speed: float, face_yaw: float | None = None) -> None:
         """Walks to ``xy`` at ``speed`` m/s, turning toward it; then turns to ``face_yaw`` if given."""
         self._walk.walk_to(xy, speed, face_yaw)
 
     def follow_waypoints(self, waypoints: Sequence[WaypointSpec], start_time: float,
-                         loop: bool = False) -> None:
-        """Walks the waypoints in order from simulated time ``start_time`` (repeating if ``loop``)."""
-        self._walk.follow_waypoints(waypoints, start_time, loop)
+                         loop: bool = False, turn_back: bool = False) -> None:
+        """Walks the waypoints in order from simulated time ``start_time`` (back from the last
+        with ``turn_back``, repeating if ``loop``: :meth:`WalkController.follow_waypoints`)."""
+        self._walk.follow_waypoints(waypoints, start_time, loop, turn_back)
 
     def stop(self) -> None:
         """Stands still (decelerating) where it is."""
@@ -265,8 +273,8 @@ class SimPerson:
         px, py = pos[0], pos[1]
         qx, qy, qz, qw = orn
         yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-        vdx, vdy, omega_des = walk.desired_motion(px, py, yaw)
         vx, vy = float(self._v_cmd[0]), float(self._v_cmd[1])
+        vdx, vdy, omega_des = walk.desired_motion(px, py, yaw, math.hypot(vx, vy))
         dvx, dvy = vdx - vx, vdy - vy
         accel = bp.accel * (2.0 if walk.mode == "velocity" else 1.0)
         n = math.hypot(dvx, dvy)

@@ -39,6 +39,10 @@ class PersonBody:
         stride: Distance per full gait cycle (two steps), m.
         leash: Largest distance between the reference and the body, m.
         clearance: Gap between the capsule's bottom and the floor, m.
+        pass_radius: A point of the route (or a waypoint walked through) counts as passed this
+            near, m.
+        corner_deviation: How far a person may swing out where its route turns; sets the speed it
+            turns at (:mod:`anticipate.sim.walking`), m.
     """
 
     radius: float = PERSON_RADIUS
@@ -53,6 +57,8 @@ class PersonBody:
     stride: float = 1.4
     leash: float = 0.15
     clearance: float = 0.02
+    pass_radius: float = 0.3
+    corner_deviation: float = 0.1
 
 
 _REFERENCE_HEIGHT = 1.75

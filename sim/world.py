@@ -2,8 +2,9 @@
 
 :class:`SimWorld` owns one PyBullet client (DIRECT unless ``gui``): the floor, the walls and
 occluders as static boxes, the furniture (multi-link URDFs from :mod:`anticipate.sim.assets`), the
-people (:class:`~anticipate.sim.people.SimPerson`; scripted ones start walking on their own) and
-the external cameras (:class:`~anticipate.sim.cameras.ExternalCamera`). Furniture at rest
+people (:class:`~anticipate.sim.people.SimPerson`; scripted ones start walking on their own, and
+:class:`~anticipate.sim.crowd.Crowd` routes and steers every walk round walls, furniture, the robot
+and each other) and the external cameras (:class:`~anticipate.sim.cameras.ExternalCamera`). Furniture at rest
 sleeps (PyBullet deactivation: its resting contacts cost no solver time) until a contact or a grip
 constraint wakes it (:meth:`SimWorld.wake_object` before pushing it with an external force).
 Other parts of the simulator (the robot, the co-carrier's policy) plug in through
@@ -13,9 +14,9 @@ Ground truth (:meth:`SimWorld.object_pose`, :meth:`SimWorld.ground_truth`) exist
 and tests only; perception must work from rendered images.
 
 Segmentation: every (body, link) the world knows maps to a label ``(class, object_id)`` with
-class ``table`` (tabletop link only), ``table_leg``, ``chair``, ``person``, ``robot`` or
-``wall``, and each label has a stable compact id (:meth:`SimWorld.segmentation_labels`); the floor
-and the sky are 0.
+class ``table`` (tabletop link only), ``table_leg``, ``chair``, ``person``, ``robot``,
+``wall`` or ``obstacle`` (a box put in at run time), and each label has a stable compact id
+(:meth:`SimWorld.segmentation_labels`); the floor and the sky are 0.
 """
 
 from __future__ import annotations
@@ -43,6 +44,7 @@ from anticipate.scene import (
 )
 from anticipate.sim.assets import CHAIR_FRICTION, FURNITURE_FRICTION, furniture_model
 from anticipate.sim.cameras import ExternalCamera, register_labeler
+from anticipate.sim.crowd import Crowd
 from anticipate.sim.people import SimPerson
 from anticipate.sim.physics_rate import physics_dt, step_fraction
 
@@ -70,6 +72,7 @@ SETTLE_TIME = 10.0 / 240.0
 
 _WALL_RGBA = (0.86, 0.84, 0.80, 1.0)
 _FLOOR_RGBA = (0.55, 0.56, 0.58, 1.0)
+_BOX_RGBA = (0.62, 0.45, 0.25, 1.0)
 _PERSON_COLORS = [(0.15, 0.35, 0.75, 1.0), (0.70, 0.20, 0.20, 1.0), (0.20, 0.60, 0.30, 1.0),
                   (0.60, 0.45, 0.15, 1.0), (0.50, 0.25, 0.60, 1.0)]
 
@@ -140,14 +143,13 @@ class SimWorld:
         for _ in range(max(1, int(round(SETTLE_TIME / self.dt)))):
             p.stepSimulation(physicsClientId=cid)
         self.people: dict[str, SimPerson] = {}
-        for k, who in enumerate(scenario.people):
-            person = SimPerson(cid, who.person_id, who.start, no_collision_with=[self.floor_id],
-                               color=_PERSON_COLORS[k % len(_PERSON_COLORS)])
+        self._person_track_ids: dict[str, int] = {}
+        for who in scenario.people:
+            person = self.add_person(who.person_id, who.start)
             if who.role == "scripted":
-                person.follow_waypoints(who.waypoints, who.start_time, loop=who.loop)
-            self.people[who.person_id] = person
-            self.register_body(person.body_id, "person", who.person_id)
-        self._person_track_ids = {pid: k + 1 for k, pid in enumerate(self.people)}
+                person.follow_waypoints(who.waypoints, who.start_time, loop=who.loop,
+                                        turn_back=who.turn_back)
+        self.extra_bodies: dict[str, int] = {}
         self.cameras: dict[str, ExternalCamera] = {
             c.name: ExternalCamera(c.name, c.position, c.look_at, c.fov, c.width, c.height)
             for c in scenario.cameras}
@@ -156,6 +158,7 @@ class SimWorld:
         self._robot_pose_fn: Callable[[], np.ndarray] | None = None
         self._robot_velocity_fn: Callable[[], np.ndarray] | None = None
         register_labeler(cid, self.label_link, self.label_id)
+        self.crowd = Crowd(self)
 
     # ---- building ------------------------------------------------------------------------------
     def _make_floor(self) -> int:
@@ -207,6 +210,50 @@ class SimWorld:
         self._labels[key] = label
         if label not in self._label_ids:
             self._label_ids[label] = len(self._label_ids) + 1
+
+    def add_person(self, person_id: str, start) -> SimPerson:
+        """Puts a person (standing, idle) at ``start`` ``(x, y, theta)``: it walks with the others
+        from the next step on, the sensor network's keypoint detector sees it (it detects every
+        person of :attr:`people`) and it is part of :meth:`ground_truth`.
+
+        Raises:
+            ValueError: ``person_id`` is taken.
+        """
+        if person_id in self.people:
+            raise ValueError(f"a person {person_id!r} is already in the world")
+        k = len(self.people)
+        person = SimPerson(self.client, person_id, start, no_collision_with=[self.floor_id],
+                           color=_PERSON_COLORS[k % len(_PERSON_COLORS)])
+        self.people[person_id] = person
+        self._person_track_ids[person_id] = k + 1
+        self.register_body(person.body_id, "person", person_id)
+        return person
+
+    def add_static_box(self, name: str, center_xy, size, yaw: float = 0.0) -> int:
+        """Puts a static box on the floor (an obstacle that was not there when the map was made:
+        it is not in :meth:`static_map`, the laser and the cameras see it, segmentation labels it
+        ``obstacle``); returns its body.
+
+        Args:
+            name: Its name (its label's id).
+            center_xy: ``(x, y)`` of its centre on the floor, m.
+            size: ``(length, width, height)``, m.
+            yaw: Its yaw, rad.
+
+        Raises:
+            ValueError: ``name`` is taken.
+        """
+        if name in self.extra_bodies:
+            raise ValueError(f"a body {name!r} is already in the world")
+        half = [0.5 * float(v) for v in size]
+        col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=self.client)
+        vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=_BOX_RGBA,
+                                  physicsClientId=self.client)
+        body = p.createMultiBody(0.0, col, vis, [float(center_xy[0]), float(center_xy[1]), half[2]],
+                                 p.getQuaternionFromEuler([0, 0, float(yaw)]), physicsClientId=self.client)
+        self.extra_bodies[name] = body
+        self.register_body(body, "obstacle", name)
+        return body
 
     def register_body(self, body_id: int, cls: str, object_id: str) -> None:
         """Labels every link of ``body_id`` as ``(cls, object_id)`` for segmentation."""
@@ -324,24 +371,9 @@ class SimWorld:
 
     # ---- maps and ground truth -----------------------------------------------------------------
     def static_map(self, resolution: float = 0.05) -> StaticMap:
-        """Occupancy grid of the walls and occluders (not furniture, people or the robot)."""
-        x0, x1, y0, y1 = self.scenario.bounds(margin=0.5)
-        w = int(math.ceil((x1 - x0) / resolution))
-        h = int(math.ceil((y1 - y0) / resolution))
-        xs = x0 + (np.arange(w) + 0.5) * resolution
-        ys = y0 + (np.arange(h) + 0.5) * resolution
-        gx, gy = np.meshgrid(xs, ys)
-        occ = np.zeros((h, w), dtype=bool)
-        for wall in self.scenario.walls:
-            cx, cy, th = wall.pose
-            c, s = math.cos(th), math.sin(th)
-            dx, dy = gx - cx, gy - cy
-            along = c * dx + s * dy
-            across = -s * dx + c * dy
-            half_len = 0.5 * (wall.length + wall.thickness) + 0.5 * resolution
-            half_th = 0.5 * wall.thickness + 0.5 * resolution
-            occ |= (np.abs(along) <= half_len) & (np.abs(across) <= half_th)
-        return StaticMap(occupancy=occ, resolution=float(resolution), origin=(float(x0), float(y0)))
+        """Occupancy grid of the walls and occluders (not furniture, people or the robot):
+        :meth:`~anticipate.scenario_specs.Scenario.static_map`."""
+        return self.scenario.static_map(resolution)
 
     def object_pose(self, object_id: str) -> np.ndarray:
         """GROUND TRUTH ``(x, y, theta)`` of a piece of furniture (metrics and tests only).

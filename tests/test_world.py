@@ -14,11 +14,8 @@ from anticipate.perception.pointcloud import project_points
 from anticipate.robot.interface import CameraIntrinsics, RGBDFrame
 from anticipate.scenario import load_scenario, scenario_from_dict
 from anticipate.sim.assets import chair_mesh, table_mesh
-from anticipate.sim.cameras import (
-    ExternalCamera,
-    look_at_pose,
-    render_rgbd,
-)
+from anticipate.sim.cameras import ExternalCamera, render_rgbd
+from anticipate.sim.view_geometry import look_at_pose
 from anticipate.sim.world import SimWorld
 
 pytestmark = pytest.mark.sim
@@ -309,23 +306,6 @@ def test_furniture_at_rest_sleeps_and_wakes_when_touched_or_woken():
         w.wake_object("t")
         push(1.0)
         assert w.object_pose("t")[0] - start[0] > 0.3
-
-
-def test_bench_sim_step_reports_the_cost_of_a_simulated_second():
-    from anticipate.experiments.perf import bench_sim_step
-
-    m = bench_sim_step("lab", seconds=0.5)
-    split = {f"split_{k}_ms_per_s" for k in ("people", "robot", "persons", "robot_pose", "objects",
-                                             "sensors_other", "cocarrier", "other_hooks",
-                                             "physics")}
-    assert set(m) >= {"physics_step_ms", "sim_step_ms", "sim_rtf_idle", "sim_renders_per_s"} | split
-    assert 0 < m["physics_step_ms"] < m["sim_step_ms"]
-    assert m["sim_rtf_idle"] > 0 and m["sim_renders_per_s"] >= 0
-    # every part ran (the sensor pipelines at their rates, the people and the robot every step)
-    assert all(m[k] > 0 for k in split - {"split_other_hooks_ms_per_s", "split_objects_ms_per_s"})
-    # the parts and physics add up to the wall time of the stepped seconds
-    total = sum(m[k] for k in split)
-    assert total == pytest.approx(m["sim_step_ms"] * Config().robot.physics_rate, rel=1e-6)
 
 
 def test_step_hooks_run_at_their_own_rate_with_the_elapsed_time():

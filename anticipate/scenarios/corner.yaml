@@ -39,6 +39,7 @@ robot:
   goal: [12.0, 1.6, 0.0]
 people:
   - id: crosser
+    avoid_robot: false            # a collision course: the robot must avoid them (Table I)
     start: [6.55, 5.2, -1.5361]
     start_time: 5.0
     waypoints:

@@ -66,8 +66,7 @@ people:
     params: {slot_choice: fill_order}
   - id: walker_1
     # Comes round the occluding wall's end and crosses the robot's way to the tables' north
-    # ends; it keeps out of the carrying lanes and the layout area (people here do not walk
-    # round furniture: they would push it).
+    # ends (people walk round furniture, walls, the robot and each other: sim/crowd.py).
     start: [11.0, 10.5, 3.14159265]
     start_time: 5.0
     loop: true
