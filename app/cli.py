@@ -28,6 +28,8 @@ COMMANDS: dict[str, str] = {
     "sim-bridge": "sim_bridge",
     "snapshot": "snapshot",
     "replay": "replay",
+    "scenario": "scenario",
+    "view": "view",
 }
 
 

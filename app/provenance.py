@@ -50,6 +50,7 @@ FORMAT_VERSIONS: dict[str, int] = {
     "anticipate.bench": 1,
     "anticipate.ticks": 1,
     "anticipate.picture": 1,
+    "anticipate.mcap": 1,
 }
 """The version of each artifact format; raised whenever a format changes incompatibly."""
 

@@ -23,6 +23,8 @@ starts with every node INVALID, as the live one does); nodes at unchanged paths 
 
 from __future__ import annotations
 
+import bisect
+import functools
 import itertools
 import json
 import uuid
@@ -40,7 +42,7 @@ from anticipate.behaviors.common import Keys
 from anticipate.errors import UserError
 
 __all__ = ["Recording", "TickState", "failures_text", "load_recording", "node_timelines", "render_state",
-           "replay", "state_at", "tick_names"]
+           "replay", "state_at", "tick_at", "tick_names"]
 
 
 @dataclass
@@ -84,6 +86,15 @@ class Recording:
             names.append(nodes[current]["name"])
             current = nodes[current]["parent"]
         return names[::-1]
+
+    @functools.cached_property
+    def _latest_times(self) -> list[float]:
+        """For each tick line, the earliest time of it and of every line after it (non-decreasing,
+        whatever the clock did): :func:`tick_at` bisects it."""
+        out = [t["time"] for t in self.ticks]
+        for i in range(len(out) - 2, -1, -1):
+            out[i] = min(out[i], out[i + 1])
+        return out
 
     def depth_first(self, tree: tuple[dict[str, dict], str] | None = None) -> Iterator[tuple[str, int]]:
         """Every node's id with its depth, in the order the tree is drawn (``tree``: ``(nodes,
@@ -252,13 +263,24 @@ def state_at(rec: Recording, tick: int | None = None, at: float | None = None) -
         if at > last["time"]:
             raise UserError(f"{rec.path}: {at:g} s is beyond the end of the recording (its last tick is at "
                             f"{last['time']:g} s)")
-        wanted = max(t["tick"] for t in rec.ticks if t["time"] <= at)
+        found = tick_at(rec, at)
+        assert found is not None  # at is not before the first tick
+        wanted = found
     else:
         wanted = last["tick"]
     for state in itertools.takewhile(lambda s: s.tick <= wanted, replay(rec)):
         if state.tick == wanted:
             return state
     raise UserError(f"{rec.path}: no tick {wanted} in the recording")
+
+
+def tick_at(rec: Recording, at: float) -> int | None:
+    """The number of the last tick at or before ``at`` s of the robot's clock (the tick whose state
+    ``state_at(rec, at=...)``, ``anticipate replay --at`` and ``anticipate view`` show); the last
+    tick beyond the end, None before the first tick."""
+    # the last line whose time is <= at: the last index whose suffix minimum is <= at
+    i = bisect.bisect_right(rec._latest_times, at) - 1
+    return None if i < 0 else rec.ticks[i]["tick"]
 
 
 # ---- text -----------------------------------------------------------------------------------

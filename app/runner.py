@@ -67,6 +67,9 @@ class RunResult:
         wall_time: Wall time from start to end, s.
         placements: The placement records of ``/mission/placements``.
         stalls: Times the stall guard stopped the base.
+        separation_limited_s: Time the speed-and-separation guard limited or stopped the base, s
+            (:meth:`~anticipate.robot.interface.RobotInterface.separation_status`).
+        separation_stops: Times that guard stopped a base that was asked to move.
     """
 
     status: str
@@ -76,6 +79,8 @@ class RunResult:
     wall_time: float
     placements: list[dict] = field(default_factory=list)
     stalls: int = 0
+    separation_limited_s: float = 0.0
+    separation_stops: int = 0
 
 
 def to_jsonable(value: Any, depth: int = 0) -> Any:
@@ -107,9 +112,10 @@ def to_jsonable(value: Any, depth: int = 0) -> Any:
 def read_recording(path: str | Path) -> list[dict]:
     """The ticks of a recording, one dict per tick: ``tick``, ``time``, ``status``, ``nodes``
     (``[name, status, feedback]`` of every node that ran, in the order of the tree's
-    ``iterate()``: children before their parent) and ``blackboard`` (``{key: value}`` of the keys
-    that changed during the tick). The header line (:func:`read_recording_header`) is not among
-    them."""
+    ``iterate()``: children before their parent), ``blackboard`` (``{key: value}`` of the keys
+    that changed during the tick) and, when there were any, ``events`` (the tick's progress
+    lines, without their time stamp) and ``reload`` (:meth:`MissionRunner.replace_tree`). The
+    header line (:func:`read_recording_header`) is not among them."""
     return read_recording_file(path)[1]
 
 
@@ -211,6 +217,7 @@ class MissionRunner:
         assign_ids(tree_root)
         self.on_event = on_event
         self.events: list[str] = []
+        self._tick_events: list[str] = []  # the progress lines of the tick being recorded
         self.ticks = 0
         self.stalls = 0
         self._last_tick_time: float | None = None
@@ -280,6 +287,8 @@ class MissionRunner:
     def _event(self, text: str) -> None:
         line = f"[{self.robot.now():7.1f} s] {text}"
         self.events.append(line)
+        if self._record is not None:
+            self._tick_events.append(text)
         if self.on_event is not None:
             self.on_event(line)
 
@@ -306,10 +315,12 @@ class MissionRunner:
             if self._recorded.get(key) != text:
                 self._recorded[key] = text
                 diff[key] = js
-        line = {"tick": self.ticks, "time": round(self.robot.now(), 4),
-                "status": self.root.status.value, "nodes": nodes, "blackboard": diff}
+        line: dict[str, Any] = {"tick": self.ticks, "time": round(self.robot.now(), 4),
+                                "status": self.root.status.value, "nodes": nodes, "blackboard": diff}
         if self._reload is not None:
             line["reload"], self._reload = self._reload, None
+        if self._tick_events:
+            line["events"], self._tick_events = self._tick_events, []
         assert self._record is not None
         self._record.write(json.dumps(line) + "\n")
 
@@ -359,14 +370,19 @@ class MissionRunner:
     def result(self, sim_time: float = 0.0, wall_time: float = 0.0, timed_out: bool = False) -> RunResult:
         """The result for the tree's current status."""
         placements = list(self._get(Keys.PLACEMENTS) or [])
+        guard = self.robot.separation_status()
+        limited, stops = float(guard.limited_time), int(guard.stops)
         if self.root.status is Status.SUCCESS:
-            return RunResult("success", None, self.ticks, sim_time, wall_time, placements, self.stalls)
+            return RunResult("success", None, self.ticks, sim_time, wall_time, placements, self.stalls,
+                             separation_limited_s=limited, separation_stops=stops)
         if timed_out:
             return RunResult("timeout", f"the mission did not finish within {sim_time:.0f} s",
-                             self.ticks, sim_time, wall_time, placements, self.stalls)
+                             self.ticks, sim_time, wall_time, placements, self.stalls,
+                             separation_limited_s=limited, separation_stops=stops)
         name = self._get(Keys.FAILURE) or "failure"
         message = self._get(Keys.FAILURE_MESSAGE) or f"{self.root.name} failed"
-        return RunResult(str(name), str(message), self.ticks, sim_time, wall_time, placements, self.stalls)
+        return RunResult(str(name), str(message), self.ticks, sim_time, wall_time, placements, self.stalls,
+                         separation_limited_s=limited, separation_stops=stops)
 
     def run(self, max_time: float, *, on_tick: Callable[[float], None] | None = None) -> RunResult:
         """Ticks until the root succeeds or fails, or ``max_time`` seconds of the robot's clock.

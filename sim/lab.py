@@ -45,7 +45,11 @@ from anticipate.sim.sensor_network import SensorNetwork
 from anticipate.sim.touchscreen import connect_touchscreen
 from anticipate.sim.world import SimWorld
 
-__all__ = ["SimLab", "build_lab"]
+__all__ = ["PERCEPTION_WARMUP_S", "SimLab", "build_lab"]
+
+PERCEPTION_WARMUP_S = 3.0
+"""Longest time the lab runs before a mission, waiting for the sensor network's first estimate
+of every piece of furniture (the robot starts once its perception service is up), s."""
 
 
 @dataclass
@@ -73,6 +77,17 @@ class SimLab:
     cocarrier: CoCarrier | None = None
     corrector: LocalizationCorrector | None = None
     extras: dict[str, Any] = field(default_factory=dict)
+
+    def wait_for_perception(self, max_time: float = PERCEPTION_WARMUP_S) -> None:
+        """Steps the world (0.1 s at a time, at most ``max_time``) until the robot's scene model
+        holds every piece of furniture of the scenario."""
+        wanted = {f.object_id for f in self.scenario.furniture}
+        steps = max(1, int(round(0.1 / self.world.dt)))
+        t0 = self.world.time
+        while self.world.time - t0 < max_time:
+            if wanted <= {o.object_id for o in self.robot.scene_model().objects}:
+                return
+            self.world.step(steps)
 
     def close(self) -> None:
         """Closes the world."""

@@ -9,7 +9,9 @@ chairs moved alone, people walking about. One progress line per mission step; in
   ground truth, minimum clearance to people while navigating autonomously, collisions, simulated
   and wall time, real-time factor;
 - ``topdown.png``: paths of robot, people and furniture, slots, each placement's error;
-- ``tree.svg``: the mission tree; ``ticks.jsonl``: the tick recording.
+- ``tree.svg``: the mission tree; ``ticks.jsonl``: the tick recording;
+- ``run.mcap``: the run as ROS 2 messages for Foxglove and ``ros2 bag play``
+  (:mod:`anticipate.app.mcap_recording`; ``--no-mcap`` leaves it out).
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ def add_parser(subparsers, name: str = "demo") -> argparse.ArgumentParser:
     p = subparsers.add_parser(name, help="the full furniture arrangement in simulation",
                               description=__doc__.split("\n\n")[0])
     p.add_argument("--scenario", default="lab",
-                   help="built-in name (lab, corner, carry) or a scenario YAML file (default: lab)")
+                   help="built-in name (lab, lab25, corner, carry) or a scenario YAML file (default: lab)")
     p.add_argument("--seed", type=int, default=None, help="random seed (default: the scenario's)")
     p.add_argument("--gui", action="store_true", help="open the PyBullet GUI")
     p.add_argument("--out", default="demo_out", help="output directory (default: demo_out)")
@@ -50,6 +52,8 @@ def add_parser(subparsers, name: str = "demo") -> argparse.ArgumentParser:
     p.add_argument("--max-time", type=float, default=None,
                    help="simulated time limit, s (default: the scenario's limits.time_s)")
     p.add_argument("--config", default=None, help="YAML file overriding the config defaults")
+    p.add_argument("--no-mcap", dest="mcap", action="store_false",
+                   help="do not write run.mcap (the run as ROS 2 messages for Foxglove / ros2 bag play)")
     p.set_defaults(func=run)
     return p
 
@@ -78,9 +82,10 @@ class DemoMonitor:
     _in_contact: bool = False
 
     def __post_init__(self) -> None:
-        from anticipate.app.metrics import ClearanceMonitor
+        from anticipate.app.metrics import ClearanceMonitor, PeopleFurnitureMonitor
 
         self.clearance = ClearanceMonitor(self.lab.robot.footprint_radius)
+        self.people_furniture = PeopleFurnitureMonitor(self.lab.world, held=self.lab.robot.holding).attach()
         self.clearance_all = ClearanceMonitor(self.lab.robot.footprint_radius)
         self._next = self.lab.world.time
         self.lab.world.add_step_hook(self.step)
@@ -130,22 +135,6 @@ class DemoMonitor:
                                         "navigating": self.navigating(),
                                         "compliant": bool(self.lab.robot.compliance_enabled())})
         self._in_contact = touching is not None
-
-
-PERCEPTION_WARMUP_S = 3.0
-"""Longest time the lab runs before the mission, waiting for the sensor network's first estimate
-of every piece of furniture (the robot starts once its perception service is up), s."""
-
-
-def _wait_for_perception(lab, scenario) -> None:
-    wanted = {f.object_id for f in scenario.furniture}
-    step = max(1, int(round(0.1 / lab.world.dt)))
-    t0 = lab.world.time
-    while lab.world.time - t0 < PERCEPTION_WARMUP_S:
-        seen = {o.object_id for o in lab.robot.scene_model().objects}
-        if wanted <= seen:
-            return
-        lab.world.step(step)
 
 
 def ground_truth_placements(lab, records: list[dict]) -> list[dict]:
@@ -199,7 +188,8 @@ class DemoResult:
 def run_demo(scenario, *, config=None, seed: int | None = None, gui: bool = False,
              out: str | Path | None = "demo_out", baseline: bool = False,
              max_time: float | None = None, on_event=print, write_files: bool = True,
-             on_tick: Callable[[float], None] | None = None, tree: str | Path | None = None) -> DemoResult:
+             on_tick: Callable[[float], None] | None = None, tree: str | Path | None = None,
+             mcap: bool = True) -> DemoResult:
     """Runs the mission in the simulated lab and writes the report and figures.
 
     Args:
@@ -215,6 +205,7 @@ def run_demo(scenario, *, config=None, seed: int | None = None, gui: bool = Fals
         on_tick: Called after each tick with the mission's simulated time so far, s
             (:meth:`anticipate.app.runner.MissionRunner.run`).
         tree: A tree file to run instead of the built-in mission (its main tree, as it is).
+        mcap: Write ``run.mcap`` into ``out`` (:mod:`anticipate.app.mcap_recording`).
 
     Raises:
         TreeFileError: ``tree`` is not a valid tree file (before the lab is built).
@@ -237,7 +228,7 @@ def run_demo(scenario, *, config=None, seed: int | None = None, gui: bool = Fals
     wall0 = time.perf_counter()
     with build_lab(scenario, config, seed=seed, gui=gui,
                    cocarrier_mode="baseline" if baseline else "anticipation") as lab:
-        _wait_for_perception(lab, scenario)
+        lab.wait_for_perception()
         seed_used = lab.world.seed if seed is None else seed
 
         def stamp(artifact: str) -> dict:
@@ -253,13 +244,28 @@ def run_demo(scenario, *, config=None, seed: int | None = None, gui: bool = Fals
         record = out_dir / "ticks.jsonl" if out_dir is not None else None
         events_to = (with_true_placement(on_event, lab.world.object_pose, scenario.layout())
                      if on_event is not None else None)
+        recorder = None
+        if out_dir is not None and mcap:
+            from anticipate.app.mcap_recording.sources import lab_sources
+            from anticipate.app.mcap_recording.writer import McapRecorder
+
+            recorder = McapRecorder(out_dir / "run.mcap", lab_sources(lab), provenance=stamp("anticipate.mcap"),
+                                    tick_rate=config.tree.tick_rate)
         with MissionRunner(root, lab.robot, config, bb, record_path=record, on_event=events_to,
                            record_header=stamp("anticipate.ticks")) as runner:
-            result = runner.run(limit, on_tick=on_tick)
+            if recorder is not None:
+                recorder.attach(runner)
+            try:
+                result = runner.run(limit, on_tick=on_tick)
+            finally:
+                if recorder is not None:
+                    recorder.close()
         wall = time.perf_counter() - wall0
         placements = ground_truth_placements(lab, result.placements)
         report = _report(lab, scenario, result, placements, monitor, wall, baseline, seed)
         report["provenance"] = stamp("anticipate.report")
+        if recorder is not None:
+            report["mcap"] = recorder.summary()
         if out_dir is not None:
             from anticipate.app.report import write_report
 
@@ -287,6 +293,8 @@ def _report(lab, scenario, result, placements, monitor: DemoMonitor, wall: float
         "min_clearance_any_phase_m": round(clear_all, 4) if math.isfinite(clear_all) else None,
         "person_contacts": monitor.contacts,
         "person_contact_events": monitor.contact_events,
+        "furniture_displaced_by_people_m": round(monitor.people_furniture.displaced_m, 4),
+        "person_furniture_penetration_m": round(monitor.people_furniture.penetration_m, 4),
         "navigation_samples": monitor.nav_samples,
         "sensor_stats": _sensor_stats(getattr(lab.sensors, "stats", None)),
     }
@@ -379,10 +387,11 @@ def run(args) -> int:
     with Progress(f"demo {scenario.name}", sim_limit=time_limit(scenario, args.max_time)) as progress:
         result = run_demo(scenario, config=config, seed=args.seed, gui=args.gui, out=args.out,
                           baseline=args.baseline, max_time=args.max_time, on_event=progress.print,
-                          on_tick=lambda t: progress.update(sim_time=t), tree=args.tree)
+                          on_tick=lambda t: progress.update(sim_time=t), tree=args.tree, mcap=args.mcap)
     r = result.report
     print(f"{r['status']}: {r['tables_placed']} tables, {r['chairs_placed']} chairs placed; "
           f"min clearance {r['min_clearance_m']} m, {r['collisions']} collisions; "
+          f"separation guard {r['separation_limited_s']} s limited, {r['separation_stops']} stops; "
           f"{r['sim_time_s']:.0f} s simulated in {r['wall_time_s']:.0f} s (rtf {r['rtf']}); "
           f"report in {Path(args.out) / 'report.json'}", flush=True)
     return 0 if r["status"] == "success" else 1

@@ -29,6 +29,11 @@ The tree is also published as py_trees_ros publishes it, for its tools:
 ``py_trees_ros_interfaces/msg/BehaviourTree`` on ``~/snapshots`` and the streams of the
 ``~/snapshot_streams/{open,close,reconfigure}`` services
 (:mod:`anticipate.robot.ros2.snapshot_stream`).
+
+``OUT/run.mcap`` records the run as ROS 2 messages (:mod:`anticipate.app.mcap_recording`: TF,
+odometry, joint states, the map, the persons, the markers, the tree's snapshots; the cost map,
+the plan and the simulator's ground truth are not on the robot's side and stay out);
+``--no-mcap`` leaves it out.
 """
 
 from __future__ import annotations
@@ -99,6 +104,8 @@ def add_parser(subparsers, name: str = "run") -> argparse.ArgumentParser:
                             "'anticipate sim-bridge')")
     clock.add_argument("--wall-time", action="store_true", help="ignore /clock")
     p.add_argument("--record", default=None, help="also write a JSON-lines recording of every tick")
+    p.add_argument("--no-mcap", dest="mcap", action="store_false",
+                   help="do not write OUT/run.mcap (the run as ROS 2 messages)")
     p.add_argument("--domain-id", type=int, default=None,
                    help="ROS domain id (default: ROS_DOMAIN_ID or 0)")
     p.set_defaults(func=run)
@@ -236,6 +243,7 @@ def run(args) -> int:
     if kinematics is not None:
         kinematics.torso = lambda: robot.joint_position("torso_lift_joint")
     runner = None
+    mcap_recorder = None
     progress = None
     ticking = {"now": False}
     try:
@@ -308,6 +316,15 @@ def run(args) -> int:
         runner.tree.add_post_tick_handler(
             lambda tree: snapshots.publish(String(data=_snapshot(runner, runner.ticks))))
         tree_streams = SnapshotStreams(robot.node, runner.tree)  # py_trees_ros's, for its tools
+        if args.mcap:
+            from anticipate.app.mcap_recording.sources import ros2_sources
+            from anticipate.app.mcap_recording.writer import McapRecorder
+
+            mcap_recorder = McapRecorder(out / "run.mcap",
+                                    ros2_sources(robot, ros, config, scenario=scenario, slots=layout.slots,
+                                                 urdf=args.urdf or TIAGO.urdf),
+                                    provenance=stamp("anticipate.mcap"), tick_rate=config.tree.tick_rate)
+            mcap_recorder.attach(runner)
         recorder["gt"] = GroundTruthRecorder(config.robot.radius)  # the mission's own span
         progress.print(f"run: mission on {len(layout)} slots ({', '.join(s.slot_id for s in layout.slots)}), "
                        f"up to {max_time:.0f} s; tree snapshots on {snapshots.topic_name} "
@@ -323,6 +340,8 @@ def run(args) -> int:
             result = RunResult("stale_state", str(exc), runner.ticks, 0.0, 0.0,
                                list(runner.result().placements), runner.stalls)
         ticking["now"] = False
+        if mcap_recorder is not None:
+            mcap_recorder.close()
         progress.close()
         robot.spin(0.3)  # the newest ground truth after the last placement
         gt = recorder["gt"]
@@ -336,12 +355,16 @@ def run(args) -> int:
                                      "latency": probe.summary(),
                                      "dropped_messages": dict(robot.dropped)})
         report["provenance"] = stamp("anticipate.report")
+        if mcap_recorder is not None:
+            report["mcap"] = mcap_recorder.summary()
         path = write_report(out / "report.json", report)
         print(f"run: {result.status}; report in {path}", flush=True)
         return 0 if result.status == "success" else 1
     finally:
         if progress is not None:
             progress.close()
+        if mcap_recorder is not None:
+            mcap_recorder.close()
         if runner is not None:
             runner.close()
         robot.close()

@@ -35,8 +35,9 @@ import collections
 import functools
 import statistics
 import uuid
-from collections.abc import Collection, Iterable
+from collections.abc import Collection, Iterable, Iterator
 from dataclasses import dataclass, field
+from typing import Any
 
 import py_trees
 from diagnostic_msgs.msg import KeyValue as DiagnosticKeyValue
@@ -53,6 +54,8 @@ __all__ = [
     "msg_to_uuid",
     "behaviour_type",
     "additional_detail",
+    "walk",
+    "behaviour_fields",
     "behaviour_message",
     "behaviour_messages",
     "blackboard_on_visited_path",
@@ -128,43 +131,77 @@ def additional_detail(behaviour: py_trees.behaviour.Behaviour) -> str:
     return ""
 
 
-def behaviour_message(behaviour: py_trees.behaviour.Behaviour, active: bool) -> Behaviour:
-    """One behaviour as ``py_trees_ros_interfaces/msg/Behaviour``; ``active``: it ran in the last
-    tick."""
-    tip = behaviour.tip()
-    current = getattr(behaviour, "current_child", None)
-    access = [KeyValue(key=key, value=code)
-              for client in behaviour.blackboards
-              for attribute, code in _ACCESS
-              for key in sorted(getattr(client, attribute))]
-    return Behaviour(
-        name=behaviour.name,
-        class_name=f"{type(behaviour).__module__}.{type(behaviour).__name__}",
-        own_id=_shared_uuid_msg(behaviour.id),
-        parent_id=_shared_uuid_msg(None if behaviour.parent is None else behaviour.parent.id),
-        tip_id=_shared_uuid_msg(None if tip is None or tip is behaviour else tip.id),
-        child_ids=[_shared_uuid_msg(child.id) for child in behaviour.children],
-        current_child_id=_shared_uuid_msg(None if current is None else current.id),
-        type=behaviour_type(behaviour),
-        additional_detail=additional_detail(behaviour),
-        blackbox_level=_BLACKBOX.get(behaviour.blackbox_level, Behaviour.BLACKBOX_LEVEL_NOT_A_BLACKBOX),
-        status=STATUS_CONSTANTS.get(behaviour.status, 0),
-        message=behaviour.feedback_message,
-        is_active=active,
-        blackboard_access=access,
-    )
-
-
-def behaviour_messages(root: py_trees.behaviour.Behaviour, visited: Collection[uuid.UUID]) -> list[Behaviour]:
+def walk(root: py_trees.behaviour.Behaviour) -> Iterator[py_trees.behaviour.Behaviour]:
     """Every behaviour of the tree under ``root``, parents before children (each parent's
-    children in order); ``visited``: ids of the behaviours that ran in the last tick."""
-    out = []
+    children in order): the order of a snapshot's ``behaviours``."""
     stack = [root]
     while stack:
         node = stack.pop()
-        out.append(behaviour_message(node, node.id in visited))
+        yield node
         stack.extend(reversed(node.children))
-    return out
+
+
+def behaviour_fields(behaviour: py_trees.behaviour.Behaviour, active: bool) -> dict[str, Any]:
+    """The fields of :func:`behaviour_message` as plain values (no message classes): the ids
+    (``own_id``, ``parent_id``, ``tip_id``, ``current_child_id``, the items of ``child_ids``) as
+    :class:`uuid.UUID`, None for the zero-filled UUID, and ``blackboard_access`` as ``(key,
+    code)`` pairs; the others as the message has them. ``active``: it ran in the last tick.
+
+    The fields that follow from the tree's structure (ids, class, type, detail, blackbox level,
+    blackboard access) are kept per behaviour and computed again when its id, parent, children
+    or number of registered keys change: a snapshot is taken after every tick."""
+    tip = behaviour.tip()
+    current = getattr(behaviour, "current_child", None)
+    fields = dict(_structure_fields(behaviour))
+    fields.update(name=behaviour.name, tip_id=None if tip is None or tip is behaviour else tip.id,
+                  current_child_id=None if current is None else current.id,
+                  status=STATUS_CONSTANTS.get(behaviour.status, 0), message=behaviour.feedback_message,
+                  is_active=bool(active))
+    return fields
+
+
+_STRUCTURE: dict[int, tuple[tuple, dict[str, Any]]] = {}
+
+
+def _structure_fields(behaviour: py_trees.behaviour.Behaviour) -> dict[str, Any]:
+    clients = behaviour.blackboards
+    signature = (behaviour.id, id(behaviour.parent), tuple(map(id, behaviour.children)),
+                 sum(len(c.read) + len(c.write) + len(c.exclusive) for c in clients))
+    found = _STRUCTURE.get(id(behaviour))
+    if found is not None and found[0] == signature:
+        return found[1]
+    fields = {
+        "class_name": f"{type(behaviour).__module__}.{type(behaviour).__name__}",
+        "own_id": behaviour.id,
+        "parent_id": None if behaviour.parent is None else behaviour.parent.id,
+        "child_ids": [child.id for child in behaviour.children],
+        "type": behaviour_type(behaviour),
+        "additional_detail": additional_detail(behaviour),
+        "blackbox_level": _BLACKBOX.get(behaviour.blackbox_level, Behaviour.BLACKBOX_LEVEL_NOT_A_BLACKBOX),
+        "blackboard_access": [(key, code) for client in clients for attribute, code in _ACCESS
+                              for key in sorted(getattr(client, attribute))],
+    }
+    if len(_STRUCTURE) > 20000:  # trees built and dropped (tests, reloads): stay small
+        _STRUCTURE.clear()
+    _STRUCTURE[id(behaviour)] = (signature, fields)
+    return fields
+
+
+def behaviour_message(behaviour: py_trees.behaviour.Behaviour, active: bool) -> Behaviour:
+    """One behaviour as ``py_trees_ros_interfaces/msg/Behaviour`` (:func:`behaviour_fields`);
+    ``active``: it ran in the last tick."""
+    fields = behaviour_fields(behaviour, active)
+    for name in ("own_id", "parent_id", "tip_id", "current_child_id"):
+        fields[name] = _shared_uuid_msg(fields[name])
+    fields["child_ids"] = [_shared_uuid_msg(child) for child in fields["child_ids"]]
+    fields["blackboard_access"] = [KeyValue(key=key, value=code) for key, code in fields["blackboard_access"]]
+    return Behaviour(**fields)
+
+
+def behaviour_messages(root: py_trees.behaviour.Behaviour, visited: Collection[uuid.UUID]) -> list[Behaviour]:
+    """Every behaviour of the tree under ``root`` (:func:`walk`); ``visited``: ids of the
+    behaviours that ran in the last tick."""
+    return [behaviour_message(node, node.id in visited) for node in walk(root)]
 
 
 def blackboard_on_visited_path(client_ids: Collection[uuid.UUID]) -> list[DiagnosticKeyValue]:
@@ -298,8 +335,9 @@ def parse_behaviour_tree(msg: BehaviourTree) -> TreeSnapshot:
 
     Raises:
         MalformedMessage: No behaviours, not exactly one root, an id twice, a child or parent
-            id that is not in the message, a child whose ``parent_id`` is not the behaviour that
-            lists it (or a parent that does not list it), an unknown status.
+            id that is not in the message, a child id twice, a child whose ``parent_id`` is not
+            the behaviour that lists it (or a parent that does not list it), behaviours not under
+            the root (a cycle of parents), an unknown status.
     """
     nodes: dict[uuid.UUID, SnapshotNode] = {}
     for i, b in enumerate(msg.behaviours):
@@ -313,6 +351,8 @@ def parse_behaviour_tree(msg: BehaviourTree) -> TreeSnapshot:
         children = [msg_to_uuid(c) for c in b.child_ids]
         if None in children:
             raise MalformedMessage(f"behaviours[{i}] ({b.name!r}): a zero child id")
+        if len(set(children)) != len(children):
+            raise MalformedMessage(f"behaviours[{i}] ({b.name!r}): a child id twice")
         tip = msg_to_uuid(b.tip_id)
         nodes[own] = SnapshotNode(own, b.name, b.class_name, int(b.type), _STATUSES[b.status], b.message,
                                   bool(b.is_active), msg_to_uuid(b.parent_id),
@@ -333,5 +373,14 @@ def parse_behaviour_tree(msg: BehaviourTree) -> TreeSnapshot:
             raise MalformedMessage(f"{node.name!r}: parent {node.parent} does not list it")
         if node.tip not in nodes:
             raise MalformedMessage(f"{node.name!r}: tip {node.tip} is not in the message")
+    reached, stack = {roots[0]}, [roots[0]]
+    while stack:
+        for child in nodes[stack.pop()].children:
+            if child not in reached:
+                reached.add(child)
+                stack.append(child)
+    if len(reached) != len(nodes):
+        raise MalformedMessage(f"behaviours: {len(nodes) - len(reached)} not under the root "
+                               "(their parents form a cycle)")
     return TreeSnapshot(roots[0], nodes, bool(msg.changed), int(msg.statistics.count),
                         {kv.key: kv.value for kv in msg.blackboard_on_visited_path})
