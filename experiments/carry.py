@@ -80,10 +80,6 @@ CARRY_BENCH_OVERRIDES: dict[str, Any] = {
 direct approach stops within 8 mm and 0.3 degrees of its goal (defaults: 2 cm, 1 degree), for the
 placement precision the experiment measures. Nothing of the co-carrier is changed."""
 
-PERCEPTION_WARMUP_S = 3.0
-"""Longest time the lab runs before the task, waiting for the sensor network's first estimate of
-every piece of furniture (as ``anticipate demo``), s."""
-
 
 @dataclass
 class CarryRecord:
@@ -120,16 +116,6 @@ def bench_config(path: str | None) -> Config:
     """Defaults, then :data:`CARRY_BENCH_OVERRIDES`, then the ``--config`` file."""
     base = apply_overrides(Config(), CARRY_BENCH_OVERRIDES, "anticipate.experiments.carry")
     return load_config(path, base=base) if path else base
-
-
-def _wait_for_perception(lab, scenario: Scenario) -> None:
-    wanted = {f.object_id for f in scenario.furniture}
-    steps = max(1, int(round(0.1 / lab.world.dt)))
-    t0 = lab.world.time
-    while lab.world.time - t0 < PERCEPTION_WARMUP_S:
-        if wanted <= {o.object_id for o in lab.robot.scene_model().objects}:
-            return
-        lab.world.step(steps)
 
 
 class _CarryWatch:
@@ -184,7 +170,7 @@ def run_carry_trial(scenario: Scenario | str, config: Config | None = None, *, a
     w0 = time.perf_counter()
     lab = build_lab(scenario, config, seed=seed, cocarrier_mode=arm, cocarrier_params=params)
     try:
-        _wait_for_perception(lab, scenario)
+        lab.wait_for_perception()
         watch = _CarryWatch(lab)
         areas = scenario.areas()
         root = load_builtin("carry_experiment", config, anticipation=anticipation)

@@ -309,5 +309,14 @@ class Grippers:
         r0 = g.rel_pos
         slip = math.dist(rel_pos, (float(r0[0]), float(r0[1]), float(r0[2])))
         if slip > self._config.robot.grasp_slip_distance:
-            self.release(arm)
-            self._slipped[arm] = True
+            self.slip(arm)
+
+    def slip(self, arm: str) -> bool:
+        """The grasp of ``arm`` is lost by slipping: released and reported (:meth:`slipped`) until
+        the next command. The path a detected slip takes; called directly it injects a slip (the
+        fault bench). Returns False when ``arm`` held nothing."""
+        if arm not in self._grasp:
+            return False
+        self.release(arm)
+        self._slipped[arm] = True
+        return True

@@ -19,6 +19,9 @@
 The movers the policy watches are the tracked persons (``person_<track id>``) and the robot
 (``robot``: its external estimate or, before it has one, its own localization), as perceived.
 
+A camera can be made to fail (:meth:`SensorNetwork.set_camera_fault`: dead, or NaN keypoints) for
+the fault bench (:mod:`anticipate.sim.faults`).
+
 Ground truth is read only to simulate the detectors (joint positions, the robot's link
 positions); the scene model is built from the detections and rendered images alone.
 """
@@ -27,13 +30,14 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from anticipate.config import Config
 from anticipate.perception.detector import Detector
 from anticipate.perception.fusion import ObjectObservation, ObjectTracker
+from anticipate.perception.keypoint_views import KeypointView
 from anticipate.perception.persons import PersonTracker
 from anticipate.perception.robot_pose import robot_pose_from_views
 from anticipate.perception.robot_pose_tracker import RobotPoseTracker
@@ -48,7 +52,10 @@ from anticipate.sim.robot import SimRobot
 from anticipate.sim.view_geometry import Window, scaled_image
 from anticipate.sim.world import SimWorld
 
-__all__ = ["SensorNetwork", "SensorNetworkStats"]
+__all__ = ["CAMERA_FAULTS", "SensorNetwork", "SensorNetworkStats"]
+
+CAMERA_FAULTS = ("dead", "nan_keypoints")
+"""The faults :meth:`SensorNetwork.set_camera_fault` injects into a camera."""
 
 
 @dataclass
@@ -66,6 +73,10 @@ class SensorNetworkStats:
     """Pixels rendered."""
     window_renders: int = 0
     """Renders of an image window (see :mod:`anticipate.sim.render_scheduling`)."""
+    keypoint_views: dict[str, int] = field(default_factory=dict)
+    """Per camera, the keypoint views (of a person or the robot) it gave."""
+    nan_views: int = 0
+    """Keypoint views made NaN by a ``nan_keypoints`` camera fault (:meth:`SensorNetwork.set_camera_fault`)."""
 
 
 class SensorNetwork:
@@ -118,6 +129,7 @@ class SensorNetwork:
         self._movers_cache: tuple[float, dict[str, np.ndarray]] | None = None
         self._stamp = float(world.time)
         self._robot_links: list[int] = []
+        self._camera_faults: dict[str, str] = {}
         if robot is not None:
             self._robot_links = [robot.link_index[n] for n in ROBOT_LINK_KEYPOINTS
                                  if n in robot.link_index]
@@ -144,14 +156,51 @@ class SensorNetwork:
         self.update(self.world.time)
 
     def _cameras(self) -> list[ExternalCamera]:
-        return list(self.world.cameras.values())
+        """The cameras that work (not ``dead``)."""
+        return [c for n, c in self.world.cameras.items() if self._camera_faults.get(n) != "dead"]
+
+    # ---- fault injection -----------------------------------------------------------------------
+    def set_camera_fault(self, name: str, fault: str | None) -> None:
+        """Fault injection: camera ``name`` is ``dead`` (it gives no keypoints and no images),
+        gives ``nan_keypoints`` (every keypoint of its detections NaN, depth too) or works again
+        (None).
+
+        Raises:
+            ValueError: No camera ``name``, or an unknown fault.
+        """
+        if name not in self.world.cameras:
+            raise ValueError(f"no camera {name!r}")
+        if fault is None:
+            self._camera_faults.pop(name, None)
+        elif fault in CAMERA_FAULTS:
+            self._camera_faults[name] = fault
+        else:
+            raise ValueError(f"camera fault must be one of {CAMERA_FAULTS}, got {fault!r}")
+
+    def camera_fault(self, name: str) -> str | None:
+        """The fault of camera ``name`` (:meth:`set_camera_fault`), None when it works."""
+        return self._camera_faults.get(name)
+
+    def _detect(self, bodies: list[tuple[int, np.ndarray, str]], now: float) -> dict[str, list[KeypointView]]:
+        """The keypoint detector's views of ``bodies`` in the working cameras, with the camera
+        faults applied and the views counted per camera."""
+        out = self.keypoint_detector.detect(self._cameras(), bodies, now)
+        counts = self.stats.keypoint_views
+        for views in out.values():
+            for k, view in enumerate(views):
+                counts[view.camera] = counts.get(view.camera, 0) + 1
+                if self._camera_faults.get(view.camera) == "nan_keypoints":
+                    views[k] = replace(view, keypoints_px=np.full_like(view.keypoints_px, np.nan),
+                                       depth=np.full_like(view.depth, np.nan))
+                    self.stats.nan_views += 1
+        return out
 
     # ---- persons -------------------------------------------------------------------------------
     def update_persons(self, now: float) -> None:
         """Simulated keypoint detections of every person -> person tracks."""
         bodies = [(person.body_id, np.asarray(person.keypoints(), float), pid)
                   for pid, person in self.world.people.items()]
-        views_by_person = self.keypoint_detector.detect(self._cameras(), bodies, now) if bodies else {}
+        views_by_person = self._detect(bodies, now) if bodies else {}
         views = [v for vs in views_by_person.values() for v in vs]
         self.person_tracker.update(views, now)
         self.stats.person_updates += 1
@@ -184,7 +233,7 @@ class SensorNetwork:
         """Simulated detections of the robot's keypoints -> SE(2) pose -> robot track."""
         ref, world_pts = self.robot_keypoints()
         body = self._robot().body
-        views = self.keypoint_detector.detect(self._cameras(), [(body, world_pts, "robot")], now).get("robot", [])
+        views = self._detect([(body, world_pts, "robot")], now).get("robot", [])
         fit = robot_pose_from_views(views, ref, outlier_px=self.cfg.robot_fit_outlier_px)
         self.robot_tracker.update(fit, now)
         self.stats.robot_updates += 1
@@ -237,11 +286,11 @@ class SensorNetwork:
             now: Time.
             cameras: Render exactly these (full resolution, whole images) instead of the due ones.
         """
+        working = {c.name: c for c in self._cameras()}
         if cameras is None:
-            jobs = self.object_pipeline.plan(self.render_scheduler, now, self._keyed_movers(now),
-                                             self.world.cameras)
+            jobs = self.object_pipeline.plan(self.render_scheduler, now, self._keyed_movers(now), working)
         else:
-            jobs = [RenderJob(n, 1.0, None, None) for n in cameras if n in self.world.cameras]
+            jobs = [RenderJob(n, 1.0, None, None) for n in cameras if n in working]
         observations: list[ObjectObservation] = []
         rendered: list[tuple[ExternalCamera, float, Window | None]] = []
         for job in jobs:
