@@ -1,6 +1,10 @@
 """Performance figures of `anticipate bench perf` (and their budgets).
 
-Each ``bench_*`` function returns a flat ``{name: number}`` dict for the ``metrics`` object.
+Each ``bench_*`` function returns a flat ``{name: number}`` dict for the ``metrics`` object: Alg. 1
+and the table pipeline here, the tree's tick in :mod:`anticipate.experiments.profiling`, the
+mission against the idle lab with the per-part split in :mod:`anticipate.experiments.perf_lab`
+(:mod:`anticipate.experiments.perf_split`), the sensor network's scaling in
+:mod:`anticipate.experiments.perf_scale`.
 """
 
 from __future__ import annotations
@@ -8,7 +12,6 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import pybullet as p
 
 from anticipate.config import Alg1Config, Config
 from anticipate.control.anticipation import (
@@ -16,15 +19,17 @@ from anticipate.control.anticipation import (
     naive_anticipatory_cost_points,
 )
 from anticipate.experiments.common import format_table, progress, write_bench_json
+from anticipate.experiments.perf_lab import bench_lab
+from anticipate.experiments.perf_scale import CAMERA_COUNTS, PEOPLE_COUNTS, bench_sensor_scaling
 from anticipate.experiments.profiling import bench_tick
 from anticipate.perception.detector import SegmentationDetector
 from anticipate.perception.tables import detect_tables
 from anticipate.scenario import load_scenario
 from anticipate.scene import NUM_KEYPOINTS, Person
-from anticipate.sim.lab import build_lab
 from anticipate.sim.world import SimWorld
 
-__all__ = ["bench_alg1", "bench_table_view", "bench_sim_step", "StepSplit", "run"]
+__all__ = ["DEFAULT_SECONDS", "QUICK_SECONDS", "SCALE_FRACTION", "BUDGETS", "MINIMA", "bench_alg1",
+           "bench_table_view", "measured_seconds", "run"]
 
 
 def _alg1_scene(num_persons: int, seed: int = 0):
@@ -109,138 +114,81 @@ def bench_table_view(scenario: str = "lab", repeats: int = 5, seed: int = 0) -> 
     }
 
 
-class StepSplit:
-    """Wall time of a simulated lab's per-step parts, by part (see :meth:`attach`).
+DEFAULT_SECONDS = 120.0
+"""Simulated time of the mission and idle runs, s (``--seconds``)."""
 
-    Parts: ``people`` (the persons' own controllers), ``robot`` (the robot's per-step hook:
-    control, odometry, compliance, grippers), ``persons`` / ``robot_pose`` / ``objects`` (the
-    sensor network's person, external robot pose and object pipelines, rendering included),
-    ``sensors_other`` (the sensor network's scheduling), ``cocarrier`` (the co-carrier's
-    policy), ``other_hooks`` (every other step hook); what remains of the wall time is physics
-    (``stepSimulation``) and the stepping loop.
-    """
+QUICK_SECONDS = 20.0
+"""The same with ``--quick``, s."""
 
-    PARTS = ("people", "robot", "persons", "robot_pose", "objects", "sensors_other", "cocarrier",
-             "other_hooks")
+SCALE_FRACTION = 1.0 / 6.0
+"""Simulated time of each sensor-scaling variant, as a fraction of the mission's."""
 
-    def __init__(self) -> None:
-        self.seconds = {k: 0.0 for k in self.PARTS}
+BUDGETS = {"alg1_median_ms": 0.5, "tick_median_ms": 0.5, "table_ms_per_view": 15.0}
+"""Each figure's upper bound (the bench prints ``ok`` or ``OVER``)."""
 
-    def _timed(self, part: str, fn):
-        seconds = self.seconds
-
-        def timed(*args, **kwargs):
-            t0 = time.perf_counter()
-            try:
-                return fn(*args, **kwargs)
-            finally:
-                seconds[part] += time.perf_counter() - t0
-        return timed
-
-    def attach(self, lab) -> None:
-        """Wraps the parts of ``lab`` (a :class:`~anticipate.sim.lab.SimLab`) with timers."""
-        world, sensors = lab.world, lab.sensors
-        for person in world.people.values():
-            person.update = self._timed("people", person.update)
-        inner = {}
-        for name, part in (("update_persons", "persons"), ("update_robot", "robot_pose"),
-                           ("update_objects", "objects")):
-            fn = self._timed(part, getattr(sensors, name))
-            setattr(sensors, name, fn)
-            inner[part] = fn
-        owners = {getattr(lab.robot, "_on_step", None): "robot",
-                  getattr(sensors, "step_hook", None): "sensors",
-                  getattr(lab.cocarrier, "tick", None): "cocarrier"}
-        for k, entry in enumerate(world._hook_rates):
-            part = owners.get(entry[0], "other_hooks")
-            if part == "sensors":
-                part = "sensors_other"  # (minus its pipelines: see split())
-            wrapped = self._timed(part, entry[0])
-            entry[0] = wrapped
-            world._hooks[k] = wrapped
-
-    def split(self, simulated: float, wall: float) -> dict:
-        """``split_<part>_ms_per_s``: wall ms per simulated second of each part, and
-        ``split_physics_ms_per_s`` for the rest of ``wall``."""
-        s = dict(self.seconds)
-        s["sensors_other"] -= s["persons"] + s["robot_pose"] + s["objects"]
-        out = {f"split_{k}_ms_per_s": 1e3 * v / simulated for k, v in s.items()}
-        out["split_physics_ms_per_s"] = 1e3 * (wall - sum(s.values())) / simulated
-        return out
+MINIMA = {"mission_over_idle": 0.8}
+"""Each figure's lower bound."""
 
 
-def bench_sim_step(scenario: str = "lab", seconds: float = 10.0, seed: int = 0) -> dict:
-    """The simulated lab without a mission: what a simulated second costs in wall time.
+def measured_seconds(args) -> float:
+    """The mission's simulated time: ``--seconds``, else :data:`QUICK_SECONDS` with ``--quick``,
+    else :data:`DEFAULT_SECONDS`."""
+    seconds = getattr(args, "seconds", None)
+    if seconds is not None:
+        return float(seconds)
+    return QUICK_SECONDS if getattr(args, "quick", False) else DEFAULT_SECONDS
 
-    Builds the lab (:func:`anticipate.sim.lab.build_lab`: robot, sensor network, co-carrier),
-    lets the start-up renders happen (1 s), then steps ``seconds`` of simulated time with the
-    people walking their scripts and the sensor network running (no mission ticks).
 
-    Returns:
-        ``physics_step_ms`` (``stepSimulation`` alone, median of 240 steps), ``sim_step_ms``
-        (one world step with every hook, mean), ``sim_rtf_idle`` (simulated / wall time) and
-        ``sim_renders_per_s`` (object-view renders per simulated second after start-up),
-        ``camera_frame_ms`` (one full external camera frame: colour, depth, segmentation,
-        median of 3), ``pybullet_numpy`` (1 when PyBullet returns images as numpy arrays, see
-        ``.ci/install-pybullet``) and the per-step cost split of those ``seconds`` (:class:`StepSplit`:
-        ``split_<part>_ms_per_s``, wall ms per simulated second).
-    """
+def _rows(metrics: dict) -> list[list]:
+    order = ["alg1_median_ms", "alg1_naive_ratio", "tick_median_ms", "table_ms_per_view",
+             "physics_step_ms", "camera_frame_ms", "pybullet_numpy", "mission_rtf", "sim_rtf_idle",
+             "mission_over_idle", "mission_sim_s", "mission_wall_s", "idle_wall_s", "mission_ticks",
+             "idle_ticks", "sim_step_ms", "sim_renders_per_s"]
+    order += sorted(k for k in metrics if k.startswith("sensor_"))
+    rows = []
+    for name in order:
+        if name not in metrics:
+            continue
+        if name in BUDGETS:
+            bound, verdict = f"<= {BUDGETS[name]}", "ok" if metrics[name] <= BUDGETS[name] else "OVER"
+        elif name in MINIMA:
+            bound, verdict = f">= {MINIMA[name]}", "ok" if metrics[name] >= MINIMA[name] else "UNDER"
+        elif name.startswith("sensor_at_most_linear_"):
+            bound, verdict = "1", "at most linear" if metrics[name] else "FASTER THAN LINEAR"
+        else:
+            bound, verdict = "", ""
+        rows.append([name, metrics[name], bound, verdict])
+    return rows
 
-    with build_lab(scenario, seed=seed) as lab:
-        world = lab.world
-        world.run(1.0)
-        renders0 = lab.sensors.stats.renders
-        n = max(int(round(seconds / world.dt)), 1)
-        split = StepSplit()
-        split.attach(lab)
-        t0 = time.perf_counter()
-        world.step(n)
-        wall = time.perf_counter() - t0
-        renders = lab.sensors.stats.renders - renders0
-        physics = []
-        for _ in range(240):
-            t1 = time.perf_counter()
-            p.stepSimulation(physicsClientId=world.client)
-            physics.append(time.perf_counter() - t1)
-        frames = []
-        for name in list(world.cameras)[:3]:
-            t1 = time.perf_counter()
-            world.render_camera(name)
-            frames.append(time.perf_counter() - t1)
-    return {
-        "camera_frame_ms": 1e3 * float(np.median(frames)),
-        "pybullet_numpy": int(p.isNumpyEnabled()),
-        "physics_step_ms": 1e3 * float(np.median(physics)),
-        "sim_step_ms": 1e3 * wall / n,
-        "sim_rtf_idle": n * world.dt / wall,
-        "sim_renders_per_s": renders / (n * world.dt),
-        **split.split(n * world.dt, wall),
-    }
+
+def _split_rows(metrics: dict) -> list[list]:
+    parts = [k[len("mission_split_"):-len("_ms_per_s")] for k in metrics if k.startswith("mission_split_")]
+    return [[part, metrics[f"mission_split_{part}_ms_per_s"], metrics[f"idle_split_{part}_ms_per_s"]]
+            for part in parts]
 
 
 def run(args) -> dict:
-    """``anticipate bench perf``: Alg. 1, the mission-tree tick, the table pipeline and the
-    simulated lab's cost per simulated second."""
+    """``anticipate bench perf``: Alg. 1, the mission-tree tick, the table pipeline, the mission
+    against the idle lab (:func:`anticipate.experiments.perf_lab.bench_lab`) and the sensor
+    network's cost against its size (:func:`anticipate.experiments.perf_scale.bench_sensor_scaling`)."""
 
+    seconds = measured_seconds(args)
+    scenario = args.scenario or "lab"
     progress("perf: Algorithm 1 (10 persons x 17 keypoints x 9 steps)")
     metrics = dict(bench_alg1(repeats=200 if args.runs is None else max(args.runs, 10)))
     progress("perf: mission tree tick without leaf work")
     metrics["tick_median_ms"] = float(bench_tick(2000))
     progress("perf: edge-sensor table pose per table per view (rendering excluded)")
-    metrics.update(bench_table_view(args.scenario or "lab", seed=args.seed))
-    progress("perf: the simulated lab without a mission (10 s)")
-    metrics.update(bench_sim_step(args.scenario or "lab", seed=args.seed or 0))
-    budgets = {"alg1_median_ms": 0.5, "tick_median_ms": 0.5, "table_ms_per_view": 15.0}
-    rows = []
-    for name in ("alg1_median_ms", "alg1_naive_ratio", "tick_median_ms", "table_ms_per_view",
-                 "physics_step_ms", "camera_frame_ms", "pybullet_numpy", "sim_step_ms",
-                 "sim_rtf_idle", "sim_renders_per_s",
-                 *sorted(k for k in metrics if k.startswith("split_"))):
-        budget = budgets.get(name)
-        verdict = "" if budget is None else ("ok" if metrics[name] <= budget else "OVER")
-        rows.append([name, metrics[name], "" if budget is None else f"<= {budget}", verdict])
-    print(format_table(["figure", "value", "budget", ""], rows))
-    return write_bench_json(args.out, "perf", metrics, scenario=args.scenario or "lab", seed=args.seed)
+    metrics.update(bench_table_view(scenario, seed=args.seed))
+    progress(f"perf: the {scenario} mission and the idle {scenario}, {seconds:g} simulated s each")
+    metrics.update(bench_lab(scenario, seconds, seed=args.seed or 0))
+    scale_s = max(seconds * SCALE_FRACTION, 2.0)
+    progress(f"perf: the sensor network of lab25 against cameras {CAMERA_COUNTS} and people "
+             f"{PEOPLE_COUNTS}, {scale_s:g} simulated s each")
+    metrics.update(bench_sensor_scaling("lab25", scale_s, seed=args.seed or 0))
+    print(format_table(["figure", "value", "bound", ""], _rows(metrics)))
+    print(format_table(["part (ms per simulated s)", "mission", "idle"], _split_rows(metrics)))
+    return write_bench_json(args.out, "perf", metrics, scenario=scenario, seed=args.seed)
 
 
 if __name__ == "__main__":  # pragma: no cover - manual run

@@ -37,7 +37,7 @@ def add_parser(subparsers, name: str = "sim-bridge") -> argparse.ArgumentParser:
     p = subparsers.add_parser(name, help="serve the simulated lab over ROS 2 (robot + sensor network)",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--scenario", default="lab",
-                   help="built-in name (lab, corner, carry) or a scenario YAML file (default: lab)")
+                   help="built-in name (lab, lab25, corner, carry) or a scenario YAML file (default: lab)")
     p.add_argument("--seed", type=int, default=None, help="random seed (default: the scenario's)")
     p.add_argument("--config", default=None, help="YAML file overriding algorithm parameters")
     p.add_argument("--ros-config", default=None,

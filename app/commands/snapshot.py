@@ -22,7 +22,7 @@ def add_parser(subparsers, name: str = "snapshot") -> argparse.ArgumentParser:
     p = subparsers.add_parser(name, help="render a scenario: top-down plot and camera images",
                               description=__doc__.split("\n\n")[0])
     p.add_argument("--scenario", default="lab",
-                   help="built-in name (lab, corner, carry) or a scenario YAML file (default: lab)")
+                   help="built-in name (lab, lab25, corner, carry) or a scenario YAML file (default: lab)")
     p.add_argument("--seconds", type=float, default=5.0,
                    help="simulated seconds to run before taking the pictures (default: 5)")
     p.add_argument("--seed", type=int, default=None, help="random seed (default: the scenario's)")
